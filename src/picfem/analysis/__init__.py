@@ -1,0 +1,5 @@
+"""Error norms, convergence rates and studies."""
+
+from .errors import FIELDS, ErrorRule, compute_errors
+
+__all__ = ["FIELDS", "ErrorRule", "compute_errors"]

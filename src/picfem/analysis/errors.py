@@ -1,0 +1,157 @@
+"""Error measures against exact solutions (paper eq. 22-23, BENCHMARKS.md).
+
+The integrals use a composite Gauss rule on every cell, refined further in the
+cells where the exact material changes, so that the jump of the exact fields
+inside mixed cells is integrated accurately. The maximum error is taken over
+every point of that rule and every node.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..fem.mapping import cell_values
+from ..fem.quadrature import composite_rule
+from ..stokes.discretisation import pressure_basis
+from ..stokes.solve import StokesSolution
+
+__all__ = ["FIELDS", "ErrorRule", "compute_errors", "numerical_fields", "exact_fields"]
+
+FIELDS = ("vx", "vy", "p", "sxx", "syy", "sxy")
+
+
+@dataclass(frozen=True)
+class ErrorRule:
+    """Composite rules for the error integrals.
+
+    Attributes
+    ----------
+    base : (int, int)
+        Sub-squares per axis and Gauss points per axis on every cell.
+    fine : (int, int)
+        The same on cells where the exact viscosity is not uniform.
+    """
+
+    base: tuple[int, int] = (2, 3)
+    fine: tuple[int, int] = (8, 3)
+
+
+def exact_fields(exact, xy: np.ndarray) -> np.ndarray:
+    """(n, 6) exact ``vx, vy, p, tau_xx, tau_yy, tau_xy`` at points."""
+    return exact.fields(xy)
+
+
+def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_points: np.ndarray):
+    """Numerical fields at the same reference points of the given cells.
+
+    Parameters
+    ----------
+    sol : StokesSolution
+    stress_nodes : (n_dof_nodes, 3) ndarray or None
+        Recovered nodal stress; ``None`` for the raw stress ``2 eta edot``
+        with ``eta`` from the nearest quadrature point of the cell.
+    cells : (n,) ndarray of int
+    ref_points : (n_pts, 2) ndarray
+
+    Returns
+    -------
+    xy : (n, n_pts, 2) ndarray
+    values : (n, n_pts, 6) ndarray
+    """
+    disc = sol.disc
+    mesh = disc.mesh
+    cv = cell_values(mesh.cell_coords[cells], mesh.element, ref_points, gradients=stress_nodes is None)
+    dofn = mesh.cell_dof_nodes[cells]
+    vel = np.einsum("qa,cai->cqi", cv.N, sol.velocity[dofn])
+    psi = pressure_basis(mesh, cv.x, cells)
+    p = np.einsum("cqm,cm->cq", psi, sol.pressure[cells])
+    if stress_nodes is None:
+        L = np.einsum("cai,cqaj->cqij", sol.velocity[dofn], cv.dN)
+        nearest = np.argmin(((ref_points[:, None, :] - disc.quadrature.points[None]) ** 2).sum(-1), axis=1)
+        eta = sol.eta_qp[cells][:, nearest]
+        s = np.stack([2 * eta * L[..., 0, 0], 2 * eta * L[..., 1, 1], eta * (L[..., 0, 1] + L[..., 1, 0])], -1)
+    else:
+        s = np.einsum("qa,cak->cqk", cv.N, stress_nodes[dofn])
+    return cv, np.concatenate([vel, p[..., None], s], axis=-1)
+
+
+def _mixed_exact_cells(mesh, exact, cv_x) -> np.ndarray:
+    eta = exact.viscosity(cv_x.reshape(-1, 2)).reshape(cv_x.shape[:2])
+    eta_nodes = exact.viscosity(mesh.cell_coords.reshape(-1, 2)).reshape(mesh.n_cells, -1)
+    both = np.concatenate([eta, eta_nodes], axis=1)
+    return np.nonzero(both.min(axis=1) != both.max(axis=1))[0]
+
+
+def compute_errors(sol: StokesSolution, exact, stress_nodes, *, rule: ErrorRule = ErrorRule()) -> dict:
+    """RMS and maximum errors of ``vx, vy, p, tau_xx, tau_yy, tau_xy``.
+
+    Returns
+    -------
+    dict
+        ``rms`` (eq. 22, relative; ``None`` where the exact field is zero),
+        ``rms_abs`` (``sqrt(int err^2 / |Omega|)``), ``max`` (eq. 23) and
+        ``max_normalised`` (``max`` over ``max |exact|``; ``None`` where the
+        exact field is zero), each a dict keyed by field.
+    """
+    mesh = sol.disc.mesh
+    all_cells = np.arange(mesh.n_cells)
+    base = composite_rule(*rule.base)
+    fine = composite_rule(*rule.fine)
+    cv, num = numerical_fields(sol, stress_nodes, all_cells, base.points)
+    mixed = _mixed_exact_cells(mesh, exact, cv.x)
+    keep = np.ones(mesh.n_cells, dtype=bool)
+    keep[mixed] = False
+
+    err2 = np.zeros(6)
+    ana2 = np.zeros(6)
+    emax = np.zeros(6)
+    amax = np.zeros(6)
+
+    def accumulate(cvals, numv, weights):
+        xy = cvals.x.reshape(-1, 2)
+        ana = exact_fields(exact, xy)
+        d = ana - numv.reshape(-1, 6)
+        w = (cvals.detJ * weights[None, :]).reshape(-1)
+        err2[:] += w @ (d * d)
+        ana2[:] += w @ (ana * ana)
+        if len(d):
+            np.maximum(emax, np.abs(d).max(axis=0), out=emax)
+            np.maximum(amax, np.abs(ana).max(axis=0), out=amax)
+
+    sub = _subset(cv, keep)
+    accumulate(sub, num[keep], base.weights)
+    if len(mixed):
+        cvf, numf = numerical_fields(sol, stress_nodes, mixed, fine.points)
+        accumulate(cvf, numf, fine.weights)
+
+    # nodes: velocity and recovered stress (pressure lives in cells)
+    xy_nodes = mesh.nodes
+    ana_n = exact_fields(exact, xy_nodes)
+    num_n = np.full_like(ana_n, np.nan)
+    num_n[:, :2] = sol.velocity[mesh.node_dof]
+    if stress_nodes is not None:
+        num_n[:, 3:] = stress_nodes[mesh.node_dof]
+    dn = np.abs(ana_n - num_n)
+    has = ~np.isnan(dn[0])
+    emax[has] = np.maximum(emax[has], dn[:, has].max(axis=0))
+    amax[has] = np.maximum(amax[has], np.abs(ana_n[:, has]).max(axis=0))
+
+    area = float((cv.detJ * base.weights[None, :]).sum())
+    tiny = 1e-14
+    out = {"rms": {}, "rms_abs": {}, "max": {}, "max_normalised": {}}
+    for i, f in enumerate(FIELDS):
+        out["rms_abs"][f] = float(np.sqrt(err2[i] / area))
+        out["max"][f] = float(emax[i])
+        zero = amax[i] <= tiny
+        out["rms"][f] = None if zero else float(np.sqrt(err2[i] / ana2[i]))
+        out["max_normalised"][f] = None if zero else float(emax[i] / amax[i])
+    return out
+
+
+def _subset(cv, keep):
+    from ..fem.mapping import CellValues
+
+    dN = None if cv.dN is None else cv.dN[keep]
+    return CellValues(N=cv.N, dN=dN, x=cv.x[keep], detJ=cv.detJ[keep], dV=cv.dV[keep])

@@ -1,0 +1,162 @@
+"""SolCx: buoyancy-driven flow over a vertical viscosity jump (Zhong 1996).
+
+Derivation
+----------
+Free slip on the unit square, ``f = (0, sin(pi y) cos(pi x))`` and
+``eta = eta_a`` for ``x < x_c``, ``eta_b`` beyond. Take the stream function
+``psi = sin(pi y) Psi(x)``, ``v = (d psi / dy, -d psi / dx)``. The curl of the
+momentum equation in a layer of constant ``eta`` gives
+
+    eta (Psi'''' - 2 pi^2 Psi'' + pi^4 Psi) = -pi sin(pi x),
+
+so ``Psi = (a + b s) e^{pi s} + (c + d s) e^{-pi s} - sin(pi x) / (4 pi^3 eta)``
+with ``s = x - x_c``, four constants per layer. Then
+
+    vx = pi cos(pi y) Psi,             vy = -sin(pi y) Psi',
+    p  = cos(pi y) [eta (Psi''' - pi^2 Psi') - cos(pi x)] / pi,
+    edot_xx = pi cos(pi y) Psi',       edot_xy = -sin(pi y) (Psi'' + pi^2 Psi) / 2.
+
+The y-momentum equation fixes ``p`` up to a constant per layer; continuity
+of the total normal stress makes it one constant, and zero mean makes it 0.
+The eight constants follow from free slip (``Psi = Psi'' = 0`` at x = 0, 1)
+and continuity at ``x_c`` of ``vx`` (Psi), ``vy`` (Psi'), ``tau_xy``
+(``eta (Psi'' + pi^2 Psi)``) and ``sigma_xx = -p + tau_xx``
+(``eta (Psi''' - 3 pi^2 Psi')``), an 8 x 8 linear system solved once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import ExactSolution, as_points
+
+__all__ = ["SolCx"]
+
+PI = np.pi
+
+
+def _homogeneous(s: np.ndarray, k: int) -> np.ndarray:
+    """k-th derivatives of e^{pi s}, s e^{pi s}, e^{-pi s}, s e^{-pi s}: (n, 4)."""
+    ep, em = np.exp(PI * s), np.exp(-PI * s)
+    f1 = PI**k * ep
+    f2 = ep * (PI**k * s + k * PI ** (k - 1)) if k else ep * s
+    f3 = (-PI) ** k * em
+    f4 = em * ((-PI) ** k * s + k * (-PI) ** (k - 1)) if k else em * s
+    return np.stack([f1, f2, f3, f4], axis=-1)
+
+
+def _particular(x: np.ndarray, k: int, eta: float) -> np.ndarray:
+    return -(PI**k) * np.sin(PI * x + k * PI / 2) / (4 * PI**3 * eta)
+
+
+class SolCx(ExactSolution):
+    """SolCx with ``eta_a`` left of ``x_c`` and ``eta_b`` right of it.
+
+    Parameters
+    ----------
+    eta_a, eta_b : float
+        Viscosities left and right of the interface.
+    x_c : float
+        Interface position, inside (0, 1).
+    """
+
+    bounds = (0.0, 1.0, 0.0, 1.0)
+
+    def __init__(self, eta_a: float = 1.0, eta_b: float = 1e3, x_c: float = 0.5):
+        for name, v in (("eta_a", eta_a), ("eta_b", eta_b)):
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be positive and finite, got {v!r}")
+        if not (np.isfinite(x_c) and 0.0 < x_c < 1.0):
+            raise ValueError(f"interface x_c must lie inside the domain (0, 1), got {x_c!r}")
+        self.eta_a, self.eta_b, self.x_c = float(eta_a), float(eta_b), float(x_c)
+        self._coef = self._solve_constants()
+
+    def _solve_constants(self) -> np.ndarray:
+        xc, ea, eb = self.x_c, self.eta_a, self.eta_b
+        M = np.zeros((8, 8))
+        r = np.zeros(8)
+        s0, s1, z = np.array([-xc]), np.array([1.0 - xc]), np.array([0.0])
+        h = {(s, k): _homogeneous(v, k)[0] for s, v in (("0", s0), ("1", s1), ("c", z)) for k in range(4)}
+        pa = {(x, k): _particular(np.array([x]), k, ea)[0] for x in (0.0, xc) for k in range(4)}
+        pb = {(x, k): _particular(np.array([x]), k, eb)[0] for x in (1.0, xc) for k in range(4)}
+        # free slip at x = 0 (left layer) and x = 1 (right layer)
+        M[0, :4], r[0] = h["0", 0], -pa[0.0, 0]
+        M[1, :4], r[1] = h["0", 2], -pa[0.0, 2]
+        M[2, 4:], r[2] = h["1", 0], -pb[1.0, 0]
+        M[3, 4:], r[3] = h["1", 2], -pb[1.0, 2]
+        # continuity at x_c: left - right = 0
+        M[4, :4], M[4, 4:], r[4] = h["c", 0], -h["c", 0], pb[xc, 0] - pa[xc, 0]
+        M[5, :4], M[5, 4:], r[5] = h["c", 1], -h["c", 1], pb[xc, 1] - pa[xc, 1]
+        t = h["c", 2] + PI**2 * h["c", 0]
+        M[6, :4], M[6, 4:] = ea * t, -eb * t
+        r[6] = eb * (pb[xc, 2] + PI**2 * pb[xc, 0]) - ea * (pa[xc, 2] + PI**2 * pa[xc, 0])
+        n = h["c", 3] - 3 * PI**2 * h["c", 1]
+        M[7, :4], M[7, 4:] = ea * n, -eb * n
+        r[7] = eb * (pb[xc, 3] - 3 * PI**2 * pb[xc, 1]) - ea * (pa[xc, 3] - 3 * PI**2 * pa[xc, 1])
+        return np.linalg.solve(M, r).reshape(2, 4)
+
+    def _Psi(self, x: np.ndarray, k: int) -> np.ndarray:
+        """k-th derivative of Psi at ``x`` (n,)."""
+        return self._Psi_all(x, k + 1)[k]
+
+    def _Psi_all(self, x: np.ndarray, kmax: int = 4) -> list[np.ndarray]:
+        """Psi and its derivatives up to order ``kmax - 1`` at ``x`` (n,)."""
+        right = x >= self.x_c
+        a, b, c, d = np.where(right[:, None], self._coef[1], self._coef[0]).T
+        eta = np.where(right, self.eta_b, self.eta_a)
+        s = x - self.x_c
+        ep, em = np.exp(PI * s), np.exp(-PI * s)
+        sn, cs = np.sin(PI * x), np.cos(PI * x)
+        trig = (sn, cs, -sn, -cs)
+        out = []
+        for k in range(kmax):
+            # d^k[(a + b s) e^{pi s}] = e^{pi s} (pi^k (a + b s) + k pi^(k-1) b); likewise for e^{-pi s}
+            hom = ep * (PI**k * (a + b * s) + k * PI ** (k - 1) * b) + em * (
+                (-PI) ** k * (c + d * s) + k * (-PI) ** (k - 1) * d
+            )
+            out.append(hom - PI**k * trig[k] / (4 * PI**3 * eta))
+        return out
+
+    def fields(self, xy):
+        xy = as_points(xy)
+        x, y = xy[:, 0], xy[:, 1]
+        P0, P1, P2, P3 = self._Psi_all(x)
+        eta = self.viscosity(xy)
+        cy, sy = np.cos(PI * y), np.sin(PI * y)
+        txx = 2 * eta * PI * cy * P1
+        txy = -eta * sy * (P2 + PI**2 * P0)
+        p = cy * (eta * (P3 - PI**2 * P1) - np.cos(PI * x)) / PI
+        return np.column_stack([PI * cy * P0, -sy * P1, p, txx, -txx, txy])
+
+    def viscosity(self, xy):
+        x = as_points(xy)[:, 0]
+        return np.where(x >= self.x_c, self.eta_b, self.eta_a)
+
+    def body_force(self, xy):
+        xy = as_points(xy)
+        f = np.zeros_like(xy)
+        f[:, 1] = np.sin(PI * xy[:, 1]) * np.cos(PI * xy[:, 0])
+        return f
+
+    def velocity(self, xy):
+        xy = as_points(xy)
+        x, y = xy[:, 0], xy[:, 1]
+        return np.column_stack([PI * np.cos(PI * y) * self._Psi(x, 0), -np.sin(PI * y) * self._Psi(x, 1)])
+
+    def pressure(self, xy):
+        xy = as_points(xy)
+        x, y = xy[:, 0], xy[:, 1]
+        eta = self.viscosity(xy)
+        return np.cos(PI * y) * (eta * (self._Psi(x, 3) - PI**2 * self._Psi(x, 1)) - np.cos(PI * x)) / PI
+
+    def strain_rate(self, xy):
+        xy = as_points(xy)
+        x, y = xy[:, 0], xy[:, 1]
+        e = np.empty((len(xy), 2, 2))
+        exx = PI * np.cos(PI * y) * self._Psi(x, 1)
+        exy = -0.5 * np.sin(PI * y) * (self._Psi(x, 2) + PI**2 * self._Psi(x, 0))
+        e[:, 0, 0] = exx
+        e[:, 1, 1] = -exx
+        e[:, 0, 1] = exy
+        e[:, 1, 0] = exy
+        return e

@@ -1,0 +1,101 @@
+"""Isoparametric maps: physical points, Jacobians and gradients per cell and point."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .elements import ReferenceElement
+
+__all__ = ["CellValues", "cell_values", "map_points"]
+
+
+@dataclass(frozen=True)
+class CellValues:
+    """Shape functions mapped to every cell at a set of reference points.
+
+    Attributes
+    ----------
+    N : (n_qp, n_basis) ndarray
+        Shape function values (the same for every cell).
+    dN : (n_cells, n_qp, n_basis, 2) ndarray
+        Physical gradients.
+    x : (n_cells, n_qp, 2) ndarray
+        Physical points.
+    detJ : (n_cells, n_qp) ndarray
+        Jacobian determinants (positive).
+    dV : (n_cells, n_qp) ndarray
+        ``weights * detJ``, the integration weights in physical space.
+    """
+
+    N: np.ndarray
+    dN: np.ndarray
+    x: np.ndarray
+    detJ: np.ndarray
+    dV: np.ndarray
+
+
+def _jacobian(coords: np.ndarray, dN_ref: np.ndarray) -> np.ndarray:
+    # J[c, q, i, j] = d x_i / d xi_j
+    return np.einsum("cai,qaj->cqij", coords, dN_ref)
+
+
+def cell_values(
+    coords: np.ndarray, element: ReferenceElement, points: np.ndarray, weights=None, *, gradients: bool = True
+) -> CellValues:
+    """Map ``element`` on every cell.
+
+    Parameters
+    ----------
+    coords : (n_cells, n_basis, 2) ndarray
+        Node coordinates per cell, in the element's local order.
+    element : ReferenceElement
+    points : (n_qp, 2) ndarray
+        Reference points.
+    weights : (n_qp,) ndarray, optional
+        Quadrature weights; ``dV`` is zero without them.
+    gradients : bool
+        Compute the physical gradients ``dN`` (``None`` otherwise).
+    """
+    N = element.values(points)
+    dN_ref = element.gradients(points)
+    J = _jacobian(coords, dN_ref)
+    detJ = J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0]
+    if np.any(detJ <= 0):
+        bad = np.unique(np.nonzero(detJ <= 0)[0])
+        raise ValueError(
+            f"{len(bad)} cell(s) are inverted or degenerate (Jacobian determinant <= 0), "
+            f"first cell {bad[0]}; expected counter-clockwise, non-folded cells"
+        )
+    dN = None
+    if gradients:
+        inv = np.empty_like(J)
+        inv[..., 0, 0] = J[..., 1, 1]
+        inv[..., 1, 1] = J[..., 0, 0]
+        inv[..., 0, 1] = -J[..., 0, 1]
+        inv[..., 1, 0] = -J[..., 1, 0]
+        inv /= detJ[..., None, None]
+        # dN/dx_k = dN/dxi_j * dxi_j/dx_k
+        dN = np.einsum("qaj,cqjk->cqak", dN_ref, inv)
+    x = np.einsum("qa,cai->cqi", N, coords)
+    w = np.zeros(len(points)) if weights is None else np.asarray(weights)
+    return CellValues(N=N, dN=dN, x=x, detJ=detJ, dV=detJ * w[None, :])
+
+
+def map_points(coords: np.ndarray, element: ReferenceElement, xi: np.ndarray) -> np.ndarray:
+    """Physical position of one reference point per cell.
+
+    Parameters
+    ----------
+    coords : (n, n_basis, 2) ndarray
+        Node coordinates of the cell holding each point.
+    xi : (n, 2) ndarray
+        Reference coordinates.
+
+    Returns
+    -------
+    (n, 2) ndarray
+    """
+    N = element.values(xi)
+    return np.einsum("na,nai->ni", N, coords)

@@ -1,0 +1,128 @@
+"""Locating points in the cells of a (possibly distorted) mesh: vectorised inverse map."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .structured import Mesh
+
+__all__ = ["locate_points", "inverse_map"]
+
+
+def _newton(coords, element, x, xi, iterations, tol):
+    scale = np.ptp(coords, axis=1).max(axis=1) + 1e-300
+    converged = np.zeros(len(x), dtype=bool)
+    for _ in range(iterations):
+        N = element.values(xi)
+        dN = element.gradients(xi)
+        r = np.einsum("na,nai->ni", N, coords) - x
+        converged = np.linalg.norm(r, axis=1) <= tol * scale
+        if converged.all():
+            break
+        J = np.einsum("nai,naj->nij", coords, dN)
+        det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+        det = np.where(np.abs(det) < 1e-300, 1e-300, det)
+        d0 = (J[:, 1, 1] * r[:, 0] - J[:, 0, 1] * r[:, 1]) / det
+        d1 = (-J[:, 1, 0] * r[:, 0] + J[:, 0, 0] * r[:, 1]) / det
+        xi = xi - np.column_stack([d0, d1])
+        # stay near the cell, so that far-away candidates do not run off
+        np.clip(xi, -1.5, 1.5, out=xi)
+    return xi, converged
+
+
+_STARTS = np.array([[0.0, 0.0], [-0.6, -0.6], [0.6, -0.6], [0.6, 0.6], [-0.6, 0.6]])
+
+
+def inverse_map(coords: np.ndarray, element, x: np.ndarray, *, iterations: int = 30, tol: float = 1e-13,
+                inside_tol: float = 1e-10):
+    """Reference coordinates of points ``x`` in the cells with node coordinates ``coords``.
+
+    Newton's method on the isoparametric map, vectorised over points. A
+    curved (Q2) map can have roots outside the cell besides the one inside,
+    so Newton restarts from further points until it finds a root in the
+    reference square; inside a valid cell that root is unique.
+
+    Parameters
+    ----------
+    coords : (n, n_basis, 2) ndarray
+    x : (n, 2) ndarray
+
+    Returns
+    -------
+    xi : (n, 2) ndarray
+    converged : (n,) bool ndarray
+        Newton converged (the root may lie outside the reference square).
+    """
+    x = np.asarray(x, dtype=float)
+    xi, conv = _newton(coords, element, x, np.zeros_like(x), iterations, tol)
+    if element.degree == 1:
+        return xi, conv
+    for start in _STARTS[1:]:
+        again = ~(conv & np.all(np.abs(xi) <= 1 + inside_tol, axis=1))
+        if not again.any():
+            break
+        idx = np.nonzero(again)[0]
+        xi2, conv2 = _newton(coords[idx], element, x[idx], np.broadcast_to(start, (len(idx), 2)).copy(),
+                             iterations, tol)
+        better = conv2 & np.all(np.abs(xi2) <= 1 + inside_tol, axis=1)
+        xi[idx[better]] = xi2[better]
+        conv[idx[better]] = True
+    return xi, conv
+
+
+def locate_points(mesh: Mesh, xy, *, tol: float = 1e-10, n_candidates: int | None = None):
+    """Find the cell holding each point and its reference coordinates there.
+
+    Candidate cells are the nearest cell centres (a KD-tree query); each is
+    tried with the inverse map, vectorised over all points at once.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    xy : (n_points, 2) array_like
+    tol : float
+        Slack on the reference square ``[-1 - tol, 1 + tol]^2``.
+
+    Returns
+    -------
+    cell : (n_points,) ndarray of int
+    xi : (n_points, 2) ndarray
+
+    Raises
+    ------
+    ValueError
+        If a point lies in no cell (outside the domain).
+    """
+    xy = np.atleast_2d(np.asarray(xy, dtype=float))
+    if xy.ndim != 2 or xy.shape[1] != 2:
+        raise ValueError(f"points must have shape (n, 2), got {xy.shape}")
+    if not np.all(np.isfinite(xy)):
+        raise ValueError("points must be finite")
+    n = len(xy)
+    cell = np.full(n, -1, dtype=np.int64)
+    xi_out = np.zeros((n, 2))
+    if n == 0:
+        return cell, xi_out
+    k = min(n_candidates or 9, mesh.n_cells)
+    tree = cKDTree(mesh.cell_centres)
+    _, cand = tree.query(xy, k=k)
+    cand = cand.reshape(n, k)
+    todo = np.arange(n)
+    element = mesh.element
+    for r in range(k):
+        if len(todo) == 0:
+            break
+        c = cand[todo, r]
+        xi, conv = inverse_map(mesh.cell_coords[c], element, xy[todo])
+        inside = conv & np.all(np.abs(xi) <= 1 + tol, axis=1)
+        cell[todo[inside]] = c[inside]
+        xi_out[todo[inside]] = np.clip(xi[inside], -1.0, 1.0)
+        todo = todo[~inside]
+    if len(todo):
+        p = xy[todo[0]]
+        raise ValueError(
+            f"{len(todo)} point(s) lie outside the mesh, first at ({p[0]:.6g}, {p[1]:.6g}); "
+            f"expected points inside the domain {mesh.bounds}"
+        )
+    return cell, xi_out

@@ -1,0 +1,99 @@
+"""What a model is: a mesh, boundary conditions, materials and, where known, the exact solution."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..analytic.base import ExactSolution
+from ..mesh.structured import Mesh
+
+__all__ = ["Problem", "ModelSpec", "MODELS", "register_model", "get_model", "model_names", "check_n"]
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """One instance of a model, ready to solve.
+
+    Attributes
+    ----------
+    model : str
+        The model's name, as in the CLI.
+    mesh : Mesh
+    bcs : tuple of Dirichlet
+    material_viscosity : (n_materials,) ndarray
+        Viscosity of each material index.
+    material_at : callable
+        ``(n, 2) points -> (n,) int`` material index from the model's geometry.
+    exact : ExactSolution or None
+    body_force : callable or None
+        ``(n, 2) points -> (n, 2)`` force per unit volume.
+    interface : float or None
+        Interface position (``y_i`` or ``x_c``), where the model has one.
+    parameters : dict
+        The parameters that define this instance (for reports and stores).
+    """
+
+    model: str
+    mesh: Mesh
+    bcs: tuple
+    material_viscosity: np.ndarray
+    material_at: Callable[[np.ndarray], np.ndarray]
+    exact: ExactSolution | None = None
+    body_force: Callable | None = None
+    interface: float | None = None
+    parameters: dict = field(default_factory=dict)
+    normalise_pressure: bool = True
+    units: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A named model and how to build it.
+
+    Attributes
+    ----------
+    name : str
+    build : callable
+        ``build(element, n, param, interface) -> Problem``.
+    param : str or None
+        The ensemble parameter's name (``alpha``, ``beta``, ``gamma``).
+    param_default : float or None
+    description : str
+    default_n : dict
+        Default ``n`` per element.
+    """
+
+    name: str
+    build: Callable
+    param: str | None
+    param_default: float | None
+    description: str
+    default_n: dict
+
+
+MODELS: dict[str, ModelSpec] = {}
+
+
+def register_model(spec: ModelSpec) -> ModelSpec:
+    MODELS[spec.name] = spec
+    return spec
+
+
+def model_names() -> list[str]:
+    return list(MODELS)
+
+
+def get_model(name: str) -> ModelSpec:
+    try:
+        return MODELS[name]
+    except KeyError:
+        raise ValueError(f"unknown model {name!r}; expected one of {model_names()}") from None
+
+
+def check_n(n) -> int:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n (cells per side) must be an integer >= 1, got {n!r}")
+    return int(n)

@@ -1,0 +1,79 @@
+"""Vectorised element kernels and global assembly for the Stokes system."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .discretisation import Discretisation
+
+__all__ = [
+    "viscous_local",
+    "divergence_local",
+    "pressure_mass_local",
+    "load_local",
+    "assemble_matrix",
+    "assemble_vector",
+]
+
+
+def viscous_local(disc: Discretisation, eta_qp: np.ndarray) -> np.ndarray:
+    """Cell matrices of ``int 2 eta edot(u) : edot(v)``.
+
+    Returns
+    -------
+    (n_cells, 2 n_basis, 2 n_basis) ndarray, unknowns ordered (node, component).
+    """
+    G = disc.qp.dN  # (c, q, a, 2)
+    c, q, a, _ = G.shape
+    wG = (eta_qp * disc.qp.dV)[:, :, None, None] * G
+    # M[c, (a, j), (b, i)] = sum_q w dN_a/dx_j dN_b/dx_i
+    M = np.matmul(wG.reshape(c, q, 2 * a).transpose(0, 2, 1), G.reshape(c, q, 2 * a)).reshape(c, a, 2, a, 2)
+    # 2 edot(u):edot(v) = grad u : grad v + grad u : grad v^T
+    K = M.transpose(0, 1, 4, 3, 2).copy()  # [c, a, i, b, j] = w dN_a/dx_j dN_b/dx_i
+    lap = M[:, :, 0, :, 0] + M[:, :, 1, :, 1]
+    K[:, :, 0, :, 0] += lap
+    K[:, :, 1, :, 1] += lap
+    return K.reshape(c, 2 * a, 2 * a)
+
+
+def divergence_local(disc: Discretisation) -> np.ndarray:
+    """Cell matrices of ``-int q div u``: (n_cells, n_p, 2 n_basis)."""
+    G = disc.qp.dN
+    c, q, a, _ = G.shape
+    return -np.einsum("cq,cqm,cqai->cmai", disc.qp.dV, disc.psi_qp, G).reshape(c, disc.n_p, 2 * a)
+
+
+def pressure_mass_local(disc: Discretisation) -> np.ndarray:
+    """Cell pressure mass matrices ``int p q``: (n_cells, n_p, n_p)."""
+    return np.einsum("cq,cqm,cqn->cmn", disc.qp.dV, disc.psi_qp, disc.psi_qp)
+
+
+def load_local(disc: Discretisation, f_qp: np.ndarray) -> np.ndarray:
+    """Cell vectors of ``int f . v`` for a body force at the quadrature points.
+
+    Parameters
+    ----------
+    f_qp : (n_cells, n_qp, 2) ndarray
+
+    Returns
+    -------
+    (n_cells, 2 n_basis) ndarray
+    """
+    c = disc.mesh.n_cells
+    return np.einsum("cq,qa,cqi->cai", disc.qp.dV, disc.qp.N, f_qp).reshape(c, -1)
+
+
+def assemble_matrix(dofs: np.ndarray, local: np.ndarray, n: int) -> sp.csr_matrix:
+    """Sum cell matrices ``local (n_cells, m, m)`` into an ``n`` x ``n`` CSR matrix."""
+    m = dofs.shape[1]
+    rows = np.broadcast_to(dofs[:, :, None], (len(dofs), m, m)).ravel()
+    cols = np.broadcast_to(dofs[:, None, :], (len(dofs), m, m)).ravel()
+    A = sp.csr_matrix((local.ravel(), (rows, cols)), shape=(n, n))
+    A.sum_duplicates()
+    return A
+
+
+def assemble_vector(dofs: np.ndarray, local: np.ndarray, n: int) -> np.ndarray:
+    """Sum cell vectors ``local (n_cells, m)`` into a length-``n`` vector."""
+    return np.bincount(dofs.ravel(), weights=local.ravel(), minlength=n)

@@ -1,0 +1,73 @@
+"""Boundary conditions: prescribed velocity components on named boundaries."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Union
+
+import numpy as np
+
+from ..mesh.structured import Mesh
+
+__all__ = ["Dirichlet", "free_slip", "constrained_dofs"]
+
+Value = Union[float, Callable[[np.ndarray], np.ndarray]]
+
+
+@dataclass(frozen=True)
+class Dirichlet:
+    """Prescribe velocity component ``component`` (0 = x, 1 = y) on ``boundary``.
+
+    Attributes
+    ----------
+    boundary : str
+        ``"left"``, ``"right"``, ``"bottom"`` or ``"top"``.
+    component : int
+    value : float or callable
+        A constant, or a function of the node positions ``(n, 2) -> (n,)``.
+    """
+
+    boundary: str
+    component: int
+    value: Value = 0.0
+
+
+def free_slip(*boundaries: str) -> list[Dirichlet]:
+    """Zero normal velocity on the named sides of a box (tangential stress free)."""
+    normal = {"left": 0, "right": 0, "bottom": 1, "top": 1}
+    out = []
+    for b in boundaries:
+        if b not in normal:
+            raise ValueError(f"unknown boundary {b!r}; expected one of {sorted(normal)}")
+        out.append(Dirichlet(b, normal[b], 0.0))
+    return out
+
+
+def constrained_dofs(mesh: Mesh, bcs) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity unknowns fixed by ``bcs`` and their values.
+
+    Later conditions override earlier ones where they meet (corners).
+
+    Returns
+    -------
+    dofs : (n_fixed,) ndarray of int
+        Sorted global velocity unknowns.
+    values : (n_fixed,) ndarray
+    """
+    n = 2 * mesh.n_dof_nodes
+    value = np.full(n, np.nan)
+    for bc in bcs:
+        if bc.boundary not in mesh.boundaries:
+            raise ValueError(f"unknown boundary {bc.boundary!r}; expected one of {sorted(mesh.boundaries)}")
+        if bc.component not in (0, 1):
+            raise ValueError(f"velocity component must be 0 (x) or 1 (y), got {bc.component!r}")
+        nodes = mesh.boundaries[bc.boundary]
+        if callable(bc.value):
+            v = np.broadcast_to(np.asarray(bc.value(mesh.nodes[nodes]), dtype=float), (len(nodes),))
+        else:
+            v = np.full(len(nodes), float(bc.value))
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"boundary velocity on {bc.boundary!r} must be finite")
+        value[2 * mesh.node_dof[nodes] + bc.component] = v
+    dofs = np.nonzero(np.isfinite(value))[0]
+    return dofs, value[dofs]

@@ -1,0 +1,14 @@
+"""Pre-processing: particle viscosities to quadrature-point viscosities."""
+
+from . import exact  # noqa: F401  (registers the schemes)
+from .registry import SCHEMES, resolve_scheme, scheme_names
+
+__all__ = ["SCHEMES", "resolve_scheme", "scheme_names", "project_viscosity"]
+
+
+def project_viscosity(name: str, disc, problem, swarm=None, **options):
+    """``eta_qp (n_cells, n_qp)`` from the scheme named ``name`` (the paper's names)."""
+    spec, implied = resolve_scheme(name)
+    if spec.needs_particles and swarm is None:
+        raise ValueError(f"viscosity scheme {name!r} needs particles")
+    return spec.fn(disc, problem, swarm, **{**implied, **options})
