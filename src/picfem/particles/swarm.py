@@ -1,0 +1,140 @@
+"""Swarms: particles with positions, owning cells, materials and a viscosity table."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ..fem.mapping import map_points
+from ..mesh.locate import locate_points
+from ..mesh.structured import Mesh
+from .layouts import layout_points
+
+__all__ = ["Swarm", "make_swarm", "swarm_from_positions", "check_material_viscosity"]
+
+
+def check_material_viscosity(table) -> np.ndarray:
+    """The per-material viscosity table as a float array, or a clear error."""
+    t = np.asarray(table, dtype=float)
+    if t.ndim != 1 or len(t) == 0:
+        raise ValueError("material viscosity must be a non-empty 1-D table, one value per material")
+    bad = ~(np.isfinite(t) & (t > 0))
+    if bad.any():
+        i = int(np.nonzero(bad)[0][0])
+        raise ValueError(f"particle viscosity must be positive and finite; material {i} has {t[i]!r}")
+    return t
+
+
+@dataclass(frozen=True, eq=False)
+class Swarm:
+    """Particles sorted by cell.
+
+    Attributes
+    ----------
+    mesh : Mesh
+    positions : (n_p, 2) ndarray
+    cell : (n_p,) ndarray of int
+        Owning cell, non-decreasing.
+    local : (n_p, 2) ndarray
+        Reference coordinates in the owning cell.
+    material : (n_p,) ndarray of int
+    material_viscosity : (n_materials,) ndarray
+    """
+
+    mesh: Mesh
+    positions: np.ndarray
+    cell: np.ndarray
+    local: np.ndarray
+    material: np.ndarray
+    material_viscosity: np.ndarray
+
+    @property
+    def n_particles(self) -> int:
+        return len(self.cell)
+
+    @property
+    def n_materials(self) -> int:
+        return len(self.material_viscosity)
+
+    @property
+    def viscosity(self) -> np.ndarray:
+        """(n_p,) viscosity of each particle."""
+        return self.material_viscosity[self.material]
+
+    @cached_property
+    def counts(self) -> np.ndarray:
+        """(n_cells,) particles per cell."""
+        return np.bincount(self.cell, minlength=self.mesh.n_cells)
+
+    @cached_property
+    def start(self) -> np.ndarray:
+        """(n_cells + 1,) offsets: cell ``c`` holds particles ``start[c]:start[c+1]``."""
+        return np.concatenate([[0], np.cumsum(self.counts)])
+
+    @cached_property
+    def material_counts(self) -> np.ndarray:
+        """(n_cells, n_materials) particles of each material per cell."""
+        m = self.n_materials
+        return np.bincount(self.cell * m + self.material, minlength=self.mesh.n_cells * m).reshape(-1, m)
+
+    def mixed_cells(self) -> np.ndarray:
+        """(n_cells,) bool: cells holding particles of more than one material."""
+        return (self.material_counts > 0).sum(axis=1) > 1
+
+    def padded(self) -> np.ndarray:
+        """(n_cells, max_count) particle indices per cell, -1 where a cell has fewer."""
+        counts = self.counts
+        width = int(counts.max())
+        slot = np.arange(self.n_particles) - self.start[self.cell]
+        out = np.full((self.mesh.n_cells, width), -1, dtype=np.int64)
+        out[self.cell, slot] = np.arange(self.n_particles)
+        return out
+
+    def require_every_cell(self, scheme: str) -> None:
+        """Raise if a cell holds no particle (a scheme cannot give it a viscosity)."""
+        empty = np.nonzero(self.counts == 0)[0]
+        if len(empty):
+            raise ValueError(
+                f"{scheme}: {len(empty)} cell(s) hold no particles, first cell {empty[0]}; "
+                "every cell needs at least one particle (raise --ppc or reseed)"
+            )
+
+
+def _sorted_swarm(mesh, positions, cell, local, material, table) -> Swarm:
+    order = np.argsort(cell, kind="stable")
+    return Swarm(mesh, positions[order], cell[order], local[order], material[order], table)
+
+
+def swarm_from_positions(mesh: Mesh, positions, material, material_viscosity) -> Swarm:
+    """A swarm from arbitrary particle positions, located in the mesh.
+
+    Raises
+    ------
+    ValueError
+        For particles outside the domain, material indices outside the table,
+        or a viscosity that is not positive and finite.
+    """
+    table = check_material_viscosity(material_viscosity)
+    positions = np.asarray(positions, dtype=float)
+    material = np.asarray(material, dtype=np.int64)
+    if material.shape != (len(positions),):
+        raise ValueError(f"material must have one entry per particle ({len(positions)}), got {material.shape}")
+    if len(material) and (material.min() < 0 or material.max() >= len(table)):
+        raise ValueError(f"material indices must lie in 0..{len(table) - 1}")
+    cell, local = locate_points(mesh, positions)
+    return _sorted_swarm(mesh, positions, cell, local, material, table)
+
+
+def make_swarm(problem, *, ppc: int = 32, layout: str = "spacefiller", seed: int = 0) -> Swarm:
+    """Fill every cell of ``problem.mesh`` with particles; materials from the model geometry."""
+    mesh = problem.mesh
+    table = check_material_viscosity(problem.material_viscosity)
+    local = layout_points(layout, ppc, mesh.n_cells, seed)
+    n = local.shape[1]
+    cell = np.repeat(np.arange(mesh.n_cells), n)
+    local = np.ascontiguousarray(local.reshape(-1, 2))
+    positions = map_points(mesh.cell_coords[cell], mesh.element, local)
+    material = np.asarray(problem.material_at(positions), dtype=np.int64)
+    return Swarm(mesh, positions, cell, local, material, table)

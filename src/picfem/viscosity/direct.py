@@ -1,0 +1,40 @@
+"""``Direct``: each quadrature point takes the viscosity of the nearest particle in its cell."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .registry import SchemeSpec, register_scheme
+
+__all__ = ["direct", "nearest_particle_in_cell"]
+
+_BLOCK = 4096  # cells per block, to bound the (cells, qp, particles) distance array
+
+
+def nearest_particle_in_cell(disc, swarm) -> np.ndarray:
+    """(n_cells, n_qp) index of the particle of the same cell nearest to each quadrature point."""
+    pad = swarm.padded()
+    x_qp = disc.qp.x
+    out = np.empty((disc.mesh.n_cells, disc.n_qp), dtype=np.int64)
+    for s in range(0, len(pad), _BLOCK):
+        idx = pad[s:s + _BLOCK]
+        pos = swarm.positions[np.maximum(idx, 0)]  # (b, w, 2)
+        xq = x_qp[s:s + _BLOCK]
+        d2 = (
+            (xq**2).sum(-1)[:, :, None]
+            - 2 * np.einsum("bqi,bwi->bqw", xq, pos)
+            + (pos**2).sum(-1)[:, None, :]
+        )
+        d2[np.broadcast_to(idx[:, None, :] < 0, d2.shape)] = np.inf
+        j = np.argmin(d2, axis=2)
+        out[s:s + _BLOCK] = np.take_along_axis(idx, j, axis=1)
+    return out
+
+
+def direct(disc, problem, swarm) -> np.ndarray:
+    """``eta_qp`` from the nearest particle in the same cell (the paper's reference method)."""
+    swarm.require_every_cell("Direct")
+    return swarm.viscosity[nearest_particle_in_cell(disc, swarm)]
+
+
+register_scheme(SchemeSpec("Direct", direct, True, "nearest particle in the same cell"))
