@@ -65,6 +65,7 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quadrature", type=_positive_int, default=None, help="Gauss points per axis (default 3 Q1, 5 Q2)")
     p.add_argument("--solver", default="auto", help="linear solver: auto, pardiso, cholmod, superlu")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
+    p.add_argument("--out", default=None, help="write the fields of the run (XDMF/HDF5 for ParaView) to this folder")
 
 
 def _param_of(args):
@@ -137,6 +138,153 @@ def cmd_schemes(args) -> int:
     return 0
 
 
+def _csv_list(text):
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
+def _int_list(text):
+    try:
+        return [int(t) for t in _csv_list(text)]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected whole numbers separated by commas, got {text!r}") from None
+
+
+def _float_list(text):
+    try:
+        return [float(t) for t in _csv_list(text)]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from None
+
+
+def _add_study_args(p, *, table=False):
+    p.add_argument("--out", default="results", help="output folder (default results/)")
+    p.add_argument("--store", default=None, help="result store (SQLite; default OUT/picfem.sqlite)")
+    p.add_argument("--workers", type=_positive_int, default=None, help="local worker processes (default: cores)")
+    p.add_argument("--dask-scheduler", default=None, help="send the runs to this Dask distributed scheduler")
+    p.add_argument("--quick", action="store_true",
+                   help="fewer ensemble members and the three smallest N (a quick check, about a minute)")
+    p.add_argument("--n-list", type=_int_list, default=None, help="mesh sizes N, e.g. 15,33,75")
+    p.add_argument("--params", type=_float_list, default=None, help="ensemble members (alpha, beta or gamma)")
+    p.add_argument("--layout", default="spacefiller", help="particle layout (default spacefiller)")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--limit", type=_positive_int, default=None, help=argparse.SUPPRESS)
+
+
+def _open_store(args):
+    from pathlib import Path
+
+    from .analysis.store import STORE_NAME, ResultStore
+
+    return ResultStore(args.store or Path(args.out) / STORE_NAME)
+
+
+def _run_study(args, cases, *, desc, table_a1=False, note=""):
+    from . import __version__
+    from .analysis.report import write_study_outputs
+    from .analysis.study import run_cases
+
+    with _open_store(args) as store:
+        counts = run_cases(cases, store, workers=args.workers, dask_scheduler=args.dask_scheduler, desc=desc,
+                           limit=args.limit)
+        summaries = store.summaries_for(cases, __version__)
+    print(f"{desc}: {counts['total']} runs, {counts['skipped']} already in the store, {counts['ran']} run now")
+    if len(summaries) < counts["total"]:
+        print(f"{counts['total'] - len(summaries)} runs still to do: run the same command again to resume")
+    files = write_study_outputs(summaries, args.out, table_a1=table_a1, figures=not args.no_figures, note=note)
+    print(f"wrote {len(files)} files to {args.out}/")
+    return 0
+
+
+QUICK_NOTE = ("--quick: reduced ensembles (alpha and gamma in 0.1, 0.5, 0.9; beta in 0.3, 0.8) and the three "
+              "smallest N (Q1 15, 33, 75; Q2 7, 17, 37); rates are indicative only.")
+
+
+def cmd_study_table(args) -> int:
+    from .analysis.study import table_a1_cases
+
+    cases = table_a1_cases(quick=args.quick, models=args.models, elements=args.elements, methods=args.methods,
+                           recovery=args.recovery, ppc=args.ppc, layout=args.layout, n_values=args.n_list,
+                           params=args.params)
+    if args.quick:
+        print(QUICK_NOTE)
+    return _run_study(args, cases, desc="table-a1", table_a1=True, note=QUICK_NOTE if args.quick else "")
+
+
+def cmd_study_convergence(args) -> int:
+    from .analysis.study import convergence_cases
+
+    cases = []
+    for v in args.viscosity:
+        for r in args.recovery:
+            for ppc in args.ppc:
+                cases += convergence_cases(args.model, element=args.element, viscosity=v, recovery=r, ppc=ppc,
+                                           layout=args.layout, n_values=args.n_list, params=args.params,
+                                           quick=args.quick)
+    if args.quick:
+        print(QUICK_NOTE)
+    return _run_study(args, cases, desc=f"convergence {args.model}")
+
+
+NAMED_STUDIES = {
+    "direct-recovery": ("Direct with nodal averaging (Direct0) and L2 projection (Direct1), 32 and 128 particles "
+                        "per cell (paper Fig. 3c-d)",
+                        [("simple-shear", "Q1", "Direct", r, ppc) for r in ("nodal", "l2") for ppc in (32, 128)]),
+    "spr": ("Gauss-Hm2 with SPR against nodal averaging, every model (paper Fig. 6d, 10b)",
+            [(m, "Q1", "Gauss-Hm2", r, 32) for m in ("simple-shear", "simple-shear-distorted", "solcx")
+             for r in ("nodal", "spr")]),
+}
+
+
+def cmd_study_named(args) -> int:
+    from .analysis.study import convergence_cases
+
+    _, spec = NAMED_STUDIES[args.study]
+    cases = []
+    for model, element, v, r, ppc in spec:
+        cases += convergence_cases(model, element=element, viscosity=v, recovery=r, ppc=ppc, layout=args.layout,
+                                   n_values=args.n_list, params=args.params, quick=args.quick)
+    if args.quick:
+        print(QUICK_NOTE)
+    return _run_study(args, cases, desc=args.study)
+
+
+def cmd_plot_convergence(args) -> int:
+    from pathlib import Path
+
+    from .analysis.store import STORE_NAME, ResultStore
+    from .plot.convergence import plot_convergence
+
+    path = Path(args.store or Path(args.results) / STORE_NAME)
+    if not path.exists():
+        raise FileNotFoundError(f"no result store at {path}; run a study first or pass --store")
+    with ResultStore(path) as store:
+        summaries = store.summaries()
+    if args.methods:
+        summaries = [s for s in summaries if s["viscosity"] in args.methods]
+    stem = args.output or Path(args.results) / "figures" / f"convergence_{args.model}_{args.element}_{args.norm}"
+    files = plot_convergence(summaries, stem, model=args.model, element=args.element, fields=args.fields,
+                             norm=args.norm)
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
+def cmd_plot_error_map(args) -> int:
+    from pathlib import Path
+
+    from .models import run_model
+    from .plot.error_map import plot_error_map
+
+    name, value = _param_of(args)
+    result = run_model(args.model, element=args.element, n=args.n, param=value, interface=args.interface,
+                       viscosity=args.viscosity, recovery=args.recovery, ppc=args.ppc, layout=args.layout,
+                       seed=args.seed, quadrature=args.quadrature, solver=args.solver)
+    stem = args.output or Path("results") / "figures" / (
+        f"error_map_{args.model}_{args.element}_{result.summary['n']}_{args.viscosity}_{args.recovery}")
+    files = plot_error_map(result, stem, fields=args.field, strain_rates=args.strain_rates)
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -152,6 +300,48 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("schemes", help="list the viscosity and stress-recovery schemes")
     p.set_defaults(func=cmd_schemes)
+
+    study = sub.add_parser("study", help="ensemble convergence studies (resumable, parallel)")
+    ssub = study.add_subparsers(dest="study", required=True)
+    p = ssub.add_parser("table-a1", help="the paper's Table A1: every model, element and method")
+    _add_study_args(p, table=True)
+    p.add_argument("--models", type=_csv_list, default=None, help="models, comma-separated (default: all three)")
+    p.add_argument("--elements", type=_csv_list, default=None, help="Q1,Q2 (default both)")
+    p.add_argument("--methods", type=_csv_list, default=None, help="viscosity schemes (default: the 11 of Table A1)")
+    p.add_argument("--recovery", default="nodal", help="stress recovery (default nodal, as in Table A1)")
+    p.add_argument("--ppc", type=_positive_int, default=32, help="particles per cell (default 32)")
+    p.set_defaults(func=cmd_study_table)
+    p = ssub.add_parser("convergence", help="one model's convergence for chosen schemes")
+    p.add_argument("model")
+    p.add_argument("--element", default="Q1")
+    p.add_argument("--viscosity", type=_csv_list, default=["Direct"], help="schemes, comma-separated")
+    p.add_argument("--recovery", type=_csv_list, default=["nodal"], help="recoveries, comma-separated")
+    p.add_argument("--ppc", type=_int_list, default=[32], help="particles per cell, comma-separated")
+    _add_study_args(p)
+    p.set_defaults(func=cmd_study_convergence)
+    for name, (text, _) in NAMED_STUDIES.items():
+        p = ssub.add_parser(name, help=text)
+        _add_study_args(p)
+        p.set_defaults(func=cmd_study_named)
+
+    plot = sub.add_parser("plot", help="figures from a result store or a single run")
+    psub = plot.add_subparsers(dest="plot", required=True)
+    p = psub.add_parser("convergence", help="mean error against h with ensemble ranges (Fig. 3-5 style)")
+    p.add_argument("results", help="a study's output folder (holding picfem.sqlite)")
+    p.add_argument("--store", default=None)
+    p.add_argument("--model", required=True)
+    p.add_argument("--element", default="Q1")
+    p.add_argument("--norm", default="rms", choices=["rms", "max", "max_normalised"])
+    p.add_argument("--fields", type=_csv_list, default=["vx", "sxy"])
+    p.add_argument("--methods", type=_csv_list, default=None)
+    p.add_argument("--output", default=None, help="file stem (.png and .svg are written)")
+    p.set_defaults(func=cmd_plot_convergence)
+    p = psub.add_parser("error-map", help="normalised error over the domain of one run (Fig. 2, 6, 13 style)")
+    _add_run_args(p)
+    p.add_argument("--field", type=_csv_list, default=["sxy"], help="sxx, syy, sxy, p, v (comma-separated)")
+    p.add_argument("--strain-rates", action="store_true", help="add the exact strain-rate components (Fig. 13)")
+    p.add_argument("--output", default=None, help="file stem (.png and .svg are written)")
+    p.set_defaults(func=cmd_plot_error_map)
     return parser
 
 
@@ -160,11 +350,13 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],
                         format="%(levelname)s %(name)s: %(message)s")
+    # a study's progress lines are worth seeing without -v
+    logging.getLogger("picfem.analysis.study").setLevel(min(logging.INFO, logging.getLogger().level))
     from .stokes.linsolve import SingularSystemError
 
     try:
         return args.func(args)
-    except (ValueError, SingularSystemError, FileNotFoundError, PermissionError) as exc:
+    except (ValueError, SingularSystemError, OSError) as exc:
         print(f"picfem: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:

@@ -34,7 +34,7 @@ class ErrorRule:
         The same on cells where the exact viscosity is not uniform.
     """
 
-    base: tuple[int, int] = (2, 3)
+    base: tuple[int, int] = (1, 4)
     fine: tuple[int, int] = (8, 3)
 
 

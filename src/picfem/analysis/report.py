@@ -1,0 +1,49 @@
+"""Study outputs: runs.csv, rates.csv, Table A1 and the convergence figures."""
+
+from __future__ import annotations
+
+import csv
+import logging
+from pathlib import Path
+
+from .study import rates_table, table_a1_rows, write_runs_csv, write_table_a1
+
+__all__ = ["write_study_outputs"]
+
+log = logging.getLogger(__name__)
+
+
+def write_rates_csv(rows, path) -> None:
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["model", "element", "method", "recovery", "ppc", "norm", "field", "rate", "n", "mean", "min",
+                    "max", "members"])
+        for r in rows:
+            for n, st in r["stats"].items():
+                w.writerow([r["model"], r["element"], r["method"], r["recovery"], r["ppc"], r["norm"], r["field"],
+                            "" if r["rate"] is None else f"{r['rate']:.4f}", n, st["mean"], st["min"], st["max"],
+                            st["count"]])
+
+
+def write_study_outputs(summaries, out_dir, *, table_a1: bool = False, figures: bool = True, note: str = "",
+                        norms=("rms", "max"), fields=("vx", "sxy")) -> list[Path]:
+    """Write every output of a study to ``out_dir``; returns the files written."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    write_runs_csv(summaries, out / "runs.csv")
+    files.append(out / "runs.csv")
+    rates = rates_table(summaries, norms=norms, fields=fields)
+    write_rates_csv(rates, out / "rates.csv")
+    files.append(out / "rates.csv")
+    if table_a1:
+        write_table_a1(table_a1_rows(summaries), out, note=note)
+        files += [out / "table_a1.md", out / "table_a1.csv"]
+    if figures:
+        from ..plot.convergence import plot_convergence
+
+        for model, element in sorted({(s["model"], s["element"]) for s in summaries}):
+            for norm in norms:
+                stem = out / "figures" / f"convergence_{model}_{element}_{norm}"
+                files += plot_convergence(summaries, stem, model=model, element=element, fields=fields, norm=norm)
+    return files

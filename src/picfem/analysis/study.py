@@ -1,0 +1,326 @@
+"""Ensemble studies: definitions, resumable parallel execution, rates and Table A1.
+
+A study is a list of :class:`~picfem.analysis.store.Case`. Running it skips
+the cases already in the result store, runs the rest in a local process
+pool (or on a Dask cluster) and writes each finished run to the store the
+moment it arrives.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import logging
+import math
+import os
+import sys
+import time
+from collections import defaultdict
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from importlib import resources
+
+from .. import __version__
+from .rates import convergence_rate, ensemble_stats
+from .store import Case, ResultStore
+
+__all__ = [
+    "ENSEMBLES", "QUICK_ENSEMBLES", "N_VALUES", "TABLE_METHODS", "TABLE_MODELS",
+    "table_a1_cases", "convergence_cases", "run_cases", "run_case", "rates_table",
+    "paper_table_a1", "table_a1_rows", "write_table_a1", "write_runs_csv", "check_names",
+]
+
+log = logging.getLogger(__name__)
+
+ENSEMBLES = {
+    "simple-shear": (0.1, 0.15, 0.25, 0.35, 0.5, 0.75, 0.9),
+    "simple-shear-distorted": (0.1, 0.3, 0.6, 0.8),
+    "solcx": (0.1, 0.15, 0.25, 0.35, 0.5, 0.75, 0.9),
+}
+QUICK_ENSEMBLES = {
+    "simple-shear": (0.1, 0.5, 0.9),
+    "simple-shear-distorted": (0.3, 0.8),
+    "solcx": (0.1, 0.5, 0.9),
+}
+N_VALUES = {"Q1": (15, 33, 75, 133), "Q2": (7, 17, 37, 67)}
+TABLE_MODELS = ("simple-shear", "simple-shear-distorted", "solcx")
+TABLE_METHODS = ("Direct", "Node", "Element", "Gauss-Hm0.5", "Gauss-Hm1", "Gauss-Hm2", "Gauss-Hm4",
+                 "Gauss-Am0.5", "Gauss-Am1", "Gauss-Am2", "Gauss-Am4")
+TABLE_COLUMNS = [(e, norm, f) for e in ("Q1", "Q2") for norm in ("rms", "max") for f in ("vx", "sxy")]
+
+
+def check_names(models=None, elements=None, methods=None, recoveries=None, n_values=None):
+    """Validate study names before any run starts; errors list the valid names."""
+    from ..models import model_names
+    from ..recovery import recovery_names
+    from ..viscosity import resolve_scheme
+
+    for m in models or ():
+        if m not in model_names():
+            raise ValueError(f"unknown model {m!r}; expected one of {model_names()}")
+    for e in elements or ():
+        if e not in ("Q1", "Q2"):
+            raise ValueError(f"unknown element {e!r}; expected one of ['Q1', 'Q2']")
+    for v in methods or ():
+        resolve_scheme(v)
+    for r in recoveries or ():
+        if r not in recovery_names():
+            raise ValueError(f"unknown recovery {r!r}; expected one of {recovery_names()}")
+    if n_values is not None:
+        if len(n_values) == 0:
+            raise ValueError("the list of N is empty; give at least two mesh sizes")
+        for n in n_values:
+            if int(n) != n or n < 1:
+                raise ValueError(f"N must be a whole number >= 1, got {n!r}")
+
+
+def table_a1_cases(*, quick=False, models=None, elements=None, methods=None, recovery="nodal", ppc=32,
+                   layout="spacefiller", n_values=None, params=None) -> list[Case]:
+    """The runs behind Table A1 (or a subset of it).
+
+    ``quick`` keeps every model, element and method but uses
+    :data:`QUICK_ENSEMBLES` and the three smallest N.
+    """
+    models = list(models or TABLE_MODELS)
+    elements = list(elements or ("Q1", "Q2"))
+    methods = list(methods or TABLE_METHODS)
+    check_names(models, elements, methods, [recovery], n_values)
+    cases = []
+    for model in models:
+        members = params if params is not None else (QUICK_ENSEMBLES if quick else ENSEMBLES)[model]
+        for element in elements:
+            ns = n_values if n_values is not None else N_VALUES[element][: 3 if quick else 4]
+            for method in methods:
+                for n in ns:
+                    for p in members:
+                        cases.append(Case(model, element, int(n), float(p), method, recovery, ppc, layout, 0))
+    return cases
+
+
+def convergence_cases(model, *, element="Q1", viscosity="Direct", recovery="nodal", ppc=32, layout="spacefiller",
+                      n_values=None, params=None, quick=False) -> list[Case]:
+    """One method's ensemble over the mesh sizes."""
+    return table_a1_cases(quick=quick, models=[model], elements=[element], methods=[viscosity], recovery=recovery,
+                          ppc=ppc, layout=layout, n_values=n_values, params=params)
+
+
+def run_case(case: Case) -> dict:
+    """Run one case; returns its JSON summary (runs in worker processes)."""
+    from ..models import run_model
+
+    return run_model(case.model, element=case.element, n=case.n, param=case.param, viscosity=case.viscosity,
+                     recovery=case.recovery, ppc=case.ppc, layout=case.layout, seed=case.seed).summary
+
+
+class _Progress:
+    """A tqdm bar on a terminal; plain log lines otherwise."""
+
+    def __init__(self, total, desc):
+        self.total, self.done, self.t0 = total, 0, time.perf_counter()
+        self.bar = None
+        if sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit="run")
+        self.every = max(1, total // 20)
+
+    def update(self):
+        self.done += 1
+        if self.bar is not None:
+            self.bar.update(1)
+        elif self.done % self.every == 0 or self.done == self.total:
+            el = time.perf_counter() - self.t0
+            eta = el / self.done * (self.total - self.done)
+            log.info("%d/%d runs, %.0f s elapsed, about %.0f s left", self.done, self.total, el, eta)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def run_cases(cases, store: ResultStore, *, workers: int | None = None, dask_scheduler: str | None = None,
+              desc: str = "runs", limit: int | None = None) -> dict:
+    """Run the cases not yet in ``store`` and write each one as it finishes.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Local processes (default: the number of cores); 1 runs in this process.
+    dask_scheduler : str, optional
+        Address of a Dask distributed scheduler to send the cases to instead.
+    limit : int, optional
+        Stop after this many new runs (used to test resumption).
+
+    Returns
+    -------
+    dict
+        ``{"total", "skipped", "ran"}`` counts.
+    """
+    have = store.keys()
+    todo = [c for c in dict.fromkeys(cases) if c.key(__version__) not in have]
+    skipped = len(set(cases)) - len(todo)
+    if limit is not None:
+        todo = todo[:limit]
+    counts = {"total": len(set(cases)), "skipped": skipped, "ran": 0}
+    if not todo:
+        return counts
+    progress = _Progress(len(todo), desc)
+
+    def finish(case, summary):
+        store.put(case, __version__, summary)
+        counts["ran"] += 1
+        progress.update()
+
+    try:
+        if dask_scheduler:
+            _run_dask(todo, dask_scheduler, finish)
+        elif (workers or os.cpu_count() or 1) <= 1 or len(todo) == 1:
+            for case in todo:
+                finish(case, run_case(case))
+        else:
+            _run_pool(todo, workers or os.cpu_count() or 1, finish)
+    finally:
+        progress.close()
+    return counts
+
+
+def _run_pool(todo, workers, finish):
+    # heaviest first keeps both workers busy to the end
+    order = sorted(todo, key=lambda c: -(c.n ** 2) * (4 if c.element == "Q2" else 1))
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        pending = {pool.submit(run_case, c): c for c in order}
+        try:
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    case = pending.pop(fut)
+                    finish(case, fut.result())
+        except BaseException:
+            for fut in pending:
+                fut.cancel()
+            raise
+
+
+def _run_dask(todo, address, finish):
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise ValueError("--dask-scheduler needs the 'distributed' package: pip install 'picfem[dask]'") from None
+    with Client(address) as client:
+        futures = client.map(run_case, todo, pure=False)
+        index = {f.key: c for f, c in zip(futures, todo)}
+        for fut in as_completed(futures):
+            finish(index[fut.key], fut.result())
+
+
+# ---------------------------------------------------------------- rates and tables
+
+
+def _grouped(summaries, norm, field):
+    """(model, element, viscosity, recovery, ppc) -> {n: [error, ...]}."""
+    out = defaultdict(lambda: defaultdict(list))
+    for s in summaries:
+        if not s.get("errors"):
+            continue
+        v = s["errors"][norm][field]
+        if v is None or not math.isfinite(v):
+            continue
+        out[(s["model"], s["element"], s["viscosity"], s["recovery"], s.get("ppc"))][s["n"]].append(v)
+    return out
+
+
+def rates_table(summaries, *, norms=("rms", "max"), fields=("vx", "sxy")) -> list[dict]:
+    """Rate per (model, element, method, recovery, ppc, norm, field), with ensemble statistics."""
+    rows = []
+    for norm in norms:
+        for field in fields:
+            for (model, element, method, recovery, ppc), by_n in _grouped(summaries, norm, field).items():
+                stats = ensemble_stats(by_n)
+                ns = sorted(stats)
+                width = {"solcx": 1.0}.get(model, 2.0)
+                h = [width / n for n in ns]
+                rate = convergence_rate(h, [stats[n]["mean"] for n in ns]) if len(ns) >= 2 else None
+                rows.append({"model": model, "element": element, "method": method, "recovery": recovery,
+                             "ppc": ppc, "norm": norm, "field": field, "rate": rate,
+                             "h": h, "stats": {str(n): stats[n] for n in ns}})
+    return rows
+
+
+def paper_table_a1() -> dict:
+    """The paper's Table A1: (model, method, element, norm, field) -> rate."""
+    text = resources.files("picfem.data").joinpath("table_a1.csv").read_text()
+    out = {}
+    for r in csv.DictReader(io.StringIO(text)):
+        for element, norm, field in TABLE_COLUMNS:
+            out[(r["model"], r["method"], element, norm, field)] = float(r[f"{element.lower()}_{norm}_{field}"])
+    return out
+
+
+def table_a1_rows(summaries) -> list[dict]:
+    """Long-form Table A1 rows with our rate beside the paper's (nodal averaging, 32 ppc)."""
+    paper = paper_table_a1()
+    ours = {(r["model"], r["method"], r["element"], r["norm"], r["field"]): r["rate"]
+            for r in rates_table([s for s in summaries if s["recovery"] == "nodal" and s.get("ppc") == 32])}
+    rows = []
+    for model in TABLE_MODELS:
+        for method in TABLE_METHODS:
+            for element, norm, field in TABLE_COLUMNS:
+                k = (model, method, element, norm, field)
+                rate = ours.get(k)
+                pr = paper[k]
+                rows.append({"model": model, "method": method, "element": element, "norm": norm, "field": field,
+                             "rate": rate, "paper_rate": pr, "difference": None if rate is None else rate - pr})
+    return rows
+
+
+def _f(v):
+    return "" if v is None else f"{v:.2f}"
+
+
+def write_table_a1(rows, out_dir, *, note: str = "") -> None:
+    """``table_a1.csv`` (long form) and ``table_a1.md`` (the paper's layout, ours / paper per cell)."""
+    from pathlib import Path
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "table_a1.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["model", "method", "element", "norm", "field", "rate", "paper_rate", "difference"])
+        for r in rows:
+            w.writerow([r["model"], r["method"], r["element"], r["norm"], r["field"], _f(r["rate"]),
+                        _f(r["paper_rate"]), _f(r["difference"])])
+    idx = {(r["model"], r["method"], r["element"], r["norm"], r["field"]): r for r in rows}
+    head = " | ".join(f"{e} {n.upper() if n == 'rms' else 'Max'} {'Vx' if f == 'vx' else 'σxy'}"
+                      for e, n, f in TABLE_COLUMNS)
+    lines = ["# Table A1: orders of accuracy (ours / paper)", ""]
+    if note:
+        lines += [note, ""]
+    lines += [f"| model | method | {head} |", "|---|---|" + "---|" * len(TABLE_COLUMNS)]
+    for model in TABLE_MODELS:
+        for method in TABLE_METHODS:
+            cells = []
+            for e, n, f in TABLE_COLUMNS:
+                r = idx[(model, method, e, n, f)]
+                mark = "" if r["difference"] is None or abs(r["difference"]) <= 0.2 else " *"
+                cells.append(f"{_f(r['rate']) or '–'} / {_f(r['paper_rate'])}{mark}")
+            lines.append(f"| {model} | {method} | " + " | ".join(cells) + " |")
+    lines += ["", "`*`: differs from the paper by more than 0.2."]
+    (out / "table_a1.md").write_text("\n".join(lines) + "\n")
+
+
+def write_runs_csv(summaries, path) -> None:
+    """Every run's parameters and errors, one row each."""
+    from .errors import FIELDS
+
+    cols = ["model", "element", "n", "param", "interface", "viscosity", "recovery", "ppc", "layout", "seed",
+            "n_dofs", "n_mixed_cells", "div_residual"]
+    err_cols = [f"{norm}_{f}" for norm in ("rms", "max", "max_normalised") for f in FIELDS]
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols + err_cols + ["seconds"])
+        for s in sorted(summaries, key=lambda s: (s["model"], s["element"], s["viscosity"], s["recovery"], s["n"])):
+            param = next((s[k] for k in ("alpha", "beta", "gamma") if k in s), None)
+            row = [s.get(c) if c != "param" else param for c in cols]
+            e = s.get("errors") or {}
+            row += [(e.get(norm) or {}).get(f) for norm in ("rms", "max", "max_normalised") for f in FIELDS]
+            row.append(s["timings"]["total"])
+            w.writerow(["" if v is None else v for v in row])

@@ -1,0 +1,1 @@
+"""Figures (matplotlib, imported only when asked for)."""

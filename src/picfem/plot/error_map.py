@@ -1,0 +1,111 @@
+"""Error maps of a single run, in the style of the paper's Fig. 2, 6 and 13."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_error_map", "MAP_FIELDS"]
+
+MAP_FIELDS = ("sxx", "syy", "sxy", "p", "v")
+_LABEL = {"sxx": r"$\sigma_{xx}$", "syy": r"$\sigma_{yy}$", "sxy": r"$\sigma_{xy}$", "p": r"$p$", "v": r"$|v|$"}
+
+
+def _triangulation(mesh):
+    import matplotlib.tri as mtri
+
+    c = mesh.cells[:, :4]
+    tris = np.concatenate([c[:, [0, 1, 2]], c[:, [0, 2, 3]]])
+    return mtri.Triangulation(mesh.nodes[:, 0], mesh.nodes[:, 1], tris)
+
+
+def error_fields(result, field):
+    """Normalised absolute error of ``field`` at the nodes (or per cell for ``p``).
+
+    Returns
+    -------
+    values : ndarray
+        ``|numerical - exact| / max |exact|``.
+    where : {"nodes", "cells"}
+    """
+    sol, exact, mesh = result.solution, result.problem.exact, result.problem.mesh
+    if exact is None:
+        raise ValueError(f"model {result.problem.model!r} has no exact solution to map errors against")
+    if field not in MAP_FIELDS:
+        raise ValueError(f"unknown field {field!r}; expected one of {list(MAP_FIELDS)}")
+    if field == "p":
+        from ..stokes.discretisation import pressure_basis
+
+        xc = mesh.cell_centres
+        ph = np.einsum("cqm,cm->cq", pressure_basis(mesh, xc[:, None, :]), sol.pressure)[:, 0]
+        pe = exact.pressure(xc)
+        return np.abs(ph - pe) / max(np.abs(pe).max(), 1e-300), "cells"
+    if field == "v":
+        num = np.linalg.norm(sol.node_velocity, axis=1)
+        ex = np.linalg.norm(exact.velocity(mesh.nodes), axis=1)
+        return np.abs(num - ex) / max(ex.max(), 1e-300), "nodes"
+    k = {"sxx": 0, "syy": 1, "sxy": 2}[field]
+    if result.stress_nodes is None:
+        raise ValueError("the error map of a stress needs a recovered nodal stress; use --recovery nodal, l2 or spr")
+    num = result.stress_nodes[mesh.node_dof, k]
+    s = exact.stress(mesh.nodes)
+    ex = s[:, [0, 1, 0][k], [0, 1, 1][k]]
+    scale = np.abs(ex).max()
+    if scale <= 1e-14:
+        scale = np.abs(exact.stress(mesh.nodes)).max()  # the field is zero: normalise by the largest stress
+    return np.abs(num - ex) / max(scale, 1e-300), "nodes"
+
+
+def plot_error_map(result, path_stem, *, fields=("sxy",), strain_rates=False, title=None):
+    """Map the normalised errors of ``fields``; optionally the exact strain rates beside them (Fig. 13).
+
+    Returns
+    -------
+    list of Path
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    mesh = result.problem.mesh
+    tri = _triangulation(mesh)
+    panels = [(f, *error_fields(result, f)) for f in fields]
+    if strain_rates:
+        e = result.problem.exact.strain_rate(mesh.nodes)
+        for name, comp in ((r"$\dot\epsilon_{xx}$", e[:, 0, 0]), (r"$\dot\epsilon_{yy}$", e[:, 1, 1]),
+                           (r"$\dot\epsilon_{xy}$", e[:, 0, 1])):
+            panels.append((name, comp / max(np.abs(comp).max(), 1e-300), "exact"))
+    ncol = min(3, len(panels))
+    nrow = int(np.ceil(len(panels) / ncol))
+    xmin, xmax, ymin, ymax = mesh.bounds
+    aspect = (ymax - ymin) / (xmax - xmin)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 4.2 * aspect * nrow + 0.8), squeeze=False,
+                             constrained_layout=True)
+    for ax, (name, vals, where) in zip(axes.flat, panels):
+        if where == "cells":
+            im = ax.tripcolor(tri, facecolors=np.concatenate([vals, vals]), cmap="viridis")
+        elif where == "exact":
+            im = ax.tripcolor(tri, vals, shading="gouraud", cmap="RdBu_r", vmin=-1, vmax=1)
+        else:
+            im = ax.tripcolor(tri, vals, shading="gouraud", cmap="viridis")
+        label = "exact / max |exact|" if where == "exact" else f"|error of {_LABEL.get(name, name)}| / max |exact|"
+        fig.colorbar(im, ax=ax, label=label, shrink=0.85)
+        ax.set_title(name if where == "exact" else f"{_LABEL.get(name, name)}: max {vals.max():.3g}")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    s = result.summary
+    fig.suptitle(title or f"{s['model']} {s['element']} N={s['n']}, {s['viscosity']}, {s['recovery']}")
+    stem = Path(path_stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    files = []
+    for ext in ("png", "svg"):
+        f = stem.with_suffix(f".{ext}")
+        fig.savefig(f, dpi=130)
+        files.append(f)
+    plt.close(fig)
+    return files

@@ -1,0 +1,159 @@
+"""Studies: rates, resumable and concurrent result stores, Dask, bad input."""
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from picfem import __version__
+from picfem.analysis.rates import convergence_rate
+from picfem.analysis.store import Case, ResultStore, StoreError
+from picfem.analysis.study import (
+    paper_table_a1, rates_table, run_cases, table_a1_cases, table_a1_rows, write_table_a1,
+)
+
+SMALL = [Case("simple-shear", "Q1", n, a, "Direct") for n in (5, 7, 9) for a in (0.25, 0.75)]
+
+
+def test_rate_fit_recovers_a_known_slope():
+    h = np.array([0.2, 0.1, 0.05, 0.025])
+    rng = np.random.default_rng(0)
+    e = 3.0 * h**1.7 * np.exp(rng.normal(0, 0.01, 4))
+    assert convergence_rate(h, e) == pytest.approx(1.7, abs=0.03)
+    assert convergence_rate(h, 2 * h ** -0.5) == pytest.approx(-0.5)
+    with pytest.raises(ValueError):
+        convergence_rate([0.1], [1.0])
+    with pytest.raises(ValueError):
+        convergence_rate([0.1, 0.05], [1.0, 0.0])
+
+
+def test_rates_table_from_synthetic_summaries():
+    summaries = []
+    for n in (10, 20, 40):
+        for k, scale in enumerate((1.0, 3.0)):
+            err = scale * (2.0 / n) ** 1.5
+            summaries.append({"model": "simple-shear", "element": "Q1", "viscosity": "Direct", "recovery": "nodal",
+                              "ppc": 32, "n": n, "errors": {"rms": {"vx": err, "sxy": err}, "max": {"vx": err,
+                                                                                                  "sxy": err}}})
+    rows = rates_table(summaries)
+    assert len(rows) == 4
+    for r in rows:
+        assert r["rate"] == pytest.approx(1.5)
+        assert r["stats"]["10"]["min"] < r["stats"]["10"]["mean"] < r["stats"]["10"]["max"]
+
+
+def test_resume_skips_finished_runs(tmp_path):
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        first = run_cases(SMALL, store, workers=1, limit=2)
+        assert first == {"total": 6, "skipped": 0, "ran": 2}
+        assert store.count() == 2
+        second = run_cases(SMALL, store, workers=2)
+        assert second == {"total": 6, "skipped": 2, "ran": 4}
+        third = run_cases(SMALL, store, workers=1)
+        assert third["ran"] == 0 and third["skipped"] == 6
+        s = store.summaries_for(SMALL, __version__)
+        assert sorted((x["n"], x["alpha"]) for x in s) == sorted((c.n, c.param) for c in SMALL)
+
+
+def _count(path):
+    try:
+        db = sqlite3.connect(path, timeout=30)
+        n = db.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+        db.close()
+        return n
+    except sqlite3.Error:
+        return 0
+
+
+STUDY = [sys.executable, "-m", "picfem.cli", "study", "convergence", "simple-shear", "--viscosity", "Direct,Element",
+         "--n-list", "15,21,27,33", "--params", "0.2,0.4,0.6", "--workers", "1", "--no-figures"]
+
+
+def test_killed_study_resumes_where_it_stopped(tmp_path):
+    out = tmp_path / "out"
+    store = out / "picfem.sqlite"
+    proc = subprocess.Popen(STUDY + ["--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while _count(store) < 3 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = _count(store)
+    assert 3 <= done < 24
+    res = subprocess.run(STUDY + ["--out", str(out)], capture_output=True, text=True, check=True)
+    assert f"24 runs, {done} already in the store, {24 - done} run now" in res.stdout
+    assert _count(store) == 24
+
+
+def test_two_processes_write_one_store(tmp_path):
+    out = tmp_path / "shared"
+    a = STUDY[:6] + ["--viscosity", "Direct"] + STUDY[8:] + ["--out", str(out)]
+    b = STUDY[:6] + ["--viscosity", "Element,Direct"] + STUDY[8:] + ["--out", str(out)]
+    pa = subprocess.Popen(a, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    pb = subprocess.Popen(b, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert pa.wait() == 0 and pb.wait() == 0, (pa.stderr.read(), pb.stderr.read())
+    db = sqlite3.connect(out / "picfem.sqlite")
+    assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    assert db.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 24
+    for (summary,) in db.execute("SELECT summary FROM runs"):
+        assert json.loads(summary)["errors"]["rms"]["vx"] > 0
+
+
+def test_dask_local_cluster(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        with ResultStore(tmp_path / "d.sqlite") as store:
+            counts = run_cases(SMALL[:3], store, dask_scheduler=cluster.scheduler_address)
+            assert counts["ran"] == 3 and store.count() == 3
+
+
+def test_foreign_and_unreadable_stores_are_refused_untouched(tmp_path):
+    text = tmp_path / "notes.sqlite"
+    text.write_text("not a database")
+    with pytest.raises(StoreError, match="not a picfem result store"):
+        ResultStore(text)
+    assert text.read_text() == "not a database"
+    other = tmp_path / "other.sqlite"
+    db = sqlite3.connect(other)
+    db.execute("CREATE TABLE customers (id INTEGER)")
+    db.commit()
+    db.close()
+    before = other.read_bytes()
+    with pytest.raises(StoreError, match="another application"):
+        ResultStore(other)
+    assert other.read_bytes() == before
+
+
+def test_bad_study_names():
+    with pytest.raises(ValueError, match="unknown model"):
+        table_a1_cases(models=["solkz"])
+    with pytest.raises(ValueError, match="Gauss-Hm<d>"):
+        table_a1_cases(methods=["Nearest"])
+    with pytest.raises(ValueError, match="element"):
+        table_a1_cases(elements=["Q3"])
+    with pytest.raises(ValueError, match="empty"):
+        table_a1_cases(n_values=[])
+
+
+def test_table_a1_definition_and_paper_numbers(tmp_path):
+    full = table_a1_cases()
+    assert len(full) == (7 * 4 * 11 * 2) * 2 + 4 * 4 * 11 * 2
+    quick = table_a1_cases(quick=True)
+    assert {c.model for c in quick} == {c.model for c in full}
+    assert {c.viscosity for c in quick} == {c.viscosity for c in full}
+    assert max(c.n for c in quick if c.element == "Q1") == 75
+    paper = paper_table_a1()
+    assert paper[("solcx", "Node", "Q2", "max", "sxy")] == -1.12
+    assert paper[("simple-shear", "Direct", "Q1", "rms", "sxy")] == 0.64
+    rows = table_a1_rows([])
+    assert len(rows) == 33 * 8 and all(r["rate"] is None for r in rows)
+    write_table_a1(rows, tmp_path)
+    md = (tmp_path / "table_a1.md").read_text()
+    assert md.count("\n| ") == 34  # header and 33 rows

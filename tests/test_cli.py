@@ -1,0 +1,97 @@
+"""The picfem command, end to end."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+PICFEM = [sys.executable, "-m", "picfem.cli"]
+
+
+def run(*args, check=True):
+    res = subprocess.run(PICFEM + list(args), capture_output=True, text=True)
+    if check:
+        assert res.returncode == 0, res.stderr
+    return res
+
+
+def test_run_json_has_the_documented_keys():
+    s = json.loads(run("run", "solcx", "--element", "Q2", "--n", "7", "--gamma", "0.35", "--json").stdout)
+    for key in ("model", "element", "n", "interface", "viscosity", "recovery", "n_dofs", "div_residual", "errors",
+                "timings", "gamma"):
+        assert key in s
+    assert s["div_residual"] < 1e-9
+    assert set(s["errors"]) >= {"rms", "max", "max_normalised"}
+    assert set(s["errors"]["rms"]) == {"vx", "vy", "p", "sxx", "syy", "sxy"}
+    assert set(s["timings"]) >= {"setup", "assemble", "solve", "recover", "errors", "total", "project"}
+    assert s["interface"] == pytest.approx(0.5 + (0.35 - 0.5) / 7)
+
+
+def test_run_with_particles_reports_them():
+    s = json.loads(run("run", "simple-shear-distorted", "--n", "9", "--beta", "0.8", "--viscosity", "Node",
+                       "--ppc", "16", "--seed", "3", "--json").stdout)
+    assert s["n_particles"] == 16 * 81 and s["ppc"] == 16 and s["seed"] == 3 and s["layout"] == "spacefiller"
+    assert s["n_mixed_cells"] >= 9
+
+
+def test_run_text_summary():
+    out = run("run", "simple-shear", "--n", "7", "--viscosity", "Gauss-Hm2", "--recovery", "spr").stdout
+    assert "sxy" in out and "mixed cells=7" in out
+
+
+@pytest.mark.parametrize("args, words", [
+    (["run", "solkz"], "unknown model"),
+    (["run", "solcx", "--element", "Q3"], "unknown element"),
+    (["run", "solcx", "--n", "0"], ">= 1"),
+    (["run", "solcx", "--interface", "1.5"], "outside the domain"),
+    (["run", "simple-shear", "--viscosity", "Nearest"], "Gauss-Hm<d>"),
+    (["run", "simple-shear", "--viscosity", "Gauss-Hm0"], "positive"),
+    (["run", "simple-shear", "--viscosity", "Direct", "--ppc", "0"], "ppc"),
+    (["run", "simple-shear", "--recovery", "smooth"], "unknown recovery"),
+    (["run", "simple-shear", "--gamma", "0.3"], "--alpha"),
+    (["study", "table-a1", "--methods", "Foo", "--out", "/tmp/picfem-never"], "unknown viscosity scheme"),
+])
+def test_bad_input_is_a_clear_error_without_traceback(args, words):
+    res = run(*args, check=False)
+    assert res.returncode == 2
+    assert words in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_study_quick_end_to_end(tmp_path):
+    out = tmp_path / "results"
+    res = run("study", "table-a1", "--quick", "--out", str(out), "--workers", "2")
+    assert "--quick" in res.stdout
+    with open(out / "table_a1.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 33 * 8
+    assert rows[0].keys() == {"model", "method", "element", "norm", "field", "rate", "paper_rate", "difference"}
+    rates = [float(r["rate"]) for r in rows]
+    # velocity converges at about first order for every method (the paper's central finding)
+    vx_rms = [float(r["rate"]) for r in rows if r["field"] == "vx" and r["norm"] == "rms"]
+    assert min(vx_rms) > 0.6 and max(vx_rms) < 2.5
+    assert all(abs(x) < 5 for x in rates)
+    assert "| simple-shear | Direct |" in (out / "table_a1.md").read_text()
+    with open(out / "runs.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == 528
+    figs = sorted(p.name for p in (out / "figures").iterdir())
+    assert "convergence_solcx_Q2_rms.png" in figs and "convergence_solcx_Q2_rms.svg" in figs
+    # a second call finds every run in the store
+    again = run("study", "table-a1", "--quick", "--out", str(out), "--no-figures")
+    assert "528 already in the store, 0 run now" in again.stdout
+
+
+def test_plot_error_map_and_convergence(tmp_path):
+    stem = tmp_path / "map"
+    run("plot", "error-map", "simple-shear", "--n", "9", "--viscosity", "Node", "--field", "sxy,p,v",
+        "--strain-rates", "--output", str(stem))
+    assert (tmp_path / "map.png").stat().st_size > 10_000 and (tmp_path / "map.svg").exists()
+    out = tmp_path / "conv"
+    run("study", "convergence", "solcx", "--viscosity", "Direct,Gauss-Hm2", "--n-list", "7,9", "--params", "0.3",
+        "--out", str(out), "--no-figures")
+    run("plot", "convergence", str(out), "--model", "solcx", "--output", str(tmp_path / "c"))
+    assert (tmp_path / "c.png").exists()
+    res = run("plot", "convergence", str(tmp_path / "nowhere"), "--model", "solcx", check=False)
+    assert res.returncode == 2 and "no result store" in res.stderr
