@@ -123,7 +123,14 @@ def cmd_run(args) -> int:
         quadrature=args.quadrature,
         solver=args.solver,
     )
+    if args.out:
+        from .io import write_run
+
+        files = write_run(result, args.out)
+        result.summary["files"] = [str(f) for f in files]
     print(dumps(result.summary) if args.json else _summary_text(result.summary))
+    if args.out and not args.json:
+        print(f"wrote {len(result.summary['files'])} files to {args.out}/")
     return 0
 
 
@@ -178,7 +185,7 @@ def _open_store(args):
     return ResultStore(args.store or Path(args.out) / STORE_NAME)
 
 
-def _run_study(args, cases, *, desc, table_a1=False, note=""):
+def _run_study(args, cases, *, desc, table_a1=False, note="", out_dir=None):
     from . import __version__
     from .analysis.report import write_study_outputs
     from .analysis.study import run_cases
@@ -190,8 +197,9 @@ def _run_study(args, cases, *, desc, table_a1=False, note=""):
     print(f"{desc}: {counts['total']} runs, {counts['skipped']} already in the store, {counts['ran']} run now")
     if len(summaries) < counts["total"]:
         print(f"{counts['total'] - len(summaries)} runs still to do: run the same command again to resume")
-    files = write_study_outputs(summaries, args.out, table_a1=table_a1, figures=not args.no_figures, note=note)
-    print(f"wrote {len(files)} files to {args.out}/")
+    out_dir = out_dir or args.out
+    files = write_study_outputs(summaries, out_dir, table_a1=table_a1, figures=not args.no_figures, note=note)
+    print(f"wrote {len(files)} files to {out_dir}/")
     return 0
 
 
@@ -245,7 +253,10 @@ def cmd_study_named(args) -> int:
                                    n_values=args.n_list, params=args.params, quick=args.quick)
     if args.quick:
         print(QUICK_NOTE)
-    return _run_study(args, cases, desc=args.study)
+    # outputs in a folder of their own, the store shared with the other studies
+    from pathlib import Path
+
+    return _run_study(args, cases, desc=args.study, out_dir=Path(args.out) / args.study)
 
 
 def cmd_plot_convergence(args) -> int:

@@ -115,7 +115,7 @@ def plot_convergence(summaries, path_stem, *, model, element, fields=("vx", "sxy
     stem.parent.mkdir(parents=True, exist_ok=True)
     files = []
     for ext in ("png", "svg"):
-        f = stem.with_suffix(f".{ext}")
+        f = stem.parent / f"{stem.name}.{ext}"  # not with_suffix: names like Gauss-Hm0.5 hold a dot
         fig.savefig(f, dpi=130)
         files.append(f)
     plt.close(fig)
