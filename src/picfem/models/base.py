@@ -34,6 +34,14 @@ class Problem:
         Interface position (``y_i`` or ``x_c``), where the model has one.
     parameters : dict
         The parameters that define this instance (for reports and stores).
+    normalise_pressure : bool
+        Shift the pressure to zero mean.
+    units : dict
+        Units of a physical model (``stress_factor`` converts stress to ``stress``).
+    tips : (k, 2) ndarray or None
+        Fault tips, where a model has faults.
+    extra : dict
+        Model-specific objects (fault traces).
     """
 
     model: str
@@ -47,6 +55,8 @@ class Problem:
     parameters: dict = field(default_factory=dict)
     normalise_pressure: bool = True
     units: dict = field(default_factory=dict)
+    tips: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -94,6 +104,13 @@ def get_model(name: str) -> ModelSpec:
 
 
 def check_n(n) -> int:
+    if isinstance(n, str) or isinstance(n, (tuple, list)):
+        from .physical import mesh_shape
+
+        nx, ny = mesh_shape(n, (1, 1))
+        if nx != ny:
+            raise ValueError(f"this model needs a square N x N mesh, got {nx} x {ny}")
+        n = nx
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n (cells per side) must be an integer >= 1, got {n!r}")
     return int(n)

@@ -40,13 +40,17 @@ class RunResult:
     extra: dict = field(default_factory=dict)
 
 
-def build_problem(model: str, *, element: str = "Q1", n: int | None = None, param: float | None = None,
-                  interface: float | None = None):
-    """The :class:`~picfem.models.base.Problem` of a named model."""
+def build_problem(model: str, *, element: str = "Q1", n=None, param: float | None = None,
+                  interface: float | None = None, **model_options):
+    """The :class:`~picfem.models.base.Problem` of a named model.
+
+    ``model_options`` go to the model's builder (``reference=True`` for the
+    shear zone, ``faults=path`` for the fault network).
+    """
     spec = get_model(model)
     if n is None:
-        n = spec.default_n.get(element, 33)
-    kwargs = {"element": element, "n": n, "interface": interface}
+        n = spec.default_n.get(element)
+    kwargs = {"element": element, "n": n, "interface": interface, **model_options}
     if spec.param is not None:
         kwargs[spec.param] = param
     elif param is not None:
@@ -70,6 +74,7 @@ def run_model(
     solver: str = "auto",
     error_rule: ErrorRule | None = None,
     scheme_options: dict | None = None,
+    model_options: dict | None = None,
 ) -> RunResult:
     """Run one model.
 
@@ -99,6 +104,8 @@ def run_model(
     error_rule : ErrorRule, optional
     scheme_options : dict, optional
         Extra options for the viscosity scheme.
+    model_options : dict, optional
+        Extra options for the model (``reference``, ``faults``).
     """
     t0 = time.perf_counter()
     spec_v, _ = resolve_scheme(viscosity)
@@ -106,7 +113,7 @@ def run_model(
 
     if recovery not in recovery_names():
         raise ValueError(f"unknown recovery {recovery!r}; expected one of {recovery_names()}")
-    problem = build_problem(model, element=element, n=n, param=param, interface=interface)
+    problem = build_problem(model, element=element, n=n, param=param, interface=interface, **(model_options or {}))
     disc = discretise(problem.mesh, quadrature=quadrature)
     _ = disc.qp
     swarm = None
@@ -130,15 +137,17 @@ def run_model(
         errors = compute_errors(sol, problem.exact, stress, rule=error_rule or ErrorRule())
     t5 = time.perf_counter()
 
-    mixed = None
     if swarm is not None:
         mixed = int(swarm.mixed_cells().sum())
+    else:  # cells whose quadrature points see more than one viscosity
+        mixed = int(np.count_nonzero(eta_qp.min(axis=1) != eta_qp.max(axis=1)))
     summary = {
         "model": problem.model,
         "element": disc.element_name,
         "n": int(problem.mesh.shape[0]),
+        **({"reference": True} if problem.parameters.get("reference") else {}),
         "shape": list(problem.mesh.shape),
-        **{k: float(v) for k, v in problem.parameters.items()},
+        **{k: float(v) for k, v in problem.parameters.items() if k in ("alpha", "beta", "gamma")},
         "interface": problem.interface,
         "viscosity": viscosity,
         "recovery": recovery,
@@ -152,6 +161,8 @@ def run_model(
         "n_particles": int(swarm.n_particles) if swarm is not None else None,
         "n_mixed_cells": mixed,
         "errors": errors,
+        "units": {k: v for k, v in problem.units.items() if isinstance(v, str)} or None,
+        "tips": None if problem.tips is None else problem.tips.tolist(),
         "timings": {
             "setup": t1 - t0,
             "project": t2 - t1,

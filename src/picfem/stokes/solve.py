@@ -1,10 +1,13 @@
-"""The Stokes solve: augmented-Lagrangian (iterated penalty) with one direct factorisation.
+"""The Stokes solve: augmented Lagrangian with one direct factorisation.
 
 The pressure spaces (dQ0, dPc1) are discontinuous, so the penalty term
-``lambda B^T M_p^{-1} B`` is assembled cell by cell. One factorisation of
-``K + lambda B^T M_p^{-1} B`` then serves every Uzawa update
-``p <- p + lambda M_p^{-1} B u``, which drives the divergence to rounding:
-the answer is the exact discrete saddle point, with no penalty error left.
+``lambda B^T M_p^{-1} B`` is assembled cell by cell (``lambda`` proportional
+to each cell's viscosity). The augmented system has the same saddle point as
+the original one. One factorisation of ``A = K + lambda B^T M_p^{-1} B``
+serves a conjugate-gradient iteration on the pressure Schur complement
+``B A^{-1} B^T``, preconditioned by ``lambda M_p^{-1}`` (the iterated-penalty
+update, accelerated), which drives the divergence to rounding: the answer is
+the exact discrete saddle point, with no penalty error left.
 """
 
 from __future__ import annotations
@@ -53,6 +56,17 @@ def check_viscosity(eta_qp: np.ndarray, shape: tuple[int, int], name: str = "eta
     return eta
 
 
+def _aspect_ratio(disc: Discretisation) -> np.ndarray:
+    """(n_cells,) ratio of the longer to the shorter side, from the Jacobian at the quadrature points.
+
+    The inf-sup constant of thin cells is small, so the penalty there grows
+    with the aspect ratio to keep the pressure iteration short.
+    """
+    J = np.einsum("cai,qaj->cqij", disc.mesh.cell_coords, disc.mesh.element.gradients(disc.quadrature.points))
+    sv = np.linalg.svd(J, compute_uv=False)  # (c, q, 2)
+    return (sv[..., 0] / sv[..., 1]).max(axis=1)
+
+
 @dataclass
 class StokesSolution:
     """Discrete velocity and pressure.
@@ -70,7 +84,7 @@ class StokesSolution:
         ``||P div u|| / ||grad u||`` (L2 norms; ``P`` the projection onto the
         pressure space): the discrete incompressibility error.
     iterations : int
-        Augmented-Lagrangian updates taken.
+        Pressure (conjugate-gradient) iterations taken.
     timings : dict
         Seconds spent in ``assemble`` and ``solve``.
     """
@@ -114,8 +128,8 @@ def solve_stokes(
     body_force_qp: np.ndarray | None = None,
     solver: str = "auto",
     penalty: float = 1e3,
-    tol: float = 1e-12,
-    max_iterations: int = 100,
+    tol: float = 1e-13,
+    max_iterations: int = 300,
     normalise_pressure: bool = True,
 ) -> StokesSolution:
     """Solve ``-grad p + div(2 eta edot(v)) + f = 0``, ``div v = 0``.
@@ -135,7 +149,8 @@ def solve_stokes(
         Penalty factor relative to each cell's largest viscosity. It sets
         how fast the iteration converges, not the answer.
     tol : float
-        Stop when the relative divergence residual falls below this.
+        Stop when the relative divergence residual falls below this (or when
+        rounding stops it falling; a residual above 1e-9 is logged as a warning).
     max_iterations : int
     normalise_pressure : bool
         Shift the pressure to zero mean (for problems where it is defined
@@ -169,7 +184,7 @@ def solve_stokes(
     B = divergence_local(disc)
     Mp = pressure_mass_local(disc)
     Mp_inv = np.linalg.inv(Mp)
-    lam = penalty * eta.max(axis=1)
+    lam = penalty * eta.max(axis=1) * _aspect_ratio(disc)
     MB = np.matmul(Mp_inv, B)  # (c, n_p, m)
     A_loc = K + lam[:, None, None] * np.matmul(B.transpose(0, 2, 1), MB)
     A = assemble_matrix(dofs, A_loc, n)
@@ -188,41 +203,70 @@ def solve_stokes(
         factor = factorize(A_ff, solver)
     except SingularSystemError as exc:
         raise SingularSystemError(f"{exc}; the Stokes system is singular - are enough velocities prescribed?") from exc
-    p = np.zeros((n_cells, disc.n_p))
-    grad_norm = 1.0
-    div_res = np.inf
-    it = 0
-    for it in range(1, max_iterations + 1):
-        rhs = rhs0 - assemble_vector(dofs, np.einsum("cmx,cm->cx", B, p), n)[free]
-        u_f = factor.solve(rhs)
-        if not np.all(np.isfinite(u_f)):
+    # Conjugate gradients on the pressure Schur complement S = B A^-1 B^T of the
+    # augmented system, preconditioned by lam M_p^-1: the iterated-penalty
+    # (Uzawa) update accelerated by Krylov, one back-solve per iteration.
+    Bt = lambda q: assemble_vector(dofs, np.einsum("cmx,cm->cx", B, q), n)[free]  # noqa: E731
+    Mp_apply = lambda r: np.einsum("cmn,cn->cm", Mp_inv, r)  # noqa: E731
+
+    def back_solve(rhs):
+        x = factor.solve(rhs)
+        if not np.all(np.isfinite(x)):
             raise SingularSystemError(
                 "the linear solve returned non-finite values; the Stokes system is singular - "
                 "are enough velocities prescribed?"
             )
-        if it == 1:
-            resid = A_ff @ u_f - rhs
-            rel = np.linalg.norm(resid) / max(np.linalg.norm(rhs), 1e-300)
-            if not rel < 1e-6:
-                raise SingularSystemError(
-                    f"the linear solve left a relative residual of {rel:.2e}; the Stokes system is "
-                    "singular or too ill-conditioned - are enough velocities prescribed?"
-                )
-        u[free] = u_f
-        ue = u[dofs]
-        Bu = np.einsum("cmx,cx->cm", B, ue)
-        d = np.einsum("cmn,cn->cm", Mp_inv, Bu)  # -P div u in the pressure basis
-        div2 = float(np.einsum("cm,cm->", Bu, d))
-        if it == 1:
-            L = np.einsum("cai,cqaj->cqij", ue.reshape(n_cells, -1, 2), disc.qp.dN)
-            grad_norm = np.sqrt(float(np.einsum("cq,cqij,cqij->", disc.qp.dV, L, L))) or 1.0
-        div_res = np.sqrt(max(div2, 0.0)) / grad_norm
-        log.debug("AL iteration %d: divergence residual %.3e", it, div_res)
-        # K u + B^T (p + lam d) = F holds exactly for the u just solved
-        p += lam[:, None] * d
-        if div_res < tol:
-            break
-    else:
+        return x
+
+    u_f = back_solve(rhs0)
+    resid = A_ff @ u_f - rhs0
+    rel = np.linalg.norm(resid) / max(np.linalg.norm(rhs0), 1e-300)
+    if not rel < 1e-6:
+        raise SingularSystemError(
+            f"the linear solve left a relative residual of {rel:.2e}; the Stokes system is "
+            "singular or too ill-conditioned - are enough velocities prescribed?"
+        )
+    u[free] = u_f
+    ue = u[dofs]
+    L = np.einsum("cai,cqaj->cqij", ue.reshape(n_cells, -1, 2), disc.qp.dN)
+    grad_norm = np.sqrt(float(np.einsum("cq,cqij,cqij->", disc.qp.dV, L, L))) or 1.0
+
+    def divergence(uvec):
+        r = np.einsum("cmx,cx->cm", B, uvec[dofs])  # B u = -int q div u
+        return r, np.sqrt(max(float(np.einsum("cm,cm->", r, Mp_apply(r))), 0.0)) / grad_norm
+
+    p = np.zeros((n_cells, disc.n_p))
+    r, div_res = divergence(u)
+    z = lam[:, None] * Mp_apply(r)
+    d = z.copy()
+    rz = float(np.einsum("cm,cm->", r, z))
+    it = 0
+    best, since_best, restarts = div_res, 0, 0
+    while div_res >= tol and it < max_iterations and restarts < 4:
+        it += 1
+        w = back_solve(Bt(d))  # A^-1 B^T d
+        wu = np.zeros(n)
+        wu[free] = w
+        q = np.einsum("cmx,cx->cm", B, wu[dofs])  # S d
+        dq = float(np.einsum("cm,cm->", d, q))
+        if dq <= 0:
+            break  # the residual lies in the null space of S: nothing left to correct
+        alpha = rz / dq
+        p += alpha * d
+        u[free] -= alpha * w
+        r, div_res = divergence(u)
+        log.debug("Stokes CG iteration %d: divergence residual %.3e", it, div_res)
+        best, since_best = (div_res, 0) if div_res < 0.5 * best else (best, since_best + 1)
+        z = lam[:, None] * Mp_apply(r)
+        rz_new = float(np.einsum("cm,cm->", r, z))
+        if since_best >= 25:
+            # rounding has cost the search directions their conjugacy: restart from the
+            # true residual; stop after a few restarts that do not help
+            d, since_best, restarts = z.copy(), 0, restarts + 1
+        else:
+            d = z + (rz_new / rz) * d
+        rz = rz_new
+    if div_res >= 1e-9:
         log.warning("Stokes iteration stopped after %d updates at divergence residual %.2e", it, div_res)
     if normalise_pressure:
         area = disc.qp.dV.sum()
