@@ -44,12 +44,33 @@ def _positive_int(text):
     return v
 
 
+def _mesh_size(text):
+    if "x" in text.lower():
+        return text
+    return _positive_int(text)
+
+
+def _model_options(args) -> dict:
+    opts = {}
+    if getattr(args, "reference", False):
+        if args.model != "shear-zone":
+            raise ValueError("--reference applies to the shear-zone model only")
+        opts["reference"] = True
+    if getattr(args, "faults", None):
+        if args.model != "fault-network":
+            raise ValueError("--faults applies to the fault-network model only")
+        opts["faults"] = args.faults
+    return opts
+
+
 def _add_run_args(p: argparse.ArgumentParser) -> None:
     from .models import model_names
 
     p.add_argument("model", help=f"one of: {', '.join(model_names())}")
     p.add_argument("--element", default="Q1", help="Q1 (bilinear velocity, dQ0 pressure) or Q2 (biquadratic, dPc1); default Q1")
-    p.add_argument("--n", type=_positive_int, default=None, help="cells per side (default 33 for Q1, 17 for Q2)")
+    p.add_argument("--n", type=_mesh_size, default=None,
+                   help="cells per side (default 33 for Q1, 17 for Q2), or NXxNY for shear-zone and fault-network "
+                        "(defaults 300x150 and 400x200)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--alpha", type=float, help="simple-shear: interface height in the middle row, in cell heights")
     g.add_argument("--beta", type=float, help="simple-shear-distorted: distortion amplitude in cell heights")
@@ -64,6 +85,10 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed of the particle layout (default 0)")
     p.add_argument("--quadrature", type=_positive_int, default=None, help="Gauss points per axis (default 3 Q1, 5 Q2)")
     p.add_argument("--solver", default="auto", help="linear solver: auto, pardiso, cholmod, superlu")
+    p.add_argument("--reference", action="store_true",
+                   help="shear-zone: the reference mesh, aligned with the weak zone and refined across it")
+    p.add_argument("--faults", default=None,
+                   help="fault-network: GeoJSON file of fault traces (default: San Andreas and Garlock, shipped)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
     p.add_argument("--out", default=None, help="write the fields of the run (XDMF/HDF5 for ParaView) to this folder")
 
@@ -122,15 +147,19 @@ def cmd_run(args) -> int:
         seed=args.seed,
         quadrature=args.quadrature,
         solver=args.solver,
+        model_options=_model_options(args),
     )
     if args.out:
+        from pathlib import Path
+
         from .io import write_run
 
-        files = write_run(result, args.out)
+        out = Path(args.out) / "reference" if args.reference else Path(args.out)
+        files = write_run(result, out)
         result.summary["files"] = [str(f) for f in files]
     print(dumps(result.summary) if args.json else _summary_text(result.summary))
     if args.out and not args.json:
-        print(f"wrote {len(result.summary['files'])} files to {args.out}/")
+        print(f"wrote {len(result.summary['files'])} files to {out}/")
     return 0
 
 
@@ -288,7 +317,8 @@ def cmd_plot_error_map(args) -> int:
     name, value = _param_of(args)
     result = run_model(args.model, element=args.element, n=args.n, param=value, interface=args.interface,
                        viscosity=args.viscosity, recovery=args.recovery, ppc=args.ppc, layout=args.layout,
-                       seed=args.seed, quadrature=args.quadrature, solver=args.solver)
+                       seed=args.seed, quadrature=args.quadrature, solver=args.solver,
+                       model_options=_model_options(args))
     stem = args.output or Path("results") / "figures" / (
         f"error_map_{args.model}_{args.element}_{result.summary['n']}_{args.viscosity}_{args.recovery}")
     files = plot_error_map(result, stem, fields=args.field, strain_rates=args.strain_rates)

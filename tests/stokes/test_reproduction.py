@@ -1,8 +1,9 @@
 """Fields in the discrete space are reproduced to rounding.
 
 "Rounding" here is rounding amplified by the conditioning of the augmented
-system (penalty 1e3 times the cell viscosity and aspect ratio): velocities to
-1e-10, pressures to 1e-9, where any discretisation error would be 1e-3 or more.
+system (penalty 1e4 times the cell viscosity and aspect ratio, refined on the
+true residuals): velocities to 1e-12, pressures (stresses of order 10) to
+1e-10, where any discretisation error would be 1e-3 or more.
 """
 
 import numpy as np
@@ -34,7 +35,7 @@ def test_q1_linear_velocity_variable_viscosity():
     force = lambda xy: -2 * np.tile([1 * a + 2.5 * b, 2.5 * a - 1 * b], (len(xy), 1))
     mesh = box_mesh(6, 5, bounds=(0, 1.2, 0, 1), degree=1)
     disc, sol = _solve(mesh, vel, eta, force)
-    assert np.abs(sol.node_velocity - vel(mesh.nodes)).max() < 1e-10
+    assert np.abs(sol.node_velocity - vel(mesh.nodes)).max() < 1e-12
     assert np.abs(sol.pressure).max() < 1e-10
     assert sol.div_residual < 1e-12
 
@@ -52,11 +53,11 @@ def test_q2_biquadratic_velocity_linear_pressure_and_viscosity():
 
     mesh = box_mesh(4, 5, bounds=(0, 1, 0, 1), degree=2)
     disc, sol = _solve(mesh, vel, eta, force)
-    assert np.abs(sol.node_velocity - vel(mesh.nodes)).max() < 1e-10
+    assert np.abs(sol.node_velocity - vel(mesh.nodes)).max() < 1e-12
     ph = np.einsum("cqm,cm->cq", disc.psi_qp, sol.pressure)
     pe = p_exact(disc.qp.x.reshape(-1, 2)).reshape(ph.shape)
     pe -= (pe * disc.qp.dV).sum() / disc.qp.dV.sum()
-    assert np.abs(ph - pe).max() < 1e-9
+    assert np.abs(ph - pe).max() < 1e-11
 
 
 @pytest.mark.parametrize("degree", [1, 2])
@@ -65,7 +66,7 @@ def test_linear_velocity_on_distorted_curved_mesh(degree):
     mesh = sine_distortion(box_mesh(7, 7, bounds=(-1, 1, -1, 1), degree=degree), 0.8)
     assert np.any(mesh.nodes != box_mesh(7, 7, bounds=(-1, 1, -1, 1), degree=degree).nodes)
     disc, sol = _solve(mesh, vel, lambda xy: np.full(len(xy), 3.0), lambda xy: np.zeros((len(xy), 2)))
-    assert np.abs(sol.node_velocity - vel(mesh.nodes)).max() < 1e-10
+    assert np.abs(sol.node_velocity - vel(mesh.nodes)).max() < 1e-12
     assert np.abs(sol.pressure).max() < 1e-9
 
 

@@ -127,7 +127,7 @@ def solve_stokes(
     *,
     body_force_qp: np.ndarray | None = None,
     solver: str = "auto",
-    penalty: float = 1e3,
+    penalty: float = 1e4,
     tol: float = 1e-13,
     max_iterations: int = 300,
     normalise_pressure: bool = True,
@@ -182,32 +182,36 @@ def solve_stokes(
     n = disc.n_velocity_dofs
     K = viscous_local(disc, eta)
     B = divergence_local(disc)
-    Mp = pressure_mass_local(disc)
-    Mp_inv = np.linalg.inv(Mp)
+    Mp_inv = np.linalg.inv(pressure_mass_local(disc))
     lam = penalty * eta.max(axis=1) * _aspect_ratio(disc)
-    MB = np.matmul(Mp_inv, B)  # (c, n_p, m)
-    A_loc = K + lam[:, None, None] * np.matmul(B.transpose(0, 2, 1), MB)
-    A = assemble_matrix(dofs, A_loc, n)
+    A = assemble_matrix(dofs, K + lam[:, None, None] * (B.transpose(0, 2, 1) @ (Mp_inv @ B)), n)
     F = assemble_vector(dofs, load_local(disc, f_qp), n)
 
     fixed, fixed_val = constrained_dofs(mesh, bcs)
     free = np.ones(n, dtype=bool)
     free[fixed] = False
-    u = np.zeros(n)
-    u[fixed] = fixed_val
     A_ff = A[free][:, free]
-    rhs0 = F[free] - A[free][:, fixed] @ fixed_val
+    del A
     t1 = time.perf_counter()
 
     try:
         factor = factorize(A_ff, solver)
     except SingularSystemError as exc:
         raise SingularSystemError(f"{exc}; the Stokes system is singular - are enough velocities prescribed?") from exc
-    # Conjugate gradients on the pressure Schur complement S = B A^-1 B^T of the
-    # augmented system, preconditioned by lam M_p^-1: the iterated-penalty
-    # (Uzawa) update accelerated by Krylov, one back-solve per iteration.
-    Bt = lambda q: assemble_vector(dofs, np.einsum("cmx,cm->cx", B, q), n)[free]  # noqa: E731
-    Mp_apply = lambda r: np.einsum("cmn,cn->cm", Mp_inv, r)  # noqa: E731
+
+    def scatter(local):  # cell vectors (c, m) -> global velocity vector
+        return assemble_vector(dofs, local, n)
+
+    def Bu(uvec):  # (c, n_p): -int q div u per cell
+        return np.einsum("cmx,cx->cm", B, uvec[dofs])
+
+    def Bt(q):  # B^T q on the free unknowns
+        return scatter(np.einsum("cmx,cm->cx", B, q))[free]
+
+    def Mp_apply(r):
+        return np.einsum("cmn,cn->cm", Mp_inv, r)
+
+    checked = []
 
     def back_solve(rhs):
         x = factor.solve(rhs)
@@ -216,56 +220,103 @@ def solve_stokes(
                 "the linear solve returned non-finite values; the Stokes system is singular - "
                 "are enough velocities prescribed?"
             )
+        if not checked:  # a singular matrix factorises, but its solve leaves a large residual
+            rel = np.linalg.norm(A_ff @ x - rhs) / max(np.linalg.norm(rhs), 1e-300)
+            if not rel < 1e-6:
+                raise SingularSystemError(
+                    f"the linear solve left a relative residual of {rel:.2e}; the Stokes system is "
+                    "singular or too ill-conditioned - are enough velocities prescribed?"
+                )
+            checked.append(rel)
         return x
 
-    u_f = back_solve(rhs0)
-    resid = A_ff @ u_f - rhs0
-    rel = np.linalg.norm(resid) / max(np.linalg.norm(rhs0), 1e-300)
-    if not rel < 1e-6:
-        raise SingularSystemError(
-            f"the linear solve left a relative residual of {rel:.2e}; the Stokes system is "
-            "singular or too ill-conditioned - are enough velocities prescribed?"
-        )
-    u[free] = u_f
-    ue = u[dofs]
-    L = np.einsum("cai,cqaj->cqij", ue.reshape(n_cells, -1, 2), disc.qp.dN)
-    grad_norm = np.sqrt(float(np.einsum("cq,cqij,cqij->", disc.qp.dV, L, L))) or 1.0
+    def correction(r_mom, r_div, stop):
+        """Solve K du + B^T dp = r_mom, B du = -r_div on the free unknowns.
 
-    def divergence(uvec):
-        r = np.einsum("cmx,cx->cm", B, uvec[dofs])  # B u = -int q div u
-        return r, np.sqrt(max(float(np.einsum("cm,cm->", r, Mp_apply(r))), 0.0)) / grad_norm
-
-    p = np.zeros((n_cells, disc.n_p))
-    r, div_res = divergence(u)
-    z = lam[:, None] * Mp_apply(r)
-    d = z.copy()
-    rz = float(np.einsum("cm,cm->", r, z))
-    it = 0
-    best, since_best, restarts = div_res, 0, 0
-    while div_res >= tol and it < max_iterations and restarts < 4:
-        it += 1
-        w = back_solve(Bt(d))  # A^-1 B^T d
-        wu = np.zeros(n)
-        wu[free] = w
-        q = np.einsum("cmx,cx->cm", B, wu[dofs])  # S d
-        dq = float(np.einsum("cm,cm->", d, q))
-        if dq <= 0:
-            break  # the residual lies in the null space of S: nothing left to correct
-        alpha = rz / dq
-        p += alpha * d
-        u[free] -= alpha * w
-        r, div_res = divergence(u)
-        log.debug("Stokes CG iteration %d: divergence residual %.3e", it, div_res)
-        best, since_best = (div_res, 0) if div_res < 0.5 * best else (best, since_best + 1)
+        Conjugate gradients on the Schur complement S = B A^-1 B^T of the
+        augmented system, preconditioned by lam M_p^-1: the iterated-penalty
+        update accelerated, one back-solve per iteration. ``stop(du)`` says
+        whether the divergence is small enough.
+        """
+        du = np.zeros(n)
+        du[free] = back_solve(r_mom - Bt(lam[:, None] * Mp_apply(r_div)))
+        dp = np.zeros_like(r_div)
+        r = Bu(du) + r_div  # continuity residual of du; CG drives it to zero
         z = lam[:, None] * Mp_apply(r)
-        rz_new = float(np.einsum("cm,cm->", r, z))
-        if since_best >= 25:
-            # rounding has cost the search directions their conjugacy: restart from the
-            # true residual; stop after a few restarts that do not help
-            d, since_best, restarts = z.copy(), 0, restarts + 1
-        else:
-            d = z + (rz_new / rz) * d
-        rz = rz_new
+        d = z.copy()
+        rz = float(np.einsum("cm,cm->", r, z))
+        it, since_best, restarts = 0, 0, 0
+        done, best = stop(du)
+        while not done and it < max_iterations and restarts < 4:
+            it += 1
+            w = np.zeros(n)
+            w[free] = back_solve(Bt(d))  # A^-1 B^T d
+            q = Bu(w)  # S d
+            dq = float(np.einsum("cm,cm->", d, q))
+            if dq <= 0:
+                break  # what is left lies in the null space of S
+            alpha = rz / dq
+            dp += alpha * d
+            du -= alpha * w
+            r -= alpha * q
+            done, res = stop(du)
+            log.debug("Stokes CG iteration %d: divergence residual %.3e", it, res)
+            best, since_best = (res, 0) if res < 0.5 * best else (best, since_best + 1)
+            z = lam[:, None] * Mp_apply(r)
+            rz_new = float(np.einsum("cm,cm->", r, z))
+            if since_best >= 25:
+                # rounding has cost the directions their conjugacy: restart from the
+                # true residual, a few times at most
+                r = Bu(du) + r_div
+                z = lam[:, None] * Mp_apply(r)
+                rz_new = float(np.einsum("cm,cm->", r, z))
+                d, since_best, restarts = z.copy(), 0, restarts + 1
+            else:
+                d = z + (rz_new / rz) * d
+            rz = rz_new
+        # A du + B^T dp = rhs means K du + B^T (dp + W rho) = r_mom exactly, rho the
+        # continuity residual: the multiplier that goes with du is dp + W rho
+        dp += lam[:, None] * Mp_apply(Bu(du) + r_div)
+        return du, dp, it
+
+    u = np.zeros(n)
+    u[fixed] = fixed_val
+    p = np.zeros((n_cells, disc.n_p))
+
+    def momentum_residual():  # F - K u - B^T p, free unknowns, with the unpenalised K
+        return (F - scatter(np.einsum("cxy,cy->cx", K, u[dofs]) + np.einsum("cmx,cm->cx", B, p)))[free]
+
+    grad_norm = None
+    div_res = np.inf
+    total_it = 0
+    # outer iterative refinement on the true saddle-point residuals recovers the
+    # digits that the penalty's conditioning costs each inner solve
+    for outer in range(4):
+        r_mom = momentum_residual()
+        r_div = Bu(u)
+
+        def stop(du, u0=u.copy()):
+            return _div(u0 + du)
+
+        def _div(uvec):
+            nonlocal grad_norm
+            if grad_norm is None:
+                L = np.einsum("cai,cqaj->cqij", uvec[dofs].reshape(n_cells, -1, 2), disc.qp.dN)
+                grad_norm = np.sqrt(float(np.einsum("cq,cqij,cqij->", disc.qp.dV, L, L))) or 1.0
+            r = Bu(uvec)
+            res = np.sqrt(max(float(np.einsum("cm,cm->", r, Mp_apply(r))), 0.0)) / grad_norm
+            return res < tol, res
+
+        du, dp, it = correction(r_mom, r_div, stop)
+        total_it += it
+        u += du
+        p += dp
+        _, div_res = _div(u)
+        mom = np.linalg.norm(momentum_residual()) / max(np.linalg.norm(F[free]), np.linalg.norm(r_mom), 1e-300)
+        log.debug("Stokes refinement %d: momentum residual %.2e, divergence residual %.2e", outer, mom, div_res)
+        if mom < 1e-13 and div_res < max(tol, 1e-12):
+            break
+    it = total_it
     if div_res >= 1e-9:
         log.warning("Stokes iteration stopped after %d updates at divergence residual %.2e", it, div_res)
     if normalise_pressure:
