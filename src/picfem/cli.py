@@ -326,6 +326,66 @@ def cmd_plot_error_map(args) -> int:
     return 0
 
 
+def _compare_json(res):
+    import numpy as np
+
+    return {k: v for k, v in res.items() if not isinstance(v, np.ndarray)}
+
+
+def cmd_compare(args) -> int:
+    from pathlib import Path
+
+    from .analysis.compare import compare, find_runs, load_run
+    from .plot.compare import plot_comparison
+
+    ref_path = Path(args.reference)
+    if ref_path.is_dir():
+        refs = find_runs(ref_path)
+        if len(refs) != 1:
+            raise ValueError(f"{ref_path} holds {len(refs)} runs; name the reference's .json file instead")
+        ref_path = refs[0]
+    reference = load_run(ref_path)
+    tests = find_runs(args.results)
+    tests = [t for t in tests if t.resolve() != ref_path.resolve()]
+    if not tests:
+        raise ValueError(f"no runs (.json with .xdmf) in {args.results}")
+    out = Path(args.out) if args.out else Path(args.results) / "compare"
+    results = []
+    for path in tests:
+        test = load_run(path)
+        res = compare(test, reference, tip_radius=args.tip_radius)
+        if not args.no_figures:
+            for field in ("sxy", "sII"):
+                plot_comparison(test, res, out / f"compare_{test.name}_{field}", field=field)
+        results.append(_compare_json(res))
+    if args.json:
+        print(dumps(results[0] if len(results) == 1 else {"runs": results}))
+    else:
+        for r in results:
+            d = r["difference"]
+            print(f"{r['run']}: difference from {r['reference']} (MPa)")
+            for k in ("rms", "p50", "p99", "max", "rms_away_from_tips", "n_nodes_above_threshold"):
+                print(f"  {k:24s} sxy {_num(d[k]['sxy'])}  sII {_num(d[k]['sII'])}")
+        if not args.no_figures:
+            print(f"maps and histograms in {out}/")
+    return 0
+
+
+def _num(v):
+    return "-" if v is None else (f"{v}" if isinstance(v, int) else f"{v:.3f}")
+
+
+def cmd_study_reference(args) -> int:
+    from .analysis.reference_study import run_reference_study
+
+    opts = {"faults": args.faults} if getattr(args, "faults", None) else {}
+    summary = run_reference_study(args.study, args.out, quick=args.quick, model_options=opts,
+                                  tip_radius=args.tip_radius, figures=not args.no_figures)
+    print(open(f"{args.out}/comparison.md").read())
+    print(f"wrote {len(summary['files'])} files to {args.out}/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -364,6 +424,30 @@ def build_parser() -> argparse.ArgumentParser:
         p = ssub.add_parser(name, help=text)
         _add_study_args(p)
         p.set_defaults(func=cmd_study_named)
+
+    for name, text in (("fault-network", "Direct, Node, Element, Gauss-Hm2 at 400x200 and Direct at 800x400 against "
+                                          "a 1600x800 reference (paper Fig. 17)"),
+                       ("shear-zone", "Direct, Node, Element, Gauss-Hm2 against the aligned, refined reference "
+                                      "(paper Fig. 16)")):
+        p = ssub.add_parser(name, help=text)
+        p.add_argument("--out", default=f"results/{name}", help=f"output folder (default results/{name})")
+        p.add_argument("--quick", action="store_true", help="every mesh halved in each direction")
+        p.add_argument("--tip-radius", type=float, default=None,
+                       help="km around fault tips left out of the 'away from tips' figures (default 10 cells)")
+        p.add_argument("--no-figures", action="store_true")
+        if name == "fault-network":
+            p.add_argument("--faults", default=None, help="GeoJSON fault traces (default: the shipped example)")
+        p.set_defaults(func=cmd_study_reference)
+
+    p = sub.add_parser("compare", help="differences of runs from a reference run (maps, histograms, numbers)")
+    p.add_argument("results", help="folder of runs written by 'picfem run ... --out'")
+    p.add_argument("--reference", required=True, help="the reference's folder (one run) or its .json file")
+    p.add_argument("--out", default=None, help="figures folder (default RESULTS/compare)")
+    p.add_argument("--tip-radius", type=float, default=None,
+                   help="leave nodes this close (model units) to a fault tip out of rms_away_from_tips")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--no-figures", action="store_true")
+    p.set_defaults(func=cmd_compare)
 
     plot = sub.add_parser("plot", help="figures from a result store or a single run")
     psub = plot.add_subparsers(dest="plot", required=True)

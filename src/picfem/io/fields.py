@@ -51,7 +51,8 @@ def write_run(result, out_dir, *, stem: str | None = None, particles: bool = Tru
     problem, sol = result.problem, result.solution
     mesh = problem.mesh
     s = result.summary
-    stem = stem or f"{s['model']}_{s['element']}_{s['viscosity']}_{s['recovery']}"
+    nx, ny = s["shape"]
+    stem = stem or f"{s['model']}_{s['element']}_{nx}x{ny}_{s['viscosity']}_{s['recovery']}"
     factor, unit = stress_scale(problem)
     vel_factor = float((problem.units or {}).get("velocity_factor", 1.0))
 

@@ -104,21 +104,28 @@ def locate_points(mesh: Mesh, xy, *, tol: float = 1e-10, n_candidates: int | Non
     xi_out = np.zeros((n, 2))
     if n == 0:
         return cell, xi_out
-    k = min(n_candidates or 9, mesh.n_cells)
     tree = cKDTree(mesh.cell_centres)
-    _, cand = tree.query(xy, k=k)
-    cand = cand.reshape(n, k)
     todo = np.arange(n)
     element = mesh.element
-    for r in range(k):
-        if len(todo) == 0:
+    tried = 0
+    # nearest cell centres first; anisotropic cells (a long thin cell's centre can
+    # be farther than many of its neighbours') need more candidates, so widen
+    for k in (n_candidates or 9, 64, 512):
+        k = min(k, mesh.n_cells)
+        if len(todo) == 0 or k <= tried:
             break
-        c = cand[todo, r]
-        xi, conv = inverse_map(mesh.cell_coords[c], element, xy[todo])
-        inside = conv & np.all(np.abs(xi) <= 1 + tol, axis=1)
-        cell[todo[inside]] = c[inside]
-        xi_out[todo[inside]] = np.clip(xi[inside], -1.0, 1.0)
-        todo = todo[~inside]
+        _, cand = tree.query(xy[todo], k=k)
+        cand = cand.reshape(len(todo), k)
+        for r in range(tried, k):
+            if len(todo) == 0:
+                break
+            c = cand[:, r]
+            xi, conv = inverse_map(mesh.cell_coords[c], element, xy[todo])
+            inside = conv & np.all(np.abs(xi) <= 1 + tol, axis=1)
+            cell[todo[inside]] = c[inside]
+            xi_out[todo[inside]] = np.clip(xi[inside], -1.0, 1.0)
+            todo, cand = todo[~inside], cand[~inside]
+        tried = k
     if len(todo):
         p = xy[todo[0]]
         raise ValueError(

@@ -73,7 +73,7 @@ def _shear_zone_material(p):
     return material_at
 
 
-def _reference_mesh(p, nx, degree, *, h0=2.1e-4, ratio=1.2, hmax=0.33, band=2.5):
+def _reference_mesh(p, nx, degree, *, h0=2.1e-4, ratio=1.2, hmax=0.22, band=2.5):
     """Cell edges along the zone's two boundaries and its tips, refined across it."""
     xmin, xmax, ymin, ymax = p["box"]
     tan, w, L = _zone_geometry(p)

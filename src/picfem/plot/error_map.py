@@ -85,11 +85,11 @@ def plot_error_map(result, path_stem, *, fields=("sxy",), strain_rates=False, ti
                              constrained_layout=True)
     for ax, (name, vals, where) in zip(axes.flat, panels):
         if where == "cells":
-            im = ax.tripcolor(tri, facecolors=np.concatenate([vals, vals]), cmap="viridis")
+            im = ax.tripcolor(tri, facecolors=np.concatenate([vals, vals]), rasterized=True, cmap="viridis")
         elif where == "exact":
-            im = ax.tripcolor(tri, vals, shading="gouraud", cmap="RdBu_r", vmin=-1, vmax=1)
+            im = ax.tripcolor(tri, vals, shading="gouraud", rasterized=True, cmap="RdBu_r", vmin=-1, vmax=1)
         else:
-            im = ax.tripcolor(tri, vals, shading="gouraud", cmap="viridis")
+            im = ax.tripcolor(tri, vals, shading="gouraud", rasterized=True, cmap="viridis")
         label = "exact / max |exact|" if where == "exact" else f"|error of {_LABEL.get(name, name)}| / max |exact|"
         fig.colorbar(im, ax=ax, label=label, shrink=0.85)
         ax.set_title(name if where == "exact" else f"{_LABEL.get(name, name)}: max {vals.max():.3g}")
