@@ -17,7 +17,8 @@ def _newton(coords, element, x, xi, iterations, tol):
         N = element.values(xi)
         dN = element.gradients(xi)
         r = np.einsum("na,nai->ni", N, coords) - x
-        converged = np.linalg.norm(r, axis=1) <= tol * scale
+        # relative to the cell size, plus the rounding of coordinates far from the origin
+        converged = np.linalg.norm(r, axis=1) <= tol * scale + 8 * np.finfo(float).eps * np.abs(x).max(axis=1)
         if converged.all():
             break
         J = np.einsum("nai,naj->nij", coords, dN)
