@@ -227,7 +227,10 @@ def _run_study(args, cases, *, desc, table_a1=False, note="", out_dir=None):
     if len(summaries) < counts["total"]:
         print(f"{counts['total'] - len(summaries)} runs still to do: run the same command again to resume")
     out_dir = out_dir or args.out
-    files = write_study_outputs(summaries, out_dir, table_a1=table_a1, figures=not args.no_figures, note=note)
+    import os
+
+    files = write_study_outputs(summaries, out_dir, table_a1=table_a1, figures=not args.no_figures, note=note,
+                                workers=args.workers or os.cpu_count() or 1)
     print(f"wrote {len(files)} files to {out_dir}/")
     return 0
 
@@ -381,7 +384,9 @@ def cmd_study_reference(args) -> int:
     opts = {"faults": args.faults} if getattr(args, "faults", None) else {}
     summary = run_reference_study(args.study, args.out, quick=args.quick, model_options=opts,
                                   tip_radius=args.tip_radius, figures=not args.no_figures)
-    print(open(f"{args.out}/comparison.md").read())
+    from pathlib import Path
+
+    print((Path(args.out) / "comparison.md").read_text())
     print(f"wrote {len(summary['files'])} files to {args.out}/")
     return 0
 

@@ -1,7 +1,6 @@
 """Studies: rates, resumable and concurrent result stores, Dask, bad input."""
 
 import json
-import os
 import signal
 import sqlite3
 import subprocess

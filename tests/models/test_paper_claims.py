@@ -16,7 +16,7 @@ def test_fig2_gauss_hm_error_falls_with_distance_and_element_is_best():
     assert all(a > b for a, b in zip(errs, errs[1:])), errs
     element = max_sxy("simple-shear", 75, 0.5, "Element")
     node = max_sxy("simple-shear", 75, 0.5, "Node")
-    assert element < 0.03 < 0.1 < node
+    assert element < 0.03 and node > 0.1
 
 
 def test_fig6_distorted_element_worse_than_gauss_hm2_and_spr_helps():

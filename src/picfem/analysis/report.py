@@ -25,9 +25,19 @@ def write_rates_csv(rows, path) -> None:
                             st["count"]])
 
 
+def _figure(args):
+    from ..plot.convergence import plot_convergence
+
+    summaries, stem, model, element, fields, norm = args
+    return plot_convergence(summaries, stem, model=model, element=element, fields=fields, norm=norm)
+
+
 def write_study_outputs(summaries, out_dir, *, table_a1: bool = False, figures: bool = True, note: str = "",
-                        norms=("rms", "max"), fields=("vx", "sxy")) -> list[Path]:
-    """Write every output of a study to ``out_dir``; returns the files written."""
+                        norms=("rms", "max"), fields=("vx", "sxy"), workers: int = 1) -> list[Path]:
+    """Write every output of a study to ``out_dir``; returns the files written.
+
+    ``workers`` > 1 draws the figures in that many processes.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = []
@@ -40,10 +50,19 @@ def write_study_outputs(summaries, out_dir, *, table_a1: bool = False, figures: 
         write_table_a1(table_a1_rows(summaries), out, note=note)
         files += [out / "table_a1.md", out / "table_a1.csv"]
     if figures:
-        from ..plot.convergence import plot_convergence
-
+        jobs = []
         for model, element in sorted({(s["model"], s["element"]) for s in summaries}):
+            mine = [s for s in summaries if s["model"] == model and s["element"] == element]
             for norm in norms:
                 stem = out / "figures" / f"convergence_{model}_{element}_{norm}"
-                files += plot_convergence(summaries, stem, model=model, element=element, fields=fields, norm=norm)
+                jobs.append((mine, stem, model, element, fields, norm))
+        if workers > 1 and len(jobs) > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                for f in pool.map(_figure, jobs):
+                    files += f
+        else:
+            for job in jobs:
+                files += _figure(job)
     return files

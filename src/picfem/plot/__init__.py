@@ -1,1 +1,22 @@
 """Figures (matplotlib, imported only when asked for)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["save_figure"]
+
+
+def save_figure(fig, path_stem, *, dpi: int = 130) -> list[Path]:
+    """Save ``fig`` as ``<stem>.png`` and ``<stem>.svg``, close it, and return the paths."""
+    import matplotlib.pyplot as plt
+
+    stem = Path(path_stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    files = []
+    for ext in ("png", "svg"):
+        f = stem.parent / f"{stem.name}.{ext}"  # not with_suffix: names like Gauss-Hm0.5 hold a dot
+        fig.savefig(f, dpi=dpi)
+        files.append(f)
+    plt.close(fig)
+    return files

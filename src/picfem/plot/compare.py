@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import save_figure
+
 __all__ = ["plot_comparison"]
 
 
@@ -53,12 +55,4 @@ def plot_comparison(test, result: dict, path_stem, *, field="sII") -> list[Path]
     d = result["difference"]
     axes[2].set_title(f"RMS {d['rms'][field]:.2f} MPa, > {result['threshold']:g} MPa: "
                       f"{d['n_nodes_above_threshold'][field]} nodes", fontsize=9)
-    stem = Path(path_stem)
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    files = []
-    for ext in ("png", "svg"):
-        f = stem.parent / f"{stem.name}.{ext}"
-        fig.savefig(f, dpi=110)
-        files.append(f)
-    plt.close(fig)
-    return files
+    return save_figure(fig, path_stem, dpi=110)

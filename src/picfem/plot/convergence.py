@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
+
+from . import save_figure
 
 from ..analysis.rates import convergence_rate
 
@@ -111,12 +112,4 @@ def plot_convergence(summaries, path_stem, *, model, element, fields=("vx", "sxy
         axes[r][-1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
     if title:
         fig.suptitle(title)
-    stem = Path(path_stem)
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    files = []
-    for ext in ("png", "svg"):
-        f = stem.parent / f"{stem.name}.{ext}"  # not with_suffix: names like Gauss-Hm0.5 hold a dot
-        fig.savefig(f, dpi=130)
-        files.append(f)
-    plt.close(fig)
-    return files
+    return save_figure(fig, path_stem, dpi=130)

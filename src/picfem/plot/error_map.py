@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
+
+from . import save_figure
 
 __all__ = ["plot_error_map", "MAP_FIELDS"]
 
@@ -100,12 +101,4 @@ def plot_error_map(result, path_stem, *, fields=("sxy",), strain_rates=False, ti
         ax.axis("off")
     s = result.summary
     fig.suptitle(title or f"{s['model']} {s['element']} N={s['n']}, {s['viscosity']}, {s['recovery']}")
-    stem = Path(path_stem)
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    files = []
-    for ext in ("png", "svg"):
-        f = stem.parent / f"{stem.name}.{ext}"  # not with_suffix: names like Gauss-Hm0.5 hold a dot
-        fig.savefig(f, dpi=130)
-        files.append(f)
-    plt.close(fig)
-    return files
+    return save_figure(fig, path_stem, dpi=130)

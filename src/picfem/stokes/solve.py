@@ -63,8 +63,11 @@ def _aspect_ratio(disc: Discretisation) -> np.ndarray:
     with the aspect ratio to keep the pressure iteration short.
     """
     J = np.einsum("cai,qaj->cqij", disc.mesh.cell_coords, disc.mesh.element.gradients(disc.quadrature.points))
-    sv = np.linalg.svd(J, compute_uv=False)  # (c, q, 2)
-    return (sv[..., 0] / sv[..., 1]).max(axis=1)
+    # singular values of 2 x 2 matrices: s1^2 + s2^2 = |J|_F^2, s1 s2 = |det J|
+    fro = (J**2).sum(axis=(-1, -2))
+    det = np.abs(J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0])
+    s1_sq = 0.5 * (fro + np.sqrt(np.maximum(fro**2 - 4 * det**2, 0.0)))
+    return (s1_sq / det).max(axis=1)
 
 
 @dataclass
@@ -287,6 +290,19 @@ def solve_stokes(
         return (F - scatter(np.einsum("cxy,cy->cx", K, u[dofs]) + np.einsum("cmx,cm->cx", B, p)))[free]
 
     grad_norm = None
+
+    def divergence(uvec):  # (below tol?, ||P div u|| / ||grad u||), the norm fixed by the first call
+        nonlocal grad_norm
+        if grad_norm is None:
+            L = np.einsum("cai,cqaj->cqij", uvec[dofs].reshape(n_cells, -1, 2), disc.qp.dN)
+            grad_norm = np.sqrt(float(np.einsum("cq,cqij,cqij->", disc.qp.dV, L, L))) or 1.0
+        r = Bu(uvec)
+        res = np.sqrt(max(float(np.einsum("cm,cm->", r, Mp_apply(r))), 0.0)) / grad_norm
+        return res < tol, res
+
+    def stop_from(u0):
+        return lambda du: divergence(u0 + du)
+
     div_res = np.inf
     total_it = 0
     # outer iterative refinement on the true saddle-point residuals recovers the
@@ -294,24 +310,12 @@ def solve_stokes(
     for outer in range(4):
         r_mom = momentum_residual()
         r_div = Bu(u)
-
-        def stop(du, u0=u.copy()):
-            return _div(u0 + du)
-
-        def _div(uvec):
-            nonlocal grad_norm
-            if grad_norm is None:
-                L = np.einsum("cai,cqaj->cqij", uvec[dofs].reshape(n_cells, -1, 2), disc.qp.dN)
-                grad_norm = np.sqrt(float(np.einsum("cq,cqij,cqij->", disc.qp.dV, L, L))) or 1.0
-            r = Bu(uvec)
-            res = np.sqrt(max(float(np.einsum("cm,cm->", r, Mp_apply(r))), 0.0)) / grad_norm
-            return res < tol, res
-
+        stop = stop_from(u.copy())
         du, dp, it = correction(r_mom, r_div, stop)
         total_it += it
         u += du
         p += dp
-        _, div_res = _div(u)
+        _, div_res = divergence(u)
         mom = np.linalg.norm(momentum_residual()) / max(np.linalg.norm(F[free]), np.linalg.norm(r_mom), 1e-300)
         log.debug("Stokes refinement %d: momentum residual %.2e, divergence residual %.2e", outer, mom, div_res)
         if mom < 1e-13 and div_res < max(tol, 1e-12):
