@@ -482,11 +482,13 @@ def main(argv=None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     # a study's progress lines are worth seeing without -v
     logging.getLogger("picfem.analysis.study").setLevel(min(logging.INFO, logging.getLogger().level))
+    import sqlite3
+
     from .stokes.linsolve import SingularSystemError
 
     try:
         return args.func(args)
-    except (ValueError, SingularSystemError, OSError) as exc:
+    except (ValueError, SingularSystemError, OSError, sqlite3.Error) as exc:
         print(f"picfem: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:

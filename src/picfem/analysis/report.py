@@ -6,6 +6,7 @@ import csv
 import logging
 from pathlib import Path
 
+from ._files import atomic_open
 from .study import rates_table, table_a1_rows, write_runs_csv, write_table_a1
 
 __all__ = ["write_study_outputs"]
@@ -14,7 +15,7 @@ log = logging.getLogger(__name__)
 
 
 def write_rates_csv(rows, path) -> None:
-    with open(path, "w", newline="") as fh:
+    with atomic_open(path, newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["model", "element", "method", "recovery", "ppc", "norm", "field", "rate", "n", "mean", "min",
                     "max", "members"])

@@ -71,18 +71,34 @@ class ResultStore:
         try:
             self._db = sqlite3.connect(self.path, timeout=60.0)
             self._db.execute("PRAGMA busy_timeout = 60000")
-            self._db.execute("PRAGMA journal_mode = WAL")
-            if not exists or self._app_id() == 0:
-                with self._db:
-                    self._db.execute(f"PRAGMA application_id = {_APP_ID}")
-                    self._db.execute(f"PRAGMA user_version = {_SCHEMA}")
-                    self._db.execute(
-                        "CREATE TABLE IF NOT EXISTS runs (key TEXT PRIMARY KEY, model TEXT, element TEXT, n INTEGER,"
-                        " param REAL, viscosity TEXT, recovery TEXT, ppc INTEGER, layout TEXT, seed INTEGER,"
-                        " version TEXT, summary TEXT, finished REAL)"
-                    )
+            self._initialise()
         except sqlite3.DatabaseError as exc:
             raise StoreError(f"result store {self.path}: {exc}") from exc
+
+    def _initialise(self, attempts: int = 200):
+        # Switching to WAL needs a moment alone with the file, and SQLite may
+        # answer "locked" at once rather than wait while another process opens
+        # the same new store: retry for a while.
+        for attempt in range(attempts):
+            try:
+                if self._db.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
+                    self._db.execute("PRAGMA journal_mode = WAL")
+                # the table first, then the id: whoever sees the id finds the table
+                self._db.execute(
+                    "CREATE TABLE IF NOT EXISTS runs (key TEXT PRIMARY KEY, model TEXT, element TEXT,"
+                    " n INTEGER, param REAL, viscosity TEXT, recovery TEXT, ppc INTEGER, layout TEXT,"
+                    " seed INTEGER, version TEXT, summary TEXT, finished REAL)"
+                )
+                self._db.commit()
+                if self._app_id() == 0:
+                    self._db.execute(f"PRAGMA application_id = {_APP_ID}")
+                    self._db.execute(f"PRAGMA user_version = {_SCHEMA}")
+                    self._db.commit()
+                return
+            except sqlite3.OperationalError as exc:
+                if "locked" not in str(exc) or attempt == attempts - 1:
+                    raise
+                time.sleep(0.05)
 
     def _check_foreign(self):
         try:

@@ -20,6 +20,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from importlib import resources
 
 from .. import __version__
+from ._files import atomic_open
 from .rates import convergence_rate, ensemble_stats
 from .store import Case, ResultStore
 
@@ -282,7 +283,7 @@ def write_table_a1(rows, out_dir, *, note: str = "") -> None:
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "table_a1.csv", "w", newline="") as fh:
+    with atomic_open(out / "table_a1.csv", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["model", "method", "element", "norm", "field", "rate", "paper_rate", "difference"])
         for r in rows:
@@ -304,7 +305,8 @@ def write_table_a1(rows, out_dir, *, note: str = "") -> None:
                 cells.append(f"{_f(r['rate']) or '–'} / {_f(r['paper_rate'])}{mark}")
             lines.append(f"| {model} | {method} | " + " | ".join(cells) + " |")
     lines += ["", "`*`: differs from the paper by more than 0.2."]
-    (out / "table_a1.md").write_text("\n".join(lines) + "\n")
+    with atomic_open(out / "table_a1.md") as fh:
+        fh.write("\n".join(lines) + "\n")
 
 
 def write_runs_csv(summaries, path) -> None:
@@ -314,7 +316,7 @@ def write_runs_csv(summaries, path) -> None:
     cols = ["model", "element", "n", "param", "interface", "viscosity", "recovery", "ppc", "layout", "seed",
             "n_dofs", "n_mixed_cells", "div_residual"]
     err_cols = [f"{norm}_{f}" for norm in ("rms", "max", "max_normalised") for f in FIELDS]
-    with open(path, "w", newline="") as fh:
+    with atomic_open(path, newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols + err_cols + ["seconds"])
         for s in sorted(summaries, key=lambda s: (s["model"], s["element"], s["viscosity"], s["recovery"], s["n"])):

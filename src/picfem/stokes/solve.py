@@ -149,8 +149,8 @@ def solve_stokes(
     solver : str
         Linear solver back-end, see :func:`picfem.stokes.linsolve.factorize`.
     penalty : float
-        Penalty factor relative to each cell's largest viscosity. It sets
-        how fast the iteration converges, not the answer.
+        Penalty factor relative to each cell's largest viscosity times its
+        aspect ratio. It sets how fast the iteration converges, not the answer.
     tol : float
         Stop when the relative divergence residual falls below this (or when
         rounding stops it falling; a residual above 1e-9 is logged as a warning).
