@@ -226,9 +226,10 @@ def _run_study(args, cases, *, desc, table_a1=False, note="", out_dir=None):
     print(f"{desc}: {counts['total']} runs, {counts['skipped']} already in the store, {counts['ran']} run now")
     if len(summaries) < counts["total"]:
         print(f"{counts['total'] - len(summaries)} runs still to do: run the same command again to resume")
-    out_dir = out_dir or args.out
     import os
+    from pathlib import Path
 
+    out_dir = Path(out_dir or args.out)
     files = write_study_outputs(summaries, out_dir, table_a1=table_a1, figures=not args.no_figures, note=note,
                                 workers=args.workers or os.cpu_count() or 1)
     print(f"wrote {len(files)} files to {out_dir}/")
