@@ -47,3 +47,12 @@ def test_thin_sliver_is_seen_by_spacefiller():
     # interface 10% into the middle row: every cell of that row is mixed
     pr = build_problem("simple-shear", n=15, param=0.1)
     assert make_swarm(pr).mixed_cells().sum() == 15
+
+
+def test_random_layout_misses_thin_slivers_spacefiller_does_not():
+    # a cell cut 10 % from its edge: each of 32 random particles misses the strip with
+    # probability 0.9, so about 0.9^32 = 3.4 % of the 133 cells are not seen as mixed
+    pr = build_problem("simple-shear", n=133, param=0.1)
+    missed = 133 - make_swarm(pr, layout="random", seed=0).mixed_cells().sum()
+    assert 1 <= missed <= 12
+    assert make_swarm(pr).mixed_cells().sum() == 133
