@@ -36,6 +36,14 @@ def test_run_with_particles_reports_them():
     assert s["n_mixed_cells"] >= 9
 
 
+def test_scheme_options_change_the_result():
+    base = json.loads(run("run", "simple-shear", "--n", "9", "--alpha", "0.3", "--viscosity", "Element",
+                          "--json").stdout)["errors"]["rms"]["vx"]
+    counted = json.loads(run("run", "simple-shear", "--n", "9", "--alpha", "0.3", "--viscosity", "Element",
+                             "--scheme-option", "weighting=particles", "--json").stdout)["errors"]["rms"]["vx"]
+    assert base != pytest.approx(counted, rel=1e-3)
+
+
 def test_run_text_summary():
     out = run("run", "simple-shear", "--n", "7", "--viscosity", "Gauss-Hm2", "--recovery", "spr").stdout
     assert "sxy" in out and "mixed cells=7" in out
@@ -50,6 +58,8 @@ def test_run_text_summary():
     (["run", "simple-shear", "--viscosity", "Gauss-Hm0"], "positive"),
     (["run", "simple-shear", "--viscosity", "Direct", "--ppc", "0"], "ppc"),
     (["run", "simple-shear", "--recovery", "smooth"], "unknown recovery"),
+    (["run", "simple-shear", "--viscosity", "Direct", "--scheme-option", "radius=2"], "has no option 'radius'"),
+    (["run", "simple-shear", "--viscosity", "Node", "--scheme-option", "integral"], "KEY=VALUE"),
     (["run", "simple-shear", "--gamma", "0.3"], "--alpha"),
     (["study", "table-a1", "--methods", "Foo", "--out", "/tmp/picfem-never"], "unknown viscosity scheme"),
 ])

@@ -50,6 +50,16 @@ def _mesh_size(text):
     return _positive_int(text)
 
 
+def _scheme_options(args) -> dict:
+    opts = {}
+    for item in getattr(args, "scheme_option", None) or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--scheme-option takes KEY=VALUE, got {item!r}")
+        opts[key.strip()] = value.strip()
+    return opts
+
+
 def _model_options(args) -> dict:
     opts = {}
     if getattr(args, "reference", False):
@@ -80,6 +90,9 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--viscosity", default="exact",
                    help="pre-processing scheme: exact, Direct, Node, Element, Gauss-Hm<d>, Gauss-Am<d>, Gauss-Gm<d>")
     p.add_argument("--recovery", default="nodal", help="stress recovery: nodal, l2, spr, none; default nodal")
+    p.add_argument("--scheme-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="an option of the viscosity scheme, repeatable: integral=particles (Node: eq. 18 as a sum "
+                        "over particles), weighting=particles (Element: weight by particle counts)")
     p.add_argument("--ppc", type=_positive_int, default=32, help="particles per cell (default 32)")
     p.add_argument("--layout", default="spacefiller", help="particle layout: spacefiller (Sobol), random, regular")
     p.add_argument("--seed", type=int, default=0, help="random seed of the particle layout (default 0)")
@@ -148,6 +161,7 @@ def cmd_run(args) -> int:
         quadrature=args.quadrature,
         solver=args.solver,
         model_options=_model_options(args),
+        scheme_options=_scheme_options(args),
     )
     if args.out:
         from pathlib import Path
@@ -322,7 +336,7 @@ def cmd_plot_error_map(args) -> int:
     result = run_model(args.model, element=args.element, n=args.n, param=value, interface=args.interface,
                        viscosity=args.viscosity, recovery=args.recovery, ppc=args.ppc, layout=args.layout,
                        seed=args.seed, quadrature=args.quadrature, solver=args.solver,
-                       model_options=_model_options(args))
+                       model_options=_model_options(args), scheme_options=_scheme_options(args))
     stem = args.output or Path("results") / "figures" / (
         f"error_map_{args.model}_{args.element}_{result.summary['n']}_{args.viscosity}_{args.recovery}")
     files = plot_error_map(result, stem, fields=args.field, strain_rates=args.strain_rates)
