@@ -139,7 +139,8 @@ def _summary_text(s: dict) -> str:
     return "\n".join(lines)
 
 
-def cmd_run(args) -> int:
+def _run_from_args(args):
+    """The run that the options of ``_add_run_args`` describe."""
     from .models import get_model, run_model
 
     spec = get_model(args.model)
@@ -147,7 +148,7 @@ def cmd_run(args) -> int:
     if name is not None and name != spec.param:
         raise ValueError(f"--{name} does not apply to model {args.model!r}"
                          + (f"; it takes --{spec.param}" if spec.param else ""))
-    result = run_model(
+    return run_model(
         args.model,
         element=args.element,
         n=args.n,
@@ -163,6 +164,10 @@ def cmd_run(args) -> int:
         model_options=_model_options(args),
         scheme_options=_scheme_options(args),
     )
+
+
+def cmd_run(args) -> int:
+    result = _run_from_args(args)
     if args.out:
         from pathlib import Path
 
@@ -206,7 +211,7 @@ def _float_list(text):
         raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from None
 
 
-def _add_study_args(p, *, table=False):
+def _add_study_args(p):
     p.add_argument("--out", default="results", help="output folder (default results/)")
     p.add_argument("--store", default=None, help="result store (SQLite; default OUT/picfem.sqlite)")
     p.add_argument("--workers", type=_positive_int, default=None, help="local worker processes (default: cores)")
@@ -329,14 +334,9 @@ def cmd_plot_convergence(args) -> int:
 def cmd_plot_error_map(args) -> int:
     from pathlib import Path
 
-    from .models import run_model
     from .plot.error_map import plot_error_map
 
-    name, value = _param_of(args)
-    result = run_model(args.model, element=args.element, n=args.n, param=value, interface=args.interface,
-                       viscosity=args.viscosity, recovery=args.recovery, ppc=args.ppc, layout=args.layout,
-                       seed=args.seed, quadrature=args.quadrature, solver=args.solver,
-                       model_options=_model_options(args), scheme_options=_scheme_options(args))
+    result = _run_from_args(args)
     stem = args.output or Path("results") / "figures" / (
         f"error_map_{args.model}_{args.element}_{result.summary['n']}_{args.viscosity}_{args.recovery}")
     files = plot_error_map(result, stem, fields=args.field, strain_rates=args.strain_rates)
@@ -344,17 +344,10 @@ def cmd_plot_error_map(args) -> int:
     return 0
 
 
-def _compare_json(res):
-    import numpy as np
-
-    return {k: v for k, v in res.items() if not isinstance(v, np.ndarray)}
-
-
 def cmd_compare(args) -> int:
     from pathlib import Path
 
-    from .analysis.compare import compare, find_runs, load_run
-    from .plot.compare import plot_comparison
+    from .analysis.compare import compare_and_plot, find_runs, load_run
 
     ref_path = Path(args.reference)
     if ref_path.is_dir():
@@ -371,11 +364,8 @@ def cmd_compare(args) -> int:
     results = []
     for path in tests:
         test = load_run(path)
-        res = compare(test, reference, tip_radius=args.tip_radius)
-        if not args.no_figures:
-            for field in ("sxy", "sII"):
-                plot_comparison(test, res, out / f"compare_{test.name}_{field}", field=field)
-        results.append(_compare_json(res))
+        res, _ = compare_and_plot(test, reference, out, tip_radius=args.tip_radius, figures=not args.no_figures)
+        results.append(res)
     if args.json:
         print(dumps(results[0] if len(results) == 1 else {"runs": results}))
     else:
@@ -425,7 +415,7 @@ def build_parser() -> argparse.ArgumentParser:
     study = sub.add_parser("study", help="ensemble convergence studies (resumable, parallel)")
     ssub = study.add_subparsers(dest="study", required=True)
     p = ssub.add_parser("table-a1", help="the paper's Table A1: every model, element and method")
-    _add_study_args(p, table=True)
+    _add_study_args(p)
     p.add_argument("--models", type=_csv_list, default=None, help="models, comma-separated (default: all three)")
     p.add_argument("--elements", type=_csv_list, default=None, help="Q1,Q2 (default both)")
     p.add_argument("--methods", type=_csv_list, default=None, help="viscosity schemes (default: the 11 of Table A1)")

@@ -18,7 +18,7 @@ from ..io.fields import second_invariant
 from ..mesh.locate import locate_points
 from ..mesh.structured import Mesh
 
-__all__ = ["StoredRun", "load_run", "find_runs", "compare", "difference_summary", "THRESHOLD_MPA"]
+__all__ = ["StoredRun", "load_run", "find_runs", "compare", "compare_and_plot", "difference_summary", "THRESHOLD_MPA"]
 
 THRESHOLD_MPA = 10.0
 
@@ -131,3 +131,24 @@ def compare(test: StoredRun, reference: StoredRun, *, tip_radius: float | None =
         "ref_sII": second_invariant(ref),
         "sxy": test.stress[:, 2],
     }
+
+
+def compare_and_plot(test: StoredRun, reference: StoredRun, fig_dir, *, label: str | None = None,
+                     tip_radius: float | None = None, figures: bool = True) -> tuple[dict, list[Path]]:
+    """:func:`compare`, with a map and histogram per field in ``fig_dir``.
+
+    Returns
+    -------
+    summary : dict
+        The comparison without its arrays (JSON-ready).
+    files : list of Path
+        The figures written.
+    """
+    res = compare(test, reference, tip_radius=tip_radius)
+    files = []
+    if figures:
+        from ..plot.compare import plot_comparison
+
+        for field in ("sxy", "sII"):
+            files += plot_comparison(test, res, Path(fig_dir) / f"compare_{label or test.name}_{field}", field=field)
+    return {k: v for k, v in res.items() if not isinstance(v, np.ndarray)}, files

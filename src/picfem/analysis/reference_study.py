@@ -10,9 +10,7 @@ import json
 import logging
 from pathlib import Path
 
-import numpy as np
-
-from .compare import compare, load_run
+from .compare import compare_and_plot, load_run
 
 __all__ = ["REFERENCE_STUDIES", "run_reference_study"]
 
@@ -73,16 +71,11 @@ def run_reference_study(name: str, out_dir, *, quick: bool = False, model_option
     rows, files = [], []
     for label, *_ in spec["runs"][1:]:
         test = load_run(paths[label])
-        res = compare(test, reference, tip_radius=tip_radius)
-        res["label"] = label
-        res["n_mixed_cells"] = test.summary.get("n_mixed_cells")
-        res["seconds"] = test.summary["timings"]["total"]
-        if figures:
-            from ..plot.compare import plot_comparison
-
-            for field in ("sxy", "sII"):
-                files += plot_comparison(test, res, out / "figures" / f"compare_{label}_{field}", field=field)
-        rows.append({k: v for k, v in res.items() if not isinstance(v, np.ndarray)})
+        res, figs = compare_and_plot(test, reference, out / "figures", label=label, tip_radius=tip_radius,
+                                     figures=figures)
+        files += figs
+        rows.append({**res, "label": label, "n_mixed_cells": test.summary.get("n_mixed_cells"),
+                     "seconds": test.summary["timings"]["total"]})
     summary = {"study": name, "quick": quick, "reference": reference.name,
                "reference_n_mixed_cells": reference.summary.get("n_mixed_cells"),
                "reference_seconds": reference.summary["timings"]["total"], "runs": rows}

@@ -8,7 +8,7 @@ import numpy as np
 
 from .elements import ReferenceElement
 
-__all__ = ["CellValues", "cell_values", "map_points"]
+__all__ = ["CellValues", "cell_values", "map_points", "jacobian"]
 
 
 @dataclass(frozen=True)
@@ -36,8 +36,8 @@ class CellValues:
     dV: np.ndarray
 
 
-def _jacobian(coords: np.ndarray, dN_ref: np.ndarray) -> np.ndarray:
-    # J[c, q, i, j] = d x_i / d xi_j
+def jacobian(coords: np.ndarray, dN_ref: np.ndarray) -> np.ndarray:
+    """(n_cells, n_qp, 2, 2) ``d x_i / d xi_j`` from node coordinates and reference gradients (n_qp, n_basis, 2)."""
     return np.einsum("cai,qaj->cqij", coords, dN_ref)
 
 
@@ -60,7 +60,7 @@ def cell_values(
     """
     N = element.values(points)
     dN_ref = element.gradients(points)
-    J = _jacobian(coords, dN_ref)
+    J = jacobian(coords, dN_ref)
     detJ = J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0]
     if np.any(detJ <= 0):
         bad = np.unique(np.nonzero(detJ <= 0)[0])

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 
-from . import save_figure
-
 from ..analysis.rates import convergence_rate
+from . import save_figure
 
 __all__ = ["plot_convergence", "FIELD_LABELS"]
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..fem.mapping import jacobian
 from .assembly import (
     assemble_matrix,
     assemble_vector,
@@ -62,7 +63,7 @@ def _aspect_ratio(disc: Discretisation) -> np.ndarray:
     The inf-sup constant of thin cells is small, so the penalty there grows
     with the aspect ratio to keep the pressure iteration short.
     """
-    J = np.einsum("cai,qaj->cqij", disc.mesh.cell_coords, disc.mesh.element.gradients(disc.quadrature.points))
+    J = jacobian(disc.mesh.cell_coords, disc.mesh.element.gradients(disc.quadrature.points))
     # singular values of 2 x 2 matrices: s1^2 + s2^2 = |J|_F^2, s1 s2 = |det J|
     fro = (J**2).sum(axis=(-1, -2))
     det = np.abs(J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0])
