@@ -27,7 +27,7 @@ def test_one_material_every_scheme_agrees(element):
 
 
 def test_one_material_same_solution():
-    sols = [run_model("simple-shear", n=7, interface=0.999, viscosity=v).summary["errors"]["rms"]["vx"]
+    sols = [run_model("simple-shear", n=7, interface=1 - 1e-9, viscosity=v).summary["errors"]["rms"]["vx"]
             for v in ("Direct", "Node", "Element", "Gauss-Hm2")]
     # interface above every particle: one material, identical runs
     assert np.allclose(sols, sols[0], rtol=1e-10)
