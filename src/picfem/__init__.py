@@ -1,3 +1,3 @@
 """picfem: particle-in-cell finite element Stokes modelling and stress recovery."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

@@ -489,7 +489,7 @@ def main(argv=None) -> int:
     logging.getLogger("picfem.analysis.study").setLevel(min(logging.INFO, logging.getLogger().level))
     import sqlite3
 
-    from .stokes.linsolve import SingularSystemError
+    from .stokes.errors import SingularSystemError
 
     try:
         return args.func(args)

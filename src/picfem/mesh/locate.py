@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .structured import Mesh
 
@@ -105,6 +104,8 @@ def locate_points(mesh: Mesh, xy, *, tol: float = 1e-10, n_candidates: int | Non
     xi_out = np.zeros((n, 2))
     if n == 0:
         return cell, xi_out
+    from scipy.spatial import cKDTree  # here, not at import: most commands never locate points
+
     tree = cKDTree(mesh.cell_centres)
     todo = np.arange(n)
     element = mesh.element

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, TYPE_CHECKING
 
 import numpy as np
 
-from ..stokes.solve import StokesSolution
+if TYPE_CHECKING:
+    from ..stokes.solve import StokesSolution
+
 
 __all__ = ["stress_components_qp", "RECOVERY", "register", "recover", "recovery_names"]
 

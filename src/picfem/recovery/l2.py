@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from ..stokes.assembly import assemble_matrix
-from ..stokes.linsolve import factorize
-from ..stokes.solve import StokesSolution
 from .base import register, stress_components_qp
+
+if TYPE_CHECKING:
+    from ..stokes.solve import StokesSolution
 
 __all__ = ["l2_projection", "l2_project_values"]
 
@@ -23,6 +25,9 @@ def l2_project_values(disc, values_qp: np.ndarray, *, solver: str = "auto") -> n
     -------
     (n_dof_nodes, k) ndarray
     """
+    from ..stokes.assembly import assemble_matrix
+    from ..stokes.linsolve import factorize
+
     nodes = disc.mesh.cell_dof_nodes
     n = disc.mesh.n_dof_nodes
     wN = disc.qp.dV[:, :, None] * disc.qp.N[None]

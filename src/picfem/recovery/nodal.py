@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from ..stokes.solve import StokesSolution
 from .base import register, stress_components_qp
+
+if TYPE_CHECKING:
+    from ..stokes.solve import StokesSolution
 
 __all__ = ["nodal_average", "nodal_average_values"]
 

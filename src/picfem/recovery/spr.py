@@ -15,11 +15,15 @@ that the viscosity is the one the solve used.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..fem.mapping import cell_values
-from ..stokes.solve import StokesSolution
 from .base import register
+
+if TYPE_CHECKING:
+    from ..stokes.solve import StokesSolution
 
 __all__ = ["spr", "spr_fit", "sampling_points"]
 

@@ -18,13 +18,11 @@ from typing import Callable, Protocol
 import numpy as np
 import scipy.sparse as sp
 
+from .errors import SingularSystemError
+
 __all__ = ["Factor", "factorize", "available_solvers", "SOLVERS", "PREFERENCE", "SingularSystemError"]
 
 log = logging.getLogger(__name__)
-
-
-class SingularSystemError(RuntimeError):
-    """The linear system could not be factorised or solved (it is singular)."""
 
 
 class Factor(Protocol):

@@ -13,7 +13,6 @@ quadrature point with no particle in reach keeps its Direct value.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .direct import direct
 from .registry import SchemeSpec, register_scheme
@@ -42,6 +41,8 @@ def particles_within(mesh, positions: np.ndarray, points: np.ndarray, radius: fl
         ghosts_hi = pos[hi] - [width, 0.0]
         pos = np.concatenate([pos, ghosts_lo, ghosts_hi])
         owner = np.concatenate([owner, owner[lo], owner[hi]])
+    from scipy.spatial import cKDTree  # imported by the Gauss schemes only
+
     pairs = cKDTree(points).sparse_distance_matrix(cKDTree(pos), radius, output_type="ndarray")
     return pairs["i"].astype(np.int64), owner[pairs["j"]], pairs["v"]
 
