@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..fem.mapping import cell_values
+from ..fem.mapping import cell_values, gradient
 from ..fem.quadrature import composite_rule
 from ..stokes.discretisation import pressure_basis
 from ..stokes.solve import StokesSolution
@@ -64,16 +64,16 @@ def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_p
     mesh = disc.mesh
     cv = cell_values(mesh.cell_coords[cells], mesh.element, ref_points, gradients=stress_nodes is None)
     dofn = mesh.cell_dof_nodes[cells]
-    vel = np.einsum("qa,cai->cqi", cv.N, sol.velocity[dofn])
+    vel = cv.N[None] @ sol.velocity[dofn]
     psi = pressure_basis(mesh, cv.x, cells)
-    p = np.einsum("cqm,cm->cq", psi, sol.pressure[cells])
+    p = (psi @ sol.pressure[cells][:, :, None])[:, :, 0]
     if stress_nodes is None:
-        L = np.einsum("cai,cqaj->cqij", sol.velocity[dofn], cv.dN)
+        L = gradient(sol.velocity[dofn], cv.dN)
         nearest = np.argmin(((ref_points[:, None, :] - disc.quadrature.points[None]) ** 2).sum(-1), axis=1)
         eta = sol.eta_qp[cells][:, nearest]
         s = np.stack([2 * eta * L[..., 0, 0], 2 * eta * L[..., 1, 1], eta * (L[..., 0, 1] + L[..., 1, 0])], -1)
     else:
-        s = np.einsum("qa,cak->cqk", cv.N, stress_nodes[dofn])
+        s = cv.N[None] @ stress_nodes[dofn]
     return cv, np.concatenate([vel, p[..., None], s], axis=-1)
 
 

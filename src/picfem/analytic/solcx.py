@@ -102,10 +102,11 @@ class SolCx(ExactSolution):
     def _Psi_all(self, x: np.ndarray, kmax: int = 4) -> list[np.ndarray]:
         """Psi and its derivatives up to order ``kmax - 1`` at ``x`` (n,)."""
         right = x >= self.x_c
-        a, b, c, d = np.where(right[:, None], self._coef[1], self._coef[0]).T
+        a, b, c, d = self._coef[right.astype(np.intp)].T
         eta = np.where(right, self.eta_b, self.eta_a)
         s = x - self.x_c
-        ep, em = np.exp(PI * s), np.exp(-PI * s)
+        ep = np.exp(PI * s)
+        em = 1.0 / ep
         sn, cs = np.sin(PI * x), np.cos(PI * x)
         trig = (sn, cs, -sn, -cs)
         out = []
@@ -123,10 +124,14 @@ class SolCx(ExactSolution):
         P0, P1, P2, P3 = self._Psi_all(x)
         eta = self.viscosity(xy)
         cy, sy = np.cos(PI * y), np.sin(PI * y)
-        txx = 2 * eta * PI * cy * P1
-        txy = -eta * sy * (P2 + PI**2 * P0)
-        p = cy * (eta * (P3 - PI**2 * P1) - np.cos(PI * x)) / PI
-        return np.column_stack([PI * cy * P0, -sy * P1, p, txx, -txx, txy])
+        out = np.empty((len(x), 6))
+        out[:, 0] = PI * cy * P0
+        out[:, 1] = -sy * P1
+        out[:, 2] = cy * (eta * (P3 - PI**2 * P1) - np.cos(PI * x)) / PI
+        out[:, 3] = 2 * eta * PI * cy * P1
+        out[:, 4] = -out[:, 3]
+        out[:, 5] = -eta * sy * (P2 + PI**2 * P0)
+        return out
 
     def viscosity(self, xy):
         x = as_points(xy)[:, 0]

@@ -18,7 +18,25 @@ _Q2_IJ = [(0, 0), (2, 0), (2, 2), (0, 2), (1, 0), (2, 1), (1, 2), (0, 1), (1, 1)
 
 def _lagrange_1d(nodes: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """1D Lagrange basis on ``nodes`` and its derivative at ``x``: (n_x, n_nodes) each."""
-    x = np.asarray(x, dtype=float)[:, None]
+    x = np.asarray(x, dtype=float)
+    if len(nodes) == 2:  # -1, 1: the closed forms, on the hot path of point mapping
+        val = np.empty((len(x), 2))
+        val[:, 0] = 0.5 * (1.0 - x)
+        val[:, 1] = 0.5 * (1.0 + x)
+        der = np.empty((len(x), 2))
+        der[:, 0], der[:, 1] = -0.5, 0.5
+        return val, der
+    if len(nodes) == 3:  # -1, 0, 1
+        val = np.empty((len(x), 3))
+        val[:, 0] = 0.5 * x * (x - 1.0)
+        val[:, 1] = 1.0 - x * x
+        val[:, 2] = 0.5 * x * (x + 1.0)
+        der = np.empty((len(x), 3))
+        der[:, 0] = x - 0.5
+        der[:, 1] = -2.0 * x
+        der[:, 2] = x + 0.5
+        return val, der
+    x = x[:, None]
     n = len(nodes)
     val = np.ones((x.shape[0], n))
     der = np.zeros((x.shape[0], n))

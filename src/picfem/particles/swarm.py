@@ -7,7 +7,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ..fem.mapping import map_points
+from ..fem.mapping import map_cell_points
 from ..mesh.locate import locate_points
 from ..mesh.structured import Mesh
 from .layouts import layout_points
@@ -134,7 +134,7 @@ def make_swarm(problem, *, ppc: int = 32, layout: str = "spacefiller", seed: int
     local = layout_points(layout, ppc, mesh.n_cells, seed)
     n = local.shape[1]
     cell = np.repeat(np.arange(mesh.n_cells), n)
+    positions = map_cell_points(mesh.cell_coords, mesh.element, local).reshape(-1, 2)
     local = np.ascontiguousarray(local.reshape(-1, 2))
-    positions = map_points(mesh.cell_coords[cell], mesh.element, local)
     material = np.asarray(problem.material_at(positions), dtype=np.int64)
     return Swarm(mesh, positions, cell, local, material, table)

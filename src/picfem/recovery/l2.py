@@ -32,7 +32,7 @@ def l2_project_values(disc, values_qp: np.ndarray, *, solver: str = "auto") -> n
     n = disc.mesh.n_dof_nodes
     wN = disc.qp.dV[:, :, None] * disc.qp.N[None]
     X = assemble_matrix(nodes, np.einsum("cqa,qb->cab", wN, disc.qp.N), n)
-    rhs = np.einsum("cqa,cqk->cak", wN, values_qp)
+    rhs = np.swapaxes(wN, 1, 2) @ values_qp
     factor = factorize(X, solver)
     cols = []
     for k in range(values_qp.shape[-1]):

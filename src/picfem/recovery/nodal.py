@@ -29,7 +29,7 @@ def nodal_average_values(disc, values_qp: np.ndarray) -> np.ndarray:
     n = disc.mesh.n_dof_nodes
     wN = disc.qp.dV[:, :, None] * disc.qp.N[None]  # (c, q, a)
     denom = np.bincount(nodes.ravel(), weights=wN.sum(axis=1).ravel(), minlength=n)
-    num = np.einsum("cqa,cqk->cak", wN, values_qp)
+    num = np.swapaxes(wN, 1, 2) @ values_qp
     out = np.stack(
         [np.bincount(nodes.ravel(), weights=num[..., k].ravel(), minlength=n) for k in range(values_qp.shape[-1])],
         axis=-1,

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..fem.mapping import cell_values
+from ..fem.mapping import cell_values, gradient
 from .base import register
 
 if TYPE_CHECKING:
@@ -129,7 +129,7 @@ def spr(sol: StokesSolution) -> np.ndarray:
     mesh = disc.mesh
     ref = sampling_points(mesh.degree)
     cv = cell_values(mesh.cell_coords, mesh.element, ref)
-    L = np.einsum("cai,cqaj->cqij", sol.cell_velocity(), cv.dN)
+    L = gradient(sol.cell_velocity(), cv.dN)
     exx, eyy, exy = L[..., 0, 0], L[..., 1, 1], 0.5 * (L[..., 0, 1] + L[..., 1, 0])
     qpts = disc.quadrature.points
     nearest = np.argmin(((ref[:, None, :] - qpts[None, :, :]) ** 2).sum(-1), axis=1)

@@ -41,12 +41,13 @@ def divergence_local(disc: Discretisation) -> np.ndarray:
     """Cell matrices of ``-int q div u``: (n_cells, n_p, 2 n_basis)."""
     G = disc.qp.dN
     c, q, a, _ = G.shape
-    return -np.einsum("cq,cqm,cqai->cmai", disc.qp.dV, disc.psi_qp, G).reshape(c, disc.n_p, 2 * a)
+    wpsi = disc.qp.dV[:, :, None] * disc.psi_qp  # (c, q, m)
+    return -(np.swapaxes(wpsi, 1, 2) @ G.reshape(c, q, 2 * a))
 
 
 def pressure_mass_local(disc: Discretisation) -> np.ndarray:
     """Cell pressure mass matrices ``int p q``: (n_cells, n_p, n_p)."""
-    return np.einsum("cq,cqm,cqn->cmn", disc.qp.dV, disc.psi_qp, disc.psi_qp)
+    return np.swapaxes(disc.qp.dV[:, :, None] * disc.psi_qp, 1, 2) @ disc.psi_qp
 
 
 def load_local(disc: Discretisation, f_qp: np.ndarray) -> np.ndarray:
@@ -61,7 +62,8 @@ def load_local(disc: Discretisation, f_qp: np.ndarray) -> np.ndarray:
     (n_cells, 2 n_basis) ndarray
     """
     c = disc.mesh.n_cells
-    return np.einsum("cq,qa,cqi->cai", disc.qp.dV, disc.qp.N, f_qp).reshape(c, -1)
+    wN = disc.qp.dV[:, :, None] * disc.qp.N[None]  # (c, q, a)
+    return (np.swapaxes(wN, 1, 2) @ f_qp).reshape(c, -1)
 
 
 def assemble_matrix(dofs: np.ndarray, local: np.ndarray, n: int) -> sp.csr_matrix:

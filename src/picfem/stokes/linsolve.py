@@ -29,7 +29,26 @@ class Factor(Protocol):
     def solve(self, b: np.ndarray) -> np.ndarray: ...
 
 
-_PARDISO_POOL: list = []
+_PARDISO_POOL: list = []  # blank solver handles
+# Handles that hold the symbolic analysis (reordering, elimination tree) of a
+# sparsity pattern, keyed by the pattern: a study solves many matrices of one
+# pattern (one per scheme and ensemble member), and the analysis is the
+# larger part of a factorisation (PARDISO phase 11 is ~2x phase 22 here).
+_ANALYSED: dict = {}
+_ANALYSED_MAX = 4
+# Patterns this large are analysed afresh each time: holding their analysis
+# would hold gigabytes.
+_REUSE_MAX_NNZ = 5_000_000
+# Systems smaller than this are factorised and solved on one MKL thread.
+_THREADS_FROM = 100_000
+
+
+def _pattern_key(A: sp.csr_matrix) -> tuple:
+    import hashlib
+
+    h = hashlib.blake2b(A.indptr.tobytes(), digest_size=16)
+    h.update(A.indices.tobytes())
+    return (A.shape[0], A.nnz, h.hexdigest())
 
 
 def _point_pypardiso_at_mkl() -> None:
@@ -45,30 +64,78 @@ def _point_pypardiso_at_mkl() -> None:
 class _Pardiso:
     # Creating a PyPardisoSolver searches the file system for MKL (~0.4 s), so
     # solver handles are pooled and handed back when a factor is released.
+    # The phases are called one by one (pypardiso's set_phase and its call into
+    # MKL): analysis (11) once per pattern, numeric factorisation (22) per
+    # matrix, solve (33) per right-hand side.
     def __init__(self, A: sp.csr_matrix):
-        _point_pypardiso_at_mkl()
-        from pypardiso import PyPardisoSolver
-
         self._A = sp.triu(A, format="csr")
         self._A.sort_indices()
-        self._solver = _PARDISO_POOL.pop() if _PARDISO_POOL else PyPardisoSolver(mtype=2)
-        self._solver.set_matrix_type(2)  # real symmetric positive definite
+        if not np.diff(self._A.indptr).all():
+            raise SingularSystemError("PARDISO could not factorise the matrix: it has an empty row (singular)")
+        self._key = _pattern_key(self._A) if self._A.nnz <= _REUSE_MAX_NNZ else None
+        self._solver = _ANALYSED.pop(self._key, None)
         try:
-            self._solver.factorize(self._A)
+            if self._solver is None:
+                self._solver = _blank_pardiso()
+                self._phase(11)
+            self._phase(22)
         except Exception as exc:  # PyPardisoError carries MKL's error code
+            self._release(keep=False)
             raise SingularSystemError(f"PARDISO could not factorise the matrix: {exc}") from exc
 
+    def _phase(self, phase, b=None):
+        self._solver.set_phase(phase)
+        rhs = np.zeros((self._A.shape[0], 1)) if b is None else np.asfortranarray(b, dtype=float)
+        # threads cost more than they give below ~10^5 unknowns (benchmarks/solvers.py)
+        threads = 1 if self._A.shape[0] < _THREADS_FROM else 0
+        set_local = getattr(self._solver.libmkl, "MKL_Set_Num_Threads_Local", None)
+        previous = set_local(threads) if (threads and set_local is not None) else None
+        try:
+            return self._solver._call_pardiso(self._A, rhs)
+        finally:
+            if previous is not None:
+                set_local(previous)
+
     def solve(self, b):
-        return self._solver.solve(self._A, np.asarray(b, dtype=float))
+        return self._phase(33, np.asarray(b, dtype=float))
+
+    def _release(self, keep: bool):
+        solver, self._solver = self._solver, None
+        if solver is None:
+            return
+        if keep and self._key is not None:
+            solver.free_memory(everything=False)  # the numeric factor goes; the analysis stays
+            _ANALYSED[self._key] = solver
+            while len(_ANALYSED) > _ANALYSED_MAX:  # the oldest pattern goes first
+                old = _ANALYSED.pop(next(iter(_ANALYSED)))
+                old.free_memory(everything=True)
+                _PARDISO_POOL.append(old)
+        else:
+            solver.free_memory(everything=True)
+            _PARDISO_POOL.append(solver)
 
     def __del__(self):
-        solver = getattr(self, "_solver", None)
-        if solver is not None:
-            try:
-                solver.free_memory(everything=True)
-            except Exception:  # interpreter shutting down
-                return
-            _PARDISO_POOL.append(solver)
+        try:
+            self._release(keep=True)
+        except Exception:  # interpreter shutting down
+            return
+
+
+def _blank_pardiso():
+    _point_pypardiso_at_mkl()
+    from pypardiso import PyPardisoSolver
+
+    solver = _PARDISO_POOL.pop() if _PARDISO_POOL else PyPardisoSolver(mtype=2)
+    solver.set_matrix_type(2)  # real symmetric positive definite
+    return solver
+
+
+def release_analyses() -> None:
+    """Free every kept symbolic analysis (the pool of blank handles stays)."""
+    while _ANALYSED:
+        _, solver = _ANALYSED.popitem()
+        solver.free_memory(everything=True)
+        _PARDISO_POOL.append(solver)
 
 
 class _Cholmod:

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..fem.mapping import jacobian
+from ..fem.mapping import gradient, jacobian
 from .assembly import (
     assemble_matrix,
     assemble_vector,
@@ -112,7 +112,7 @@ class StokesSolution:
 
     def velocity_gradient_qp(self) -> np.ndarray:
         """(n_cells, n_qp, 2, 2) ``d v_i / d x_j`` at the quadrature points."""
-        return np.einsum("cai,cqaj->cqij", self.cell_velocity(), self.disc.qp.dN)
+        return gradient(self.cell_velocity(), self.disc.qp.dN)
 
     def strain_rate_qp(self) -> np.ndarray:
         """(n_cells, n_qp, 2, 2) strain rate at the quadrature points."""
@@ -131,7 +131,7 @@ def solve_stokes(
     *,
     body_force_qp: np.ndarray | None = None,
     solver: str = "auto",
-    penalty: float = 1e4,
+    penalty: float = 1e5,
     tol: float = 1e-13,
     max_iterations: int = 300,
     normalise_pressure: bool = True,
@@ -207,13 +207,13 @@ def solve_stokes(
         return assemble_vector(dofs, local, n)
 
     def Bu(uvec):  # (c, n_p): -int q div u per cell
-        return np.einsum("cmx,cx->cm", B, uvec[dofs])
+        return (B @ uvec[dofs][:, :, None])[:, :, 0]
 
     def Bt(q):  # B^T q on the free unknowns
-        return scatter(np.einsum("cmx,cm->cx", B, q))[free]
+        return scatter((q[:, None, :] @ B)[:, 0, :])[free]
 
     def Mp_apply(r):
-        return np.einsum("cmn,cn->cm", Mp_inv, r)
+        return (Mp_inv @ r[:, :, None])[:, :, 0]
 
     checked = []
 
@@ -288,14 +288,14 @@ def solve_stokes(
     p = np.zeros((n_cells, disc.n_p))
 
     def momentum_residual():  # F - K u - B^T p, free unknowns, with the unpenalised K
-        return (F - scatter(np.einsum("cxy,cy->cx", K, u[dofs]) + np.einsum("cmx,cm->cx", B, p)))[free]
+        return (F - scatter((K @ u[dofs][:, :, None])[:, :, 0] + (p[:, None, :] @ B)[:, 0, :]))[free]
 
     grad_norm = None
 
     def divergence(uvec):  # (below tol?, ||P div u|| / ||grad u||), the norm fixed by the first call
         nonlocal grad_norm
         if grad_norm is None:
-            L = np.einsum("cai,cqaj->cqij", uvec[dofs].reshape(n_cells, -1, 2), disc.qp.dN)
+            L = gradient(uvec[dofs].reshape(n_cells, -1, 2), disc.qp.dN)
             grad_norm = np.sqrt(float(np.einsum("cq,cqij,cqij->", disc.qp.dV, L, L))) or 1.0
         r = Bu(uvec)
         res = np.sqrt(max(float(np.einsum("cm,cm->", r, Mp_apply(r))), 0.0)) / grad_norm
@@ -306,8 +306,11 @@ def solve_stokes(
 
     div_res = np.inf
     total_it = 0
+    prev_mom = np.inf
     # outer iterative refinement on the true saddle-point residuals recovers the
-    # digits that the penalty's conditioning costs each inner solve
+    # digits that the penalty's conditioning costs each inner solve; it stops at
+    # rounding (1e-13), or once a round gains less than a factor 10 (the floor
+    # of this system's rounding, often a few 1e-13)
     for outer in range(4):
         r_mom = momentum_residual()
         r_div = Bu(u)
@@ -319,8 +322,9 @@ def solve_stokes(
         _, div_res = divergence(u)
         mom = np.linalg.norm(momentum_residual()) / max(np.linalg.norm(F[free]), np.linalg.norm(r_mom), 1e-300)
         log.debug("Stokes refinement %d: momentum residual %.2e, divergence residual %.2e", outer, mom, div_res)
-        if mom < 1e-13 and div_res < max(tol, 1e-12):
+        if div_res < max(tol, 1e-12) and (mom < 1e-13 or mom > 0.1 * prev_mom):
             break
+        prev_mom = mom
     it = total_it
     if div_res >= 1e-9:
         log.warning("Stokes iteration stopped after %d updates at divergence residual %.2e", it, div_res)

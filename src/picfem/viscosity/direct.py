@@ -22,7 +22,7 @@ def nearest_particle_in_cell(disc, swarm) -> np.ndarray:
         xq = x_qp[s:s + _BLOCK]
         d2 = (
             (xq**2).sum(-1)[:, :, None]
-            - 2 * np.einsum("bqi,bwi->bqw", xq, pos)
+            - 2 * (xq @ np.swapaxes(pos, 1, 2))
             + (pos**2).sum(-1)[:, None, :]
         )
         d2[np.broadcast_to(idx[:, None, :] < 0, d2.shape)] = np.inf

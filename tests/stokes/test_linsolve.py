@@ -1,0 +1,48 @@
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from picfem.stokes import linsolve
+from picfem.stokes.linsolve import SingularSystemError, available_solvers, factorize
+
+
+def _spd(n, seed, scale=1.0):
+    # a 2-D Laplacian plus a random positive diagonal: SPD, one pattern for every seed
+    rng = np.random.default_rng(seed)
+    T = sp.diags([-np.ones(n - 1), 2 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1])
+    I = sp.identity(n)
+    A = sp.kron(T, I) + sp.kron(I, T) + sp.diags(rng.uniform(0.1, 2.0, n * n))
+    return sp.csr_matrix(A * scale)
+
+
+@pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
+def test_pardiso_reuses_the_analysis_of_a_pattern_and_stays_exact():
+    linsolve.release_analyses()
+    b = np.random.default_rng(0).normal(size=30 * 30)
+    for seed in range(6):  # same pattern, new values each time
+        A = _spd(30, seed, scale=10.0**seed)
+        x = factorize(A, "pardiso").solve(b)
+        assert np.linalg.norm(A @ x - b) <= 1e-12 * np.linalg.norm(b)
+    assert len(linsolve._ANALYSED) == 1
+    # more patterns than are kept: the oldest analysis is freed, answers stay right
+    for n in range(10, 10 + 2 * linsolve._ANALYSED_MAX):
+        A = _spd(n, 1)
+        bn = np.ones(n * n)
+        x = factorize(A, "pardiso").solve(bn)
+        assert np.linalg.norm(A @ x - bn) <= 1e-12 * np.linalg.norm(bn)
+    assert len(linsolve._ANALYSED) == linsolve._ANALYSED_MAX
+    # two live factors of one pattern do not share a handle
+    A1, A2 = _spd(12, 1), _spd(12, 2)
+    f1, f2 = factorize(A1, "pardiso"), factorize(A2, "pardiso")
+    b = np.ones(144)
+    assert np.allclose(A1 @ f1.solve(b), b, atol=1e-12) and np.allclose(A2 @ f2.solve(b), b, atol=1e-12)
+    linsolve.release_analyses()
+    assert not linsolve._ANALYSED
+
+
+@pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
+def test_pardiso_empty_row_is_singular():
+    A = sp.csr_matrix(np.diag([1.0, 0.0, 2.0]))
+    A.eliminate_zeros()
+    with pytest.raises(SingularSystemError, match="singular"):
+        factorize(A, "pardiso")
