@@ -156,3 +156,40 @@ def test_table_a1_definition_and_paper_numbers(tmp_path):
     write_table_a1(rows, tmp_path)
     md = (tmp_path / "table_a1.md").read_text()
     assert md.count("\n| ") == 34  # header and 33 rows
+
+
+def _close(a, b):
+    # nested dicts of errors, equal to rounding
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_close(a[k], b[k]) for k in a)
+    if a is None or b is None:
+        return a is b
+    return abs(a - b) <= 1e-9 * max(abs(a), abs(b), 1e-300) + 1e-15
+
+
+@pytest.mark.parametrize("model,element,param", [("solcx", "Q1", 0.35), ("simple-shear-distorted", "Q2", 0.8)])
+def test_a_group_on_one_context_gives_the_single_runs_answers(model, element, param):
+    from picfem.analysis.study import group_cases, run_group
+    from picfem.models import run_model
+
+    cases = [Case(model, element, 7, param, v, r) for v in ("Direct", "Element", "Gauss-Hm2", "exact")
+             for r in ("nodal", "spr")]
+    # a second ensemble member on the same mesh (shares the discretisation where the mesh is the same)
+    other = Case(model, element, 7, 0.1 if model == "solcx" else 0.3, "Node", "nodal")
+    groups = group_cases(cases + [other])
+    assert sorted(len(g) for g in groups) == [1, len(cases)]
+    for group in groups:
+        for case, summary in run_group(group):
+            single = run_model(case.model, element=case.element, n=case.n, param=case.param,
+                               viscosity=case.viscosity, recovery=case.recovery).summary
+            assert summary["viscosity"] == case.viscosity and summary["recovery"] == case.recovery
+            assert _close(summary["errors"], single["errors"])
+            assert summary["n_mixed_cells"] == single["n_mixed_cells"]
+
+
+def test_workers_run_one_blas_thread():
+    code = ("from picfem.analysis.study import _one_thread_per_worker; import numpy, threadpoolctl;"
+            "_one_thread_per_worker();"
+            "print(max(i['num_threads'] for i in threadpoolctl.threadpool_info()))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "1"

@@ -46,3 +46,25 @@ def test_pardiso_empty_row_is_singular():
     A.eliminate_zeros()
     with pytest.raises(SingularSystemError, match="singular"):
         factorize(A, "pardiso")
+
+
+def test_matrix_pattern_assembles_the_free_block_and_its_triangle():
+    from picfem.models import build_problem
+    from picfem.stokes import discretise
+    from picfem.stokes.assembly import assemble_matrix, matrix_pattern
+
+    disc = discretise(build_problem("simple-shear", element="Q2", n=5).mesh)  # periodic: shared nodes
+    dofs, n = disc.velocity_dofs, disc.n_velocity_dofs
+    rng = np.random.default_rng(3)
+    local = rng.normal(size=(len(dofs), dofs.shape[1], dofs.shape[1]))
+    local = local + local.transpose(0, 2, 1)
+    keep = rng.random(n) > 0.2
+    full = assemble_matrix(dofs, local, n)[keep][:, keep]
+    for upper in (False, True):
+        A = matrix_pattern(dofs, n, keep, upper=upper).assemble(local)
+        ref = sp.triu(full) if upper else full
+        assert A.shape == ref.shape and A.has_sorted_indices
+        assert abs(A - ref).max() <= 1e-13 * abs(ref).max()
+    U = matrix_pattern(dofs, n, keep, upper=True).assemble(local)
+    x = rng.normal(size=U.shape[0])
+    assert np.allclose(linsolve.symmetric_matvec(U, x), full @ x, rtol=1e-13, atol=1e-12)

@@ -17,7 +17,7 @@ from ..fem.quadrature import composite_rule
 from ..stokes.discretisation import pressure_basis
 from ..stokes.solve import StokesSolution
 
-__all__ = ["FIELDS", "ErrorRule", "compute_errors", "numerical_fields", "exact_fields"]
+__all__ = ["FIELDS", "ErrorRule", "ErrorEvaluator", "compute_errors", "numerical_fields", "exact_fields"]
 
 FIELDS = ("vx", "vy", "p", "sxx", "syy", "sxy")
 
@@ -43,7 +43,7 @@ def exact_fields(exact, xy: np.ndarray) -> np.ndarray:
     return exact.fields(xy)
 
 
-def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_points: np.ndarray):
+def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_points: np.ndarray, cv=None):
     """Numerical fields at the same reference points of the given cells.
 
     Parameters
@@ -54,6 +54,9 @@ def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_p
         with ``eta`` from the nearest quadrature point of the cell.
     cells : (n,) ndarray of int
     ref_points : (n_pts, 2) ndarray
+    cv : CellValues, optional
+        The mapped rule on ``cells`` (with gradients where ``stress_nodes`` is
+        ``None``), when the caller has it already.
 
     Returns
     -------
@@ -62,7 +65,8 @@ def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_p
     """
     disc = sol.disc
     mesh = disc.mesh
-    cv = cell_values(mesh.cell_coords[cells], mesh.element, ref_points, gradients=stress_nodes is None)
+    if cv is None or (stress_nodes is None and cv.dN is None):
+        cv = cell_values(mesh.cell_coords[cells], mesh.element, ref_points, gradients=stress_nodes is None)
     dofn = mesh.cell_dof_nodes[cells]
     vel = cv.N[None] @ sol.velocity[dofn]
     psi = pressure_basis(mesh, cv.x, cells)
@@ -84,70 +88,94 @@ def _mixed_exact_cells(mesh, exact, cv_x) -> np.ndarray:
     return np.nonzero(both.min(axis=1) != both.max(axis=1))[0]
 
 
-def compute_errors(sol: StokesSolution, exact, stress_nodes, *, rule: ErrorRule = ErrorRule()) -> dict:
-    """RMS and maximum errors of ``vx, vy, p, tau_xx, tau_yy, tau_xy``.
+class ErrorEvaluator:
+    """The error rule of one mesh and exact solution, ready for many solutions.
 
-    Returns
-    -------
-    dict
-        ``rms`` (eq. 22, relative; ``None`` where the exact field is zero),
-        ``rms_abs`` (``sqrt(int err^2 / |Omega|)``), ``max`` (eq. 23) and
-        ``max_normalised`` (``max`` over ``max |exact|``; ``None`` where the
-        exact field is zero), each a dict keyed by field.
+    The rule's points, weights, the cells where the exact material changes
+    and the exact fields at every point depend only on the mesh and the exact
+    solution; a study evaluates them once for all the schemes it runs on one
+    model instance.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    exact : ExactSolution
+    rule : ErrorRule
     """
-    mesh = sol.disc.mesh
-    all_cells = np.arange(mesh.n_cells)
-    base = composite_rule(*rule.base)
-    fine = composite_rule(*rule.fine)
-    cv, num = numerical_fields(sol, stress_nodes, all_cells, base.points)
-    mixed = _mixed_exact_cells(mesh, exact, cv.x)
-    keep = np.ones(mesh.n_cells, dtype=bool)
-    keep[mixed] = False
 
-    err2 = np.zeros(6)
-    ana2 = np.zeros(6)
-    emax = np.zeros(6)
-    amax = np.zeros(6)
+    def __init__(self, mesh, exact, rule: ErrorRule = ErrorRule()):
+        self.mesh = mesh
+        base = composite_rule(*rule.base)
+        fine = composite_rule(*rule.fine)
+        cv = cell_values(mesh.cell_coords, mesh.element, base.points, gradients=False)
+        mixed = _mixed_exact_cells(mesh, exact, cv.x)
+        keep = np.ones(mesh.n_cells, dtype=bool)
+        keep[mixed] = False
+        self.keep, self.mixed = keep, mixed
+        self.area = float((cv.detJ * base.weights[None, :]).sum())
+        kept = _subset(cv, keep)
+        # (cells, reference points, mapped rule, weights, exact fields) per part
+        self._parts = [(np.nonzero(keep)[0], base.points, kept, (kept.detJ * base.weights[None, :]).reshape(-1),
+                        exact_fields(exact, kept.x.reshape(-1, 2)))]
+        if len(mixed):
+            cvf = cell_values(mesh.cell_coords[mixed], mesh.element, fine.points, gradients=False)
+            self._parts.append((mixed, fine.points, cvf, (cvf.detJ * fine.weights[None, :]).reshape(-1),
+                                exact_fields(exact, cvf.x.reshape(-1, 2))))
+        self._ana_nodes = exact_fields(exact, mesh.nodes)
 
-    def accumulate(cvals, numv, weights):
-        xy = cvals.x.reshape(-1, 2)
-        ana = exact_fields(exact, xy)
-        d = ana - numv.reshape(-1, 6)
-        w = (cvals.detJ * weights[None, :]).reshape(-1)
-        err2[:] += w @ (d * d)
-        ana2[:] += w @ (ana * ana)
-        if len(d):
+    def __call__(self, sol: StokesSolution, stress_nodes) -> dict:
+        """RMS and maximum errors of ``vx, vy, p, tau_xx, tau_yy, tau_xy``.
+
+        Returns
+        -------
+        dict
+            ``rms`` (eq. 22, relative; ``None`` where the exact field is zero),
+            ``rms_abs`` (``sqrt(int err^2 / |Omega|)``), ``max`` (eq. 23) and
+            ``max_normalised`` (``max`` over ``max |exact|``; ``None`` where the
+            exact field is zero), each a dict keyed by field.
+        """
+        mesh = self.mesh
+        if sol.disc.mesh.n_cells != mesh.n_cells:
+            raise ValueError("the solution lives on another mesh than this error rule")
+        err2 = np.zeros(6)
+        ana2 = np.zeros(6)
+        emax = np.zeros(6)
+        amax = np.zeros(6)
+        for cells, points, cv, w, ana in self._parts:
+            if len(cells) == 0:
+                continue
+            _, num = numerical_fields(sol, stress_nodes, cells, points, cv)
+            d = ana - num.reshape(-1, 6)
+            err2 += w @ (d * d)
+            ana2 += w @ (ana * ana)
             np.maximum(emax, np.abs(d).max(axis=0), out=emax)
             np.maximum(amax, np.abs(ana).max(axis=0), out=amax)
 
-    sub = _subset(cv, keep)
-    accumulate(sub, num[keep], base.weights)
-    if len(mixed):
-        cvf, numf = numerical_fields(sol, stress_nodes, mixed, fine.points)
-        accumulate(cvf, numf, fine.weights)
+        # nodes: velocity and recovered stress (pressure lives in cells)
+        ana_n = self._ana_nodes
+        num_n = np.full_like(ana_n, np.nan)
+        num_n[:, :2] = sol.velocity[mesh.node_dof]
+        if stress_nodes is not None:
+            num_n[:, 3:] = stress_nodes[mesh.node_dof]
+        dn = np.abs(ana_n - num_n)
+        has = ~np.isnan(dn[0])
+        emax[has] = np.maximum(emax[has], dn[:, has].max(axis=0))
+        amax[has] = np.maximum(amax[has], np.abs(ana_n[:, has]).max(axis=0))
 
-    # nodes: velocity and recovered stress (pressure lives in cells)
-    xy_nodes = mesh.nodes
-    ana_n = exact_fields(exact, xy_nodes)
-    num_n = np.full_like(ana_n, np.nan)
-    num_n[:, :2] = sol.velocity[mesh.node_dof]
-    if stress_nodes is not None:
-        num_n[:, 3:] = stress_nodes[mesh.node_dof]
-    dn = np.abs(ana_n - num_n)
-    has = ~np.isnan(dn[0])
-    emax[has] = np.maximum(emax[has], dn[:, has].max(axis=0))
-    amax[has] = np.maximum(amax[has], np.abs(ana_n[:, has]).max(axis=0))
+        tiny = 1e-14
+        out = {"rms": {}, "rms_abs": {}, "max": {}, "max_normalised": {}}
+        for i, f in enumerate(FIELDS):
+            out["rms_abs"][f] = float(np.sqrt(err2[i] / self.area))
+            out["max"][f] = float(emax[i])
+            zero = amax[i] <= tiny
+            out["rms"][f] = None if zero else float(np.sqrt(err2[i] / ana2[i]))
+            out["max_normalised"][f] = None if zero else float(emax[i] / amax[i])
+        return out
 
-    area = float((cv.detJ * base.weights[None, :]).sum())
-    tiny = 1e-14
-    out = {"rms": {}, "rms_abs": {}, "max": {}, "max_normalised": {}}
-    for i, f in enumerate(FIELDS):
-        out["rms_abs"][f] = float(np.sqrt(err2[i] / area))
-        out["max"][f] = float(emax[i])
-        zero = amax[i] <= tiny
-        out["rms"][f] = None if zero else float(np.sqrt(err2[i] / ana2[i]))
-        out["max_normalised"][f] = None if zero else float(emax[i] / amax[i])
-    return out
+
+def compute_errors(sol: StokesSolution, exact, stress_nodes, *, rule: ErrorRule = ErrorRule()) -> dict:
+    """RMS and maximum errors of ``vx, vy, p, tau_xx, tau_yy, tau_xy`` (see :class:`ErrorEvaluator`)."""
+    return ErrorEvaluator(sol.disc.mesh, exact, rule)(sol, stress_nodes)
 
 
 def _subset(cv, keep):

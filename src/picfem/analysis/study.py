@@ -26,7 +26,7 @@ from .store import Case, ResultStore
 
 __all__ = [
     "ENSEMBLES", "QUICK_ENSEMBLES", "N_VALUES", "TABLE_METHODS", "TABLE_MODELS",
-    "table_a1_cases", "convergence_cases", "run_cases", "run_case", "rates_table",
+    "table_a1_cases", "convergence_cases", "run_cases", "run_case", "run_group", "group_cases", "rates_table",
     "paper_table_a1", "table_a1_rows", "write_table_a1", "write_runs_csv", "check_names",
 ]
 
@@ -105,11 +105,62 @@ def convergence_cases(model, *, element="Q1", viscosity="Direct", recovery="noda
 
 
 def run_case(case: Case) -> dict:
-    """Run one case; returns its JSON summary (runs in worker processes)."""
-    from ..models import run_model
+    """Run one case; returns its JSON summary."""
+    return run_group([case])[0][1]
 
-    return run_model(case.model, element=case.element, n=case.n, param=case.param, viscosity=case.viscosity,
-                     recovery=case.recovery, ppc=case.ppc, layout=case.layout, seed=case.seed).summary
+
+# A worker's discretisations, kept from one group to the next: ensemble members
+# that move only the interface share the mesh, its quadrature geometry and its
+# matrix pattern.
+_DISCRETISATIONS: dict = {}
+
+
+def _group_key(case: Case) -> tuple:
+    return (case.model, case.element, case.n, case.param, case.ppc, case.layout, case.seed)
+
+
+def group_cases(cases) -> list[list[Case]]:
+    """Cases grouped by model instance (every scheme and recovery of one ensemble member), heaviest first.
+
+    Groups of one mesh follow each other, so that a worker reuses the mesh's
+    discretisation from one group to the next.
+    """
+    groups: dict = {}
+    for c in cases:
+        groups.setdefault(_group_key(c), []).append(c)
+    return sorted(groups.values(),
+                  key=lambda g: (-(g[0].n ** 2) * (4 if g[0].element == "Q2" else 1), g[0].model, g[0].param or 0.0))
+
+
+def run_group(cases) -> list[tuple[Case, dict]]:
+    """Run cases of one model instance on one :class:`~picfem.models.run.RunContext` (in a worker process).
+
+    Returns
+    -------
+    list of (Case, dict)
+        Each case with its JSON summary, in the order given.
+    """
+    from ..models.run import prepare_run, run_prepared
+
+    first = cases[0]
+    if any(_group_key(c) != _group_key(first) for c in cases):
+        raise ValueError("run_group takes the cases of one model instance")
+    ctx = prepare_run(first.model, element=first.element, n=first.n, param=first.param, ppc=first.ppc,
+                      layout=first.layout, seed=first.seed, discretisations=_DISCRETISATIONS)
+    return [(c, run_prepared(ctx, viscosity=c.viscosity, recovery=c.recovery).summary) for c in cases]
+
+
+def _one_thread_per_worker() -> None:
+    # several workers share the cores: BLAS and MKL (PARDISO) threads in each
+    # would only contend (half the CPU time went to the kernel before)
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[var] = "1"
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+        pass
 
 
 class _Progress:
@@ -166,51 +217,50 @@ def run_cases(cases, store: ResultStore, *, workers: int | None = None, dask_sch
         return counts
     progress = _Progress(len(todo), desc)
 
-    def finish(case, summary):
-        store.put(case, __version__, summary)
-        counts["ran"] += 1
-        progress.update()
+    def finish(results):
+        for case, summary in results:
+            store.put(case, __version__, summary)
+            counts["ran"] += 1
+            progress.update()
 
+    groups = group_cases(todo)
     try:
         if dask_scheduler:
-            _run_dask(todo, dask_scheduler, finish)
-        elif (workers or os.cpu_count() or 1) <= 1 or len(todo) == 1:
-            for case in todo:
-                finish(case, run_case(case))
+            _run_dask(groups, dask_scheduler, finish)
+        elif (workers or os.cpu_count() or 1) <= 1 or len(groups) == 1:
+            for group in groups:
+                finish(run_group(group))
         else:
-            _run_pool(todo, workers or os.cpu_count() or 1, finish)
+            _run_pool(groups, workers or os.cpu_count() or 1, finish)
     finally:
         progress.close()
     return counts
 
 
-def _run_pool(todo, workers, finish):
+def _run_pool(groups, workers, finish):
     # heaviest first keeps both workers busy to the end
-    order = sorted(todo, key=lambda c: -(c.n ** 2) * (4 if c.element == "Q2" else 1))
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        pending = {pool.submit(run_case, c): c for c in order}
+    with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread_per_worker) as pool:
+        pending = {pool.submit(run_group, g) for g in groups}
         try:
             while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:
-                    case = pending.pop(fut)
-                    finish(case, fut.result())
+                    finish(fut.result())
         except BaseException:
             for fut in pending:
                 fut.cancel()
             raise
 
 
-def _run_dask(todo, address, finish):
+def _run_dask(groups, address, finish):
     try:
         from distributed import Client, as_completed
     except ImportError:
         raise ValueError("--dask-scheduler needs the 'distributed' package: pip install 'picfem[dask]'") from None
     with Client(address) as client:
-        futures = client.map(run_case, todo, pure=False)
-        index = {f.key: c for f, c in zip(futures, todo)}
+        futures = client.map(run_group, groups, pure=False)
         for fut in as_completed(futures):
-            finish(index[fut.key], fut.result())
+            finish(fut.result())
 
 
 # ---------------------------------------------------------------- rates and tables

@@ -8,13 +8,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import __version__
-from ..analysis.errors import ErrorRule, compute_errors
+from ..analysis.errors import ErrorEvaluator, ErrorRule
 from ..recovery import recover
 from ..stokes import discretise, solve_stokes
 from ..viscosity import project_viscosity, resolve_scheme
 from .base import get_model
 
-__all__ = ["RunResult", "run_model", "build_problem"]
+__all__ = ["RunResult", "RunContext", "run_model", "build_problem", "prepare_run", "run_prepared"]
 
 
 @dataclass
@@ -56,6 +56,80 @@ def build_problem(model: str, *, element: str = "Q1", n=None, param: float | Non
     elif param is not None:
         raise ValueError(f"model {model!r} has no ensemble parameter")
     return spec.build(**kwargs)
+
+
+@dataclass(eq=False)
+class RunContext:
+    """What the runs of one model instance share, built once for all of them.
+
+    A study runs every scheme and recovery on the same model instance (model,
+    element, N, ensemble member, particles); the mesh, its quadrature
+    geometry and matrix pattern, the swarm and the error rule with its exact
+    fields are the same for all of those runs. :func:`prepare_run` makes one,
+    :func:`run_prepared` runs on it; :func:`run_model` is the two in one.
+
+    Attributes
+    ----------
+    problem : Problem
+    disc : Discretisation
+    ppc, layout, seed
+        The swarm's particles per cell, layout and seed.
+    error_rule : ErrorRule
+    """
+
+    problem: object
+    disc: object
+    ppc: int = 32
+    layout: str = "spacefiller"
+    seed: int = 0
+    error_rule: ErrorRule = field(default_factory=ErrorRule)
+    _swarm: object = None
+    _errors: object = None
+
+    def swarm(self):
+        """The swarm, made on first use."""
+        if self._swarm is None:
+            from ..particles import make_swarm
+
+            self._swarm = make_swarm(self.problem, ppc=self.ppc, layout=self.layout, seed=self.seed)
+        return self._swarm
+
+    def error_evaluator(self):
+        """The error rule with the exact fields at its points (``None`` without an exact solution)."""
+        if self._errors is None and self.problem.exact is not None:
+            self._errors = ErrorEvaluator(self.problem.mesh, self.problem.exact, self.error_rule)
+        return self._errors
+
+
+def prepare_run(model: str, *, element: str = "Q1", n=None, param: float | None = None,
+                interface: float | None = None, ppc: int = 32, layout: str = "spacefiller", seed: int = 0,
+                quadrature: int | None = None, error_rule: ErrorRule | None = None,
+                model_options: dict | None = None, discretisations: dict | None = None) -> RunContext:
+    """The :class:`RunContext` of one model instance (arguments as for :func:`run_model`).
+
+    ``discretisations``, a dict the caller keeps, lets instances whose meshes
+    are identical (ensemble members that move only the interface) share one
+    discretisation, with its quadrature geometry and matrix patterns.
+    """
+    problem = build_problem(model, element=element, n=n, param=param, interface=interface, **(model_options or {}))
+    disc = None
+    if discretisations is not None:
+        key = _mesh_key(problem.mesh, quadrature)
+        disc = discretisations.get(key)
+    if disc is None:
+        disc = discretise(problem.mesh, quadrature=quadrature)
+        if discretisations is not None:
+            discretisations.clear()  # one mesh at a time: a study sends cases grouped by mesh
+            discretisations[key] = disc
+    return RunContext(problem, disc, ppc, layout, seed, error_rule or ErrorRule())
+
+
+def _mesh_key(mesh, quadrature) -> tuple:
+    import hashlib
+
+    h = hashlib.blake2b(mesh.nodes.tobytes(), digest_size=16)
+    h.update(mesh.cells.tobytes())
+    return (mesh.degree, mesh.n_cells, bool(mesh.periodic_x), quadrature, h.hexdigest())
 
 
 def run_model(
@@ -108,19 +182,31 @@ def run_model(
         Extra options for the model (``reference``, ``faults``).
     """
     t0 = time.perf_counter()
-    spec_v, _ = resolve_scheme(viscosity)
+    _check_names(viscosity, recovery)
+    ctx = prepare_run(model, element=element, n=n, param=param, interface=interface, ppc=ppc, layout=layout,
+                      seed=seed, quadrature=quadrature, error_rule=error_rule, model_options=model_options)
+    return run_prepared(ctx, viscosity=viscosity, recovery=recovery, solver=solver, scheme_options=scheme_options,
+                        started=t0)
+
+
+def _check_names(viscosity, recovery):
     from ..recovery import recovery_names
 
+    spec, _ = resolve_scheme(viscosity)
     if recovery not in recovery_names():
         raise ValueError(f"unknown recovery {recovery!r}; expected one of {recovery_names()}")
-    problem = build_problem(model, element=element, n=n, param=param, interface=interface, **(model_options or {}))
-    disc = discretise(problem.mesh, quadrature=quadrature)
-    _ = disc.qp
-    swarm = None
-    if spec_v.needs_particles:
-        from ..particles import make_swarm
+    return spec
 
-        swarm = make_swarm(problem, ppc=ppc, layout=layout, seed=seed)
+
+def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "nodal", solver: str = "auto",
+                 scheme_options: dict | None = None, started: float | None = None) -> RunResult:
+    """Run one scheme and recovery on a prepared model instance (see :class:`RunContext`)."""
+    t0 = time.perf_counter() if started is None else started
+    spec_v = _check_names(viscosity, recovery)
+    problem, disc = ctx.problem, ctx.disc
+    _ = disc.qp
+    swarm = ctx.swarm() if spec_v.needs_particles else None
+    evaluator = ctx.error_evaluator()
     t1 = time.perf_counter()
     eta_qp = project_viscosity(viscosity, disc, problem, swarm, **(scheme_options or {}))
     t2 = time.perf_counter()
@@ -132,10 +218,9 @@ def run_model(
     t3 = time.perf_counter()
     stress = recover(sol, recovery)
     t4 = time.perf_counter()
-    errors = None
-    if problem.exact is not None:
-        errors = compute_errors(sol, problem.exact, stress, rule=error_rule or ErrorRule())
+    errors = None if evaluator is None else evaluator(sol, stress)
     t5 = time.perf_counter()
+    ppc, layout, seed = ctx.ppc, ctx.layout, ctx.seed
 
     if swarm is not None:
         mixed = int(swarm.mixed_cells().sum())

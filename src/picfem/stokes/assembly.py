@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -14,6 +16,8 @@ __all__ = [
     "load_local",
     "assemble_matrix",
     "assemble_vector",
+    "MatrixPattern",
+    "matrix_pattern",
 ]
 
 
@@ -79,3 +83,71 @@ def assemble_matrix(dofs: np.ndarray, local: np.ndarray, n: int) -> sp.csr_matri
 def assemble_vector(dofs: np.ndarray, local: np.ndarray, n: int) -> np.ndarray:
     """Sum cell vectors ``local (n_cells, m)`` into a length-``n`` vector."""
     return np.bincount(dofs.ravel(), weights=local.ravel(), minlength=n)
+
+
+@dataclass(frozen=True, eq=False)
+class MatrixPattern:
+    """The CSR structure of a matrix summed from cell matrices, with its scatter map.
+
+    Built once per mesh and set of kept unknowns; each new set of cell
+    matrices is then summed with one ``bincount`` instead of a COO-to-CSR
+    conversion, a duplicate sum and a sub-matrix extraction.
+
+    Attributes
+    ----------
+    n : int
+        Rows (and columns) of the assembled matrix: the kept unknowns.
+    indptr, indices : ndarray
+        CSR structure, sorted.
+    entry : (n_entries,) ndarray of int
+        Indices into ``local.ravel()`` of the cell-matrix entries kept.
+    slot : (n_entries,) ndarray of int
+        Position of each kept entry in the CSR ``data``.
+    upper : bool
+        Only the upper triangle is stored (for symmetric matrices).
+    """
+
+    n: int
+    indptr: np.ndarray
+    indices: np.ndarray
+    entry: np.ndarray
+    slot: np.ndarray
+    upper: bool
+
+    def assemble(self, local: np.ndarray) -> sp.csr_matrix:
+        """The matrix of cell matrices ``local (n_cells, m, m)``."""
+        data = np.bincount(self.slot, weights=local.reshape(-1)[self.entry], minlength=len(self.indices))
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+
+
+def matrix_pattern(dofs: np.ndarray, n: int, keep: np.ndarray | None = None, *, upper: bool = False) -> MatrixPattern:
+    """The pattern of ``assemble_matrix(dofs, local, n)``, restricted to the unknowns ``keep``.
+
+    Parameters
+    ----------
+    dofs : (n_cells, m) ndarray of int
+    n : int
+    keep : (n,) bool ndarray, optional
+        Unknowns to keep (rows and columns); all when omitted.
+    upper : bool
+        Keep only entries with row <= column (of the kept numbering).
+    """
+    keep = np.ones(n, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
+    new = np.cumsum(keep) - 1
+    nk = int(keep.sum())
+    m = dofs.shape[1]
+    rows = np.broadcast_to(dofs[:, :, None], (len(dofs), m, m)).reshape(-1)
+    cols = np.broadcast_to(dofs[:, None, :], (len(dofs), m, m)).reshape(-1)
+    mask = keep[rows] & keep[cols]
+    r, c = new[rows], new[cols]
+    if upper:
+        mask &= r <= c
+    entry = np.nonzero(mask)[0]
+    r, c = r[entry], c[entry]
+    # SciPy's COO-to-CSR sum gives the structure; each entry's place in it is
+    # then found in the row-major keys, which CSR order sorts
+    S = sp.csr_matrix((np.ones(len(entry)), (r, c)), shape=(nk, nk))
+    S.sum_duplicates()
+    row_of = np.repeat(np.arange(nk, dtype=np.int64), np.diff(S.indptr))
+    slot = np.searchsorted(row_of * nk + S.indices, r.astype(np.int64) * nk + c)
+    return MatrixPattern(nk, S.indptr.astype(np.int32), S.indices.astype(np.int32), entry, slot, upper)

@@ -84,6 +84,27 @@ class Discretisation:
         nd = self.mesh.cell_dof_nodes
         return (2 * nd[:, :, None] + np.arange(2)).reshape(len(nd), -1)
 
+    @cached_property
+    def _patterns(self) -> dict:
+        return {}
+
+    def velocity_pattern(self, free: np.ndarray):
+        """The :class:`~picfem.stokes.assembly.MatrixPattern` of the free velocity block (upper triangle).
+
+        Kept for the last few sets of free unknowns, so that runs on one
+        discretisation assemble with one ``bincount``.
+        """
+        from .assembly import matrix_pattern
+
+        key = np.packbits(free).tobytes()
+        pattern = self._patterns.pop(key, None)
+        if pattern is None:
+            pattern = matrix_pattern(self.velocity_dofs, self.n_velocity_dofs, free, upper=True)
+        self._patterns[key] = pattern
+        while len(self._patterns) > 2:
+            self._patterns.pop(next(iter(self._patterns)))
+        return pattern
+
     @property
     def n_velocity_dofs(self) -> int:
         return 2 * self.mesh.n_dof_nodes

@@ -20,7 +20,8 @@ import scipy.sparse as sp
 
 from .errors import SingularSystemError
 
-__all__ = ["Factor", "factorize", "available_solvers", "SOLVERS", "PREFERENCE", "SingularSystemError"]
+__all__ = ["Factor", "factorize", "symmetric_matvec", "available_solvers", "SOLVERS", "PREFERENCE",
+           "SingularSystemError", "release_analyses"]
 
 log = logging.getLogger(__name__)
 
@@ -67,8 +68,8 @@ class _Pardiso:
     # The phases are called one by one (pypardiso's set_phase and its call into
     # MKL): analysis (11) once per pattern, numeric factorisation (22) per
     # matrix, solve (33) per right-hand side.
-    def __init__(self, A: sp.csr_matrix):
-        self._A = sp.triu(A, format="csr")
+    def __init__(self, A: sp.csr_matrix, upper: bool = False):
+        self._A = A if upper else sp.triu(A, format="csr")
         self._A.sort_indices()
         if not np.diff(self._A.indptr).all():
             raise SingularSystemError("PARDISO could not factorise the matrix: it has an empty row (singular)")
@@ -184,7 +185,12 @@ def available_solvers() -> list[str]:
     return [n for n, (mod, _) in SOLVERS.items() if mod is None or importlib.util.find_spec(mod) is not None]
 
 
-def factorize(A: sp.spmatrix, solver: str = "auto") -> Factor:
+def symmetric_matvec(U: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
+    """``A x`` for the symmetric matrix ``A`` whose upper triangle is ``U``."""
+    return U @ x + U.T @ x - U.diagonal() * x
+
+
+def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False) -> Factor:
     """Factorise the SPD matrix ``A`` with the named back-end.
 
     Parameters
@@ -192,6 +198,8 @@ def factorize(A: sp.spmatrix, solver: str = "auto") -> Factor:
     A : (n, n) sparse matrix
         Symmetric positive definite.
     solver : {"auto", "pardiso", "cholmod", "superlu"}
+    upper : bool
+        ``A`` holds only the upper triangle (CSR, sorted) of the matrix.
 
     Raises
     ------
@@ -208,4 +216,8 @@ def factorize(A: sp.spmatrix, solver: str = "auto") -> Factor:
     if solver not in avail:
         raise ValueError(f"linear solver {solver!r} needs the package {SOLVERS[solver][0]!r}, which is not installed")
     log.debug("factorising %d x %d matrix (%d nonzeros) with %s", A.shape[0], A.shape[1], A.nnz, solver)
+    if solver == "pardiso":
+        return _Pardiso(sp.csr_matrix(A), upper=upper)
+    if upper:
+        A = A + sp.triu(A, k=1, format="csr").T
     return SOLVERS[solver][1](sp.csr_matrix(A))

@@ -20,7 +20,6 @@ import numpy as np
 
 from ..fem.mapping import gradient, jacobian
 from .assembly import (
-    assemble_matrix,
     assemble_vector,
     divergence_local,
     load_local,
@@ -29,7 +28,7 @@ from .assembly import (
 )
 from .bc import constrained_dofs
 from .discretisation import Discretisation
-from .linsolve import SingularSystemError, factorize
+from .linsolve import SingularSystemError, factorize, symmetric_matvec
 
 __all__ = ["StokesSolution", "solve_stokes", "check_viscosity"]
 
@@ -188,18 +187,17 @@ def solve_stokes(
     B = divergence_local(disc)
     Mp_inv = np.linalg.inv(pressure_mass_local(disc))
     lam = penalty * eta.max(axis=1) * _aspect_ratio(disc)
-    A = assemble_matrix(dofs, K + lam[:, None, None] * (B.transpose(0, 2, 1) @ (Mp_inv @ B)), n)
     F = assemble_vector(dofs, load_local(disc, f_qp), n)
 
     fixed, fixed_val = constrained_dofs(mesh, bcs)
     free = np.ones(n, dtype=bool)
     free[fixed] = False
-    A_ff = A[free][:, free]
-    del A
+    # the upper triangle of the free block, through the pattern kept on disc
+    A_ff = disc.velocity_pattern(free).assemble(K + lam[:, None, None] * (B.transpose(0, 2, 1) @ (Mp_inv @ B)))
     t1 = time.perf_counter()
 
     try:
-        factor = factorize(A_ff, solver)
+        factor = factorize(A_ff, solver, upper=True)
     except SingularSystemError as exc:
         raise SingularSystemError(f"{exc}; the Stokes system is singular - are enough velocities prescribed?") from exc
 
@@ -225,7 +223,7 @@ def solve_stokes(
                 "are enough velocities prescribed?"
             )
         if not checked:  # a singular matrix factorises, but its solve leaves a large residual
-            rel = np.linalg.norm(A_ff @ x - rhs) / max(np.linalg.norm(rhs), 1e-300)
+            rel = np.linalg.norm(symmetric_matvec(A_ff, x) - rhs) / max(np.linalg.norm(rhs), 1e-300)
             if not rel < 1e-6:
                 raise SingularSystemError(
                     f"the linear solve left a relative residual of {rel:.2e}; the Stokes system is "
