@@ -104,6 +104,8 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
                    help="fault-network: GeoJSON file of fault traces (default: San Andreas and Garlock, shipped)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
     p.add_argument("--out", default=None, help="write the fields of the run (XDMF/HDF5 for ParaView) to this folder")
+    p.add_argument("--force", action="store_true",
+                   help="run even where the estimated peak memory exceeds the memory available")
 
 
 def _param_of(args):
@@ -163,6 +165,7 @@ def _run_from_args(args):
         solver=args.solver,
         model_options=_model_options(args),
         scheme_options=_scheme_options(args),
+        force=args.force,
     )
 
 
@@ -222,6 +225,8 @@ def _add_study_args(p):
     p.add_argument("--params", type=_float_list, default=None, help="ensemble members (alpha, beta or gamma)")
     p.add_argument("--layout", default="spacefiller", help="particle layout (default spacefiller)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--force", action="store_true",
+                   help="run even where the estimated peak memory of the workers exceeds the memory available")
     p.add_argument("--limit", type=_positive_int, default=None, help=argparse.SUPPRESS)
 
 
@@ -240,7 +245,7 @@ def _run_study(args, cases, *, desc, table_a1=False, note="", out_dir=None):
 
     with _open_store(args) as store:
         counts = run_cases(cases, store, workers=args.workers, dask_scheduler=args.dask_scheduler, desc=desc,
-                           limit=args.limit)
+                           limit=args.limit, force=args.force)
         summaries = store.summaries_for(cases, __version__)
     print(f"{desc}: {counts['total']} runs, {counts['skipped']} already in the store, {counts['ran']} run now")
     if len(summaries) < counts["total"]:
@@ -493,7 +498,7 @@ def main(argv=None) -> int:
 
     try:
         return args.func(args)
-    except (ValueError, SingularSystemError, OSError, sqlite3.Error) as exc:
+    except (ValueError, SingularSystemError, OSError, sqlite3.Error, MemoryError) as exc:
         print(f"picfem: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:

@@ -68,3 +68,20 @@ def test_matrix_pattern_assembles_the_free_block_and_its_triangle():
     U = matrix_pattern(dofs, n, keep, upper=True).assemble(local)
     x = rng.normal(size=U.shape[0])
     assert np.allclose(linsolve.symmetric_matvec(U, x), full @ x, rtol=1e-13, atol=1e-12)
+
+
+def test_matrix_free_residuals_give_the_same_solution(monkeypatch):
+    from picfem.models import run_model
+    from picfem.stokes import solve as S
+    from picfem.stokes.assembly import viscous_apply, viscous_local
+
+    a = run_model("solcx", element="Q2", n=6, param=0.35, viscosity="Direct")
+    monkeypatch.setattr(S, "KEEP_CELL_MATRICES_BYTES", 0)
+    b = run_model("solcx", element="Q2", n=6, param=0.35, viscosity="Direct")
+    assert np.allclose(a.solution.velocity, b.solution.velocity, rtol=0, atol=1e-13)
+    assert b.summary["div_residual"] < 1e-12
+    d = a.solution.disc
+    u = np.random.default_rng(0).normal(size=d.velocity_dofs.shape)
+    eta = a.solution.eta_qp
+    ref = (viscous_local(d, eta) @ u[:, :, None])[:, :, 0]
+    assert np.allclose(viscous_apply(d, eta, u), ref, rtol=0, atol=1e-12 * abs(ref).max())

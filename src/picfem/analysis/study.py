@@ -150,6 +150,21 @@ def run_group(cases) -> list[tuple[Case, dict]]:
     return [(c, run_prepared(ctx, viscosity=c.viscosity, recovery=c.recovery).summary) for c in cases]
 
 
+def _check_memory(cases, workers: int, force: bool) -> None:
+    """Stop before the first run if the largest case, once per worker, would not fit in memory."""
+    from ..models.memory import check_memory, estimate_peak_bytes
+    from ..viscosity import resolve_scheme
+
+    if force or not cases:
+        return
+    big = max(cases, key=lambda c: (c.n ** 2) * (4 if c.element == "Q2" else 1))
+    particles = any(resolve_scheme(c.viscosity)[0].needs_particles for c in cases)
+    degree = 2 if big.element == "Q2" else 1
+    est = estimate_peak_bytes(big.n * big.n, degree, ppc=big.ppc if particles else 0)
+    check_memory(est, what=f"the study's largest case ({big.model}, {big.element}, N = {big.n})",
+                 processes=workers)
+
+
 def _one_thread_per_worker() -> None:
     # several workers share the cores: BLAS and MKL (PARDISO) threads in each
     # would only contend (half the CPU time went to the kernel before)
@@ -190,7 +205,7 @@ class _Progress:
 
 
 def run_cases(cases, store: ResultStore, *, workers: int | None = None, dask_scheduler: str | None = None,
-              desc: str = "runs", limit: int | None = None) -> dict:
+              desc: str = "runs", limit: int | None = None, force: bool = False) -> dict:
     """Run the cases not yet in ``store`` and write each one as it finishes.
 
     Parameters
@@ -201,6 +216,9 @@ def run_cases(cases, store: ResultStore, *, workers: int | None = None, dask_sch
         Address of a Dask distributed scheduler to send the cases to instead.
     limit : int, optional
         Stop after this many new runs (used to test resumption).
+    force : bool
+        Run even where the estimated peak memory of the local workers exceeds
+        the memory available (checked before any run starts).
 
     Returns
     -------
@@ -215,6 +233,8 @@ def run_cases(cases, store: ResultStore, *, workers: int | None = None, dask_sch
     counts = {"total": len(set(cases)), "skipped": skipped, "ran": 0}
     if not todo:
         return counts
+    n_workers = 1 if dask_scheduler else min(workers or os.cpu_count() or 1, len(todo))
+    _check_memory(todo, n_workers, force)
     progress = _Progress(len(todo), desc)
 
     def finish(results):

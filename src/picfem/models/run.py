@@ -11,6 +11,8 @@ from .. import __version__
 from ..analysis.errors import ErrorEvaluator, ErrorRule
 from ..recovery import recover
 from ..stokes import discretise, solve_stokes
+from ..stokes.discretisation import DEFAULT_QUADRATURE
+from .memory import check_memory, estimate_peak_bytes
 from ..viscosity import project_viscosity, resolve_scheme
 from .base import get_model
 
@@ -75,6 +77,8 @@ class RunContext:
     ppc, layout, seed
         The swarm's particles per cell, layout and seed.
     error_rule : ErrorRule
+    memory_estimate : int or None
+        Estimated peak memory of a run, bytes (:mod:`picfem.models.memory`).
     """
 
     problem: object
@@ -83,6 +87,7 @@ class RunContext:
     layout: str = "spacefiller"
     seed: int = 0
     error_rule: ErrorRule = field(default_factory=ErrorRule)
+    memory_estimate: int | None = None
     _swarm: object = None
     _errors: object = None
 
@@ -104,14 +109,28 @@ class RunContext:
 def prepare_run(model: str, *, element: str = "Q1", n=None, param: float | None = None,
                 interface: float | None = None, ppc: int = 32, layout: str = "spacefiller", seed: int = 0,
                 quadrature: int | None = None, error_rule: ErrorRule | None = None,
-                model_options: dict | None = None, discretisations: dict | None = None) -> RunContext:
+                model_options: dict | None = None, discretisations: dict | None = None,
+                particles: bool = True, force: bool = False) -> RunContext:
     """The :class:`RunContext` of one model instance (arguments as for :func:`run_model`).
 
     ``discretisations``, a dict the caller keeps, lets instances whose meshes
     are identical (ensemble members that move only the interface) share one
     discretisation, with its quadrature geometry and matrix patterns.
+    ``particles`` says whether the runs will need the swarm (for the memory
+    estimate, checked before anything large is built unless ``force``).
+
+    Raises
+    ------
+    MemoryError
+        When the estimated peak memory exceeds the memory available.
     """
     problem = build_problem(model, element=element, n=n, param=param, interface=interface, **(model_options or {}))
+    mesh = problem.mesh
+    q = quadrature or DEFAULT_QUADRATURE[mesh.degree]
+    estimate = estimate_peak_bytes(mesh.n_cells, mesh.degree, n_qp=q * q, ppc=ppc if particles else 0,
+                                   n_unknowns=2 * mesh.n_dof_nodes)
+    check_memory(estimate, what=f"{model} on {mesh.shape[0]} x {mesh.shape[1]} {mesh.element.name} cells",
+                 force=force)
     disc = None
     if discretisations is not None:
         key = _mesh_key(problem.mesh, quadrature)
@@ -121,7 +140,7 @@ def prepare_run(model: str, *, element: str = "Q1", n=None, param: float | None 
         if discretisations is not None:
             discretisations.clear()  # one mesh at a time: a study sends cases grouped by mesh
             discretisations[key] = disc
-    return RunContext(problem, disc, ppc, layout, seed, error_rule or ErrorRule())
+    return RunContext(problem, disc, ppc, layout, seed, error_rule or ErrorRule(), estimate)
 
 
 def _mesh_key(mesh, quadrature) -> tuple:
@@ -149,6 +168,7 @@ def run_model(
     error_rule: ErrorRule | None = None,
     scheme_options: dict | None = None,
     model_options: dict | None = None,
+    force: bool = False,
 ) -> RunResult:
     """Run one model.
 
@@ -180,11 +200,19 @@ def run_model(
         Extra options for the viscosity scheme.
     model_options : dict, optional
         Extra options for the model (``reference``, ``faults``).
+    force : bool
+        Run even where the estimated peak memory exceeds the memory available.
+
+    Raises
+    ------
+    MemoryError
+        When the estimated peak memory exceeds the memory available (and not ``force``).
     """
     t0 = time.perf_counter()
-    _check_names(viscosity, recovery)
+    spec = _check_names(viscosity, recovery)
     ctx = prepare_run(model, element=element, n=n, param=param, interface=interface, ppc=ppc, layout=layout,
-                      seed=seed, quadrature=quadrature, error_rule=error_rule, model_options=model_options)
+                      seed=seed, quadrature=quadrature, error_rule=error_rule, model_options=model_options,
+                      particles=spec.needs_particles, force=force)
     return run_prepared(ctx, viscosity=viscosity, recovery=recovery, solver=solver, scheme_options=scheme_options,
                         started=t0)
 
@@ -245,6 +273,7 @@ def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "
         "seed": seed if swarm is not None else None,
         "n_particles": int(swarm.n_particles) if swarm is not None else None,
         "n_mixed_cells": mixed,
+        "memory_estimate_bytes": ctx.memory_estimate,
         "errors": errors,
         "units": {k: v for k, v in problem.units.items() if isinstance(v, str)} or None,
         "tips": None if problem.tips is None else problem.tips.tolist(),
@@ -253,6 +282,8 @@ def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "
             "project": t2 - t1,
             "assemble": sol.timings["assemble"],
             "solve": sol.timings["solve"],
+            "analyse": sol.timings.get("analyse", 0.0),
+            "factorise": sol.timings.get("factorise", 0.0),
             "recover": t4 - t3,
             "errors": t5 - t4,
             "total": t5 - t0,

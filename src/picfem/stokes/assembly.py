@@ -11,6 +11,7 @@ from .discretisation import Discretisation
 
 __all__ = [
     "viscous_local",
+    "viscous_apply",
     "divergence_local",
     "pressure_mass_local",
     "load_local",
@@ -39,6 +40,35 @@ def viscous_local(disc: Discretisation, eta_qp: np.ndarray) -> np.ndarray:
     K[:, :, 0, :, 0] += lap
     K[:, :, 1, :, 1] += lap
     return K.reshape(c, 2 * a, 2 * a)
+
+
+def viscous_apply(disc: Discretisation, eta_qp: np.ndarray, u_cells: np.ndarray) -> np.ndarray:
+    """Cell vectors of ``K u`` without the cell matrices: ``int 2 eta edot(u) : grad v``.
+
+    Parameters
+    ----------
+    u_cells : (n_cells, 2 n_basis) ndarray
+        Velocity unknowns per cell, ordered (node, component).
+
+    Returns
+    -------
+    (n_cells, 2 n_basis) ndarray
+    """
+    c, q, a, _ = disc.qp.dN.shape
+    out = np.empty((c, 2 * a))
+    # in blocks of cells: this runs while a factorisation holds most of the memory
+    for s in range(0, c, _APPLY_BLOCK):
+        G = disc.qp.dN[s:s + _APPLY_BLOCK]  # (b, q, a, 2)
+        b = len(G)
+        L = np.swapaxes(u_cells[s:s + b].reshape(b, a, 2), 1, 2)[:, None] @ G  # (b, q, i, j) = d u_i / d x_j
+        tau = L + np.swapaxes(L, -1, -2)
+        tau *= (eta_qp[s:s + b] * disc.qp.dV[s:s + b])[:, :, None, None]
+        # f[c, a, i] = sum_q sum_j w tau_ij dN_a/dx_j (tau symmetric)
+        out[s:s + b] = (np.swapaxes(G, 1, 2).reshape(b, a, 2 * q) @ tau.reshape(b, 2 * q, 2)).reshape(b, 2 * a)
+    return out
+
+
+_APPLY_BLOCK = 1 << 16
 
 
 def divergence_local(disc: Discretisation) -> np.ndarray:
@@ -133,21 +163,41 @@ def matrix_pattern(dofs: np.ndarray, n: int, keep: np.ndarray | None = None, *, 
         Keep only entries with row <= column (of the kept numbering).
     """
     keep = np.ones(n, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
-    new = np.cumsum(keep) - 1
+    new = (np.cumsum(keep) - 1).astype(np.int32)
     nk = int(keep.sum())
-    m = dofs.shape[1]
-    rows = np.broadcast_to(dofs[:, :, None], (len(dofs), m, m)).reshape(-1)
-    cols = np.broadcast_to(dofs[:, None, :], (len(dofs), m, m)).reshape(-1)
-    mask = keep[rows] & keep[cols]
-    r, c = new[rows], new[cols]
-    if upper:
-        mask &= r <= c
-    entry = np.nonzero(mask)[0]
-    r, c = r[entry], c[entry]
+    n_cells, m = dofs.shape
+    # in blocks of cells, 32-bit where it fits: on a 1600 x 800 mesh the
+    # entries number 82 million
+    idx = np.int32 if n_cells * m * m < 2**31 else np.int64
+    entries, rs, cs = [], [], []
+    block = max(1, 2**22 // (m * m))
+    for s0 in range(0, n_cells, block):
+        d = dofs[s0:s0 + block]
+        rows = np.broadcast_to(d[:, :, None], (len(d), m, m)).reshape(-1)
+        cols = np.broadcast_to(d[:, None, :], (len(d), m, m)).reshape(-1)
+        mask = keep[rows] & keep[cols]
+        r, c = new[rows], new[cols]
+        if upper:
+            mask &= r <= c
+        e = np.nonzero(mask)[0]
+        entries.append((e + s0 * m * m).astype(idx))
+        rs.append(r[e])
+        cs.append(c[e])
+    entry = np.concatenate(entries)
+    r, c = np.concatenate(rs), np.concatenate(cs)
+    del entries, rs, cs
     # SciPy's COO-to-CSR sum gives the structure; each entry's place in it is
     # then found in the row-major keys, which CSR order sorts
-    S = sp.csr_matrix((np.ones(len(entry)), (r, c)), shape=(nk, nk))
+    S = sp.csr_matrix((np.ones(len(entry), dtype=np.float32), (r, c)), shape=(nk, nk))
     S.sum_duplicates()
-    row_of = np.repeat(np.arange(nk, dtype=np.int64), np.diff(S.indptr))
-    slot = np.searchsorted(row_of * nk + S.indices, r.astype(np.int64) * nk + c)
+    keys = np.repeat(np.arange(nk, dtype=np.int64), np.diff(S.indptr))
+    keys *= nk
+    keys += S.indices
+    q = r.astype(np.int64)
+    del r
+    q *= nk
+    q += c
+    del c
+    slot = np.searchsorted(keys, q).astype(idx)
+    del q, keys
     return MatrixPattern(nk, S.indptr.astype(np.int32), S.indices.astype(np.int32), entry, slot, upper)

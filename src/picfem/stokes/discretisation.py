@@ -13,6 +13,9 @@ from ..mesh.structured import Mesh
 
 __all__ = ["Discretisation", "discretise", "DEFAULT_QUADRATURE", "pressure_basis"]
 
+# Patterns with more cell-matrix entries than this are not kept between solves.
+_KEEP_PATTERN_ENTRIES = 20_000_000
+
 # Gauss points per axis, as in the paper's code.
 DEFAULT_QUADRATURE = {1: 3, 2: 5}
 
@@ -100,6 +103,8 @@ class Discretisation:
         pattern = self._patterns.pop(key, None)
         if pattern is None:
             pattern = matrix_pattern(self.velocity_dofs, self.n_velocity_dofs, free, upper=True)
+        if len(pattern.entry) > _KEEP_PATTERN_ENTRIES:
+            return pattern  # a one-off on a big mesh: its hundreds of MB go with the assembly
         self._patterns[key] = pattern
         while len(self._patterns) > 2:
             self._patterns.pop(next(iter(self._patterns)))

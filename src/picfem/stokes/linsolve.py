@@ -13,6 +13,7 @@ import importlib.util
 import logging
 import os
 import sys
+import time
 from typing import Callable, Protocol
 
 import numpy as np
@@ -27,6 +28,10 @@ log = logging.getLogger(__name__)
 
 
 class Factor(Protocol):
+    """A factorised matrix; ``timings`` holds the seconds of its ``analyse`` and ``factorise`` phases."""
+
+    timings: dict
+
     def solve(self, b: np.ndarray) -> np.ndarray: ...
 
 
@@ -75,11 +80,18 @@ class _Pardiso:
             raise SingularSystemError("PARDISO could not factorise the matrix: it has an empty row (singular)")
         self._key = _pattern_key(self._A) if self._A.nnz <= _REUSE_MAX_NNZ else None
         self._solver = _ANALYSED.pop(self._key, None)
+        self.timings = {"analyse": 0.0, "factorise": 0.0}
         try:
+            t0 = time.perf_counter()
             if self._solver is None:
                 self._solver = _blank_pardiso()
                 self._phase(11)
+            t1 = time.perf_counter()
             self._phase(22)
+            self.timings = {"analyse": t1 - t0, "factorise": time.perf_counter() - t1}
+            log.debug("PARDISO: %d unknowns, %d factor entries, peak %.0f MB (analysis), %.0f MB (factor)",
+                      self._A.shape[0], self._solver.get_iparm(18), self._solver.get_iparm(15) / 1024,
+                      (self._solver.get_iparm(16) + self._solver.get_iparm(17)) / 1024)
         except Exception as exc:  # PyPardisoError carries MKL's error code
             self._release(keep=False)
             raise SingularSystemError(f"PARDISO could not factorise the matrix: {exc}") from exc
@@ -128,6 +140,12 @@ def _blank_pardiso():
 
     solver = _PARDISO_POOL.pop() if _PARDISO_POOL else PyPardisoSolver(mtype=2)
     solver.set_matrix_type(2)  # real symmetric positive definite
+    # Our own parameters instead of PARDISO's defaults, which refine every
+    # solve twice (three times the cost of a back-solve); the Stokes solve
+    # refines on the true residuals of the saddle point itself.
+    solver.set_iparm(1, 1)
+    solver.set_iparm(2, 2)  # nested dissection (METIS)
+    solver.set_iparm(8, 0)  # no iterative refinement inside PARDISO
     return solver
 
 
@@ -220,4 +238,7 @@ def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False) -> F
         return _Pardiso(sp.csr_matrix(A), upper=upper)
     if upper:
         A = A + sp.triu(A, k=1, format="csr").T
-    return SOLVERS[solver][1](sp.csr_matrix(A))
+    t0 = time.perf_counter()
+    factor = SOLVERS[solver][1](sp.csr_matrix(A))
+    factor.timings = {"analyse": 0.0, "factorise": time.perf_counter() - t0}  # one phase for these back-ends
+    return factor

@@ -24,6 +24,7 @@ from .assembly import (
     divergence_local,
     load_local,
     pressure_mass_local,
+    viscous_apply,
     viscous_local,
 )
 from .bc import constrained_dofs
@@ -33,6 +34,9 @@ from .linsolve import SingularSystemError, factorize, symmetric_matvec
 __all__ = ["StokesSolution", "solve_stokes", "check_viscosity"]
 
 log = logging.getLogger(__name__)
+
+#: Cell matrices up to this size are kept for the residuals (above it, K u is applied cell by cell).
+KEEP_CELL_MATRICES_BYTES = 256 * 2**20
 
 
 def check_viscosity(eta_qp: np.ndarray, shape: tuple[int, int], name: str = "eta_qp") -> np.ndarray:
@@ -89,7 +93,9 @@ class StokesSolution:
     iterations : int
         Pressure (conjugate-gradient) iterations taken.
     timings : dict
-        Seconds spent in ``assemble`` and ``solve``.
+        Seconds spent in ``assemble`` and ``solve``, and within ``solve`` in
+        the factorisation's symbolic ``analyse`` (zero where a kept analysis
+        of the same pattern was reused) and numeric ``factorise`` phases.
     """
 
     disc: Discretisation
@@ -171,7 +177,7 @@ def solve_stokes(
     n_cells, n_qp = mesh.n_cells, disc.n_qp
     eta = check_viscosity(eta_qp, (n_cells, n_qp))
     if body_force_qp is None:
-        f_qp = np.zeros((n_cells, n_qp, 2))
+        f_qp = None
     else:
         f_qp = np.asarray(body_force_qp, dtype=float)
         if f_qp.shape != (n_cells, n_qp, 2):
@@ -183,17 +189,25 @@ def solve_stokes(
 
     dofs = disc.velocity_dofs
     n = disc.n_velocity_dofs
-    K = viscous_local(disc, eta)
+    A_local = viscous_local(disc, eta)
+    # the unpenalised cell matrices, for the residuals; on big meshes they are
+    # gigabytes, and K u is applied cell by cell from the strain rate instead
+    K = A_local.copy() if A_local.nbytes <= KEEP_CELL_MATRICES_BYTES else None
     B = divergence_local(disc)
     Mp_inv = np.linalg.inv(pressure_mass_local(disc))
     lam = penalty * eta.max(axis=1) * _aspect_ratio(disc)
-    F = assemble_vector(dofs, load_local(disc, f_qp), n)
+    F = np.zeros(n) if f_qp is None else assemble_vector(dofs, load_local(disc, f_qp), n)
 
     fixed, fixed_val = constrained_dofs(mesh, bcs)
     free = np.ones(n, dtype=bool)
     free[fixed] = False
     # the upper triangle of the free block, through the pattern kept on disc
-    A_ff = disc.velocity_pattern(free).assemble(K + lam[:, None, None] * (B.transpose(0, 2, 1) @ (Mp_inv @ B)))
+    penalty_local = B.transpose(0, 2, 1) @ (Mp_inv @ B)
+    penalty_local *= lam[:, None, None]
+    A_local += penalty_local
+    del penalty_local
+    A_ff = disc.velocity_pattern(free).assemble(A_local)
+    del A_local
     t1 = time.perf_counter()
 
     try:
@@ -286,7 +300,8 @@ def solve_stokes(
     p = np.zeros((n_cells, disc.n_p))
 
     def momentum_residual():  # F - K u - B^T p, free unknowns, with the unpenalised K
-        return (F - scatter((K @ u[dofs][:, :, None])[:, :, 0] + (p[:, None, :] @ B)[:, 0, :]))[free]
+        Ku = viscous_apply(disc, eta, u[dofs]) if K is None else (K @ u[dofs][:, :, None])[:, :, 0]
+        return (F - scatter(Ku + (p[:, None, :] @ B)[:, 0, :]))[free]
 
     grad_norm = None
 
@@ -318,12 +333,16 @@ def solve_stokes(
         u += du
         p += dp
         _, div_res = divergence(u)
-        mom = np.linalg.norm(momentum_residual()) / max(np.linalg.norm(F[free]), np.linalg.norm(r_mom), 1e-300)
+        if outer == 0:  # one scale for every round, so that rounds compare
+            scale = max(np.linalg.norm(F[free]), np.linalg.norm(r_mom), 1e-300)
+        mom = np.linalg.norm(momentum_residual()) / scale
         log.debug("Stokes refinement %d: momentum residual %.2e, divergence residual %.2e", outer, mom, div_res)
         if div_res < max(tol, 1e-12) and (mom < 1e-13 or mom > 0.1 * prev_mom):
             break
         prev_mom = mom
     it = total_it
+    factor_timings = factor.timings
+    del factor  # the factor is the largest thing in memory: gone before anything else is made
     if div_res >= 1e-9:
         log.warning("Stokes iteration stopped after %d updates at divergence residual %.2e", it, div_res)
     if normalise_pressure:
@@ -339,5 +358,5 @@ def solve_stokes(
         eta_qp=eta,
         div_residual=float(div_res),
         iterations=it,
-        timings={"assemble": t1 - t0, "solve": t2 - t1},
+        timings={"assemble": t1 - t0, "solve": t2 - t1, **factor_timings},
     )
