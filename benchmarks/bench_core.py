@@ -6,7 +6,9 @@ Writes benchmarks/results/core.{json,md}. Run: python benchmarks/bench_core.py
 from __future__ import annotations
 
 import shutil
+import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -17,6 +19,8 @@ from picfem.models import build_problem, run_model
 from picfem.particles import make_swarm
 from picfem.recovery import recover
 from picfem.stokes import discretise, solve_stokes
+from picfem.analysis.errors import ErrorEvaluator, compute_errors
+from picfem.particles.layouts import layout_points
 from picfem.stokes.assembly import assemble_matrix, viscous_local
 from picfem.viscosity import project_viscosity
 
@@ -30,6 +34,21 @@ def phases(model, element, n, viscosity="exact", recovery="nodal", param=None):
             for _ in range(REPEAT)]
     keys = runs[0]["timings"].keys()
     return {k: float(np.median([r["timings"][k] for r in runs])) for k in keys}, runs[0]
+
+
+def import_times(exe) -> dict:
+    """Seconds of the top-level imports of `picfem run` (Direct, Q1 N = 33), from python -X importtime."""
+    p = subprocess.run([sys.executable, "-X", "importtime", "-m", "picfem.cli", "run", "solcx", "--n", "33",
+                        "--viscosity", "Direct", "--json"], capture_output=True, text=True, check=True)
+    out = {}
+    for line in p.stderr.splitlines():
+        if not line.startswith("import time:") or "|" not in line:
+            continue
+        _, cum, name = line.split("|")
+        if not name.startswith(" ") or name[1] == " ":
+            continue  # only the top level
+        out[name.strip()] = int(cum) / 1e6
+    return dict(sorted(out.items(), key=lambda kv: -kv[1])[:8])
 
 
 def main():
@@ -58,16 +77,18 @@ def main():
     t_asm, _ = median_time(assemble, REPEAT)
     out["assemble Q1 400x200 viscous matrix"] = t_asm
 
-    # pre-processing and recovery, Q1 N = 133, 32 particles per cell
+    # particles, pre-processing, recovery and errors, Q1 N = 133, 32 particles per cell
     pr = build_problem("simple-shear", element="Q1", n=133, param=0.5)
     disc = discretise(pr.mesh)
     _ = disc.qp
     t_swarm, _ = median_time(lambda: make_swarm(pr), REPEAT)
+    t_layout, _ = median_time(lambda: layout_points("spacefiller", 32, pr.mesh.n_cells), REPEAT)
     sw = make_swarm(pr)
     pre = {}
     for name in SCHEMES:
         pre[name], _ = median_time(lambda: project_viscosity(name, disc, pr, sw), REPEAT)
     out["swarm Q1 N=133 (566k particles)"] = t_swarm
+    out["spacefiller layout Q1 N=133 (566k particles)"] = t_layout
     out["pre-processing Q1 N=133"] = pre
     eta = project_viscosity("Gauss-Hm2", disc, pr, sw)
     sol = solve_stokes(disc, eta, pr.bcs)
@@ -75,15 +96,30 @@ def main():
     for name in ("nodal", "l2", "spr"):
         rec[name], _ = median_time(lambda: recover(sol, name), REPEAT)
     out["recovery Q1 N=133"] = rec
+    stress = recover(sol, "nodal")
+    t_err_build, _ = median_time(lambda: ErrorEvaluator(pr.mesh, pr.exact), REPEAT)
+    ev = ErrorEvaluator(pr.mesh, pr.exact)
+    t_err, _ = median_time(lambda: ev(sol, stress), REPEAT)
+    t_err_all, _ = median_time(lambda: compute_errors(sol, pr.exact, stress), REPEAT)
+    out["errors Q1 N=133"] = {"rule and exact fields": t_err_build, "evaluation": t_err, "both": t_err_all}
 
     exe = shutil.which("picfem") or sys.executable
+    entry = str(Path(sys.executable).parent / "picfem")
+    exe = entry if Path(entry).exists() else exe
+    direct = ["run", "solcx", "--element", "Q1", "--n", "133", "--interface", "0.50263", "--viscosity", "Direct",
+              "--recovery", "nodal", "--ppc", "32", "--json"]
     procs = {
+        "picfem --help": ["--help"],
+        "picfem schemes": ["schemes"],
+        "picfem " + " ".join(direct): direct,
         "picfem run solcx --element Q1 --n 133 --viscosity exact": ["run", "solcx", "--element", "Q1", "--n", "133",
                                                                    "--viscosity", "exact"],
         "picfem run simple-shear --n 133 --viscosity Gauss-Hm2 --recovery spr": [
             "run", "simple-shear", "--n", "133", "--viscosity", "Gauss-Hm2", "--recovery", "spr"],
     }
     out["processes"] = {k: median_process_time([exe, *v], REPEAT) for k, v in procs.items()}
+    out["entry point"] = exe
+    out["imports"] = import_times(exe)
 
     md = ["# Core timings", "", f"Machine: {out['machine']}; medians of {REPEAT} runs.", "",
           "| run | unknowns | " + " | ".join(rows[0][2].keys()) + " |",
@@ -91,13 +127,18 @@ def main():
     for key, nd, t in rows:
         md.append(f"| {key} | {nd} | " + " | ".join(f"{v:.3f}" for v in t.values()) + " |")
     md += ["", f"Assembly of the 400 x 200 Q1 viscous matrix: {t_asm:.3f} s (target < 1 s).", "",
-           f"Swarm of 566k particles (Q1 N = 133, 32 per cell): {t_swarm:.3f} s.", "",
+           f"Swarm of 566k particles (Q1 N = 133, 32 per cell): {t_swarm:.3f} s, of which the spacefiller layout "
+           f"{t_layout:.3f} s (target <= 0.1 s).", "",
+           f"Errors, Q1 N = 133: the rule with the exact fields at its points {t_err_build:.3f} s (built once per "
+           f"model instance in a study), each evaluation {t_err:.3f} s, both {t_err_all:.3f} s.", "",
            "| pre-processing, Q1 N = 133, 32 ppc | seconds (target < 1) |", "|---|---|"]
     md += [f"| {k} | {v:.3f} |" for k, v in pre.items()]
     md += ["", "| recovery, Q1 N = 133 | seconds |", "|---|---|"]
     md += [f"| {k} | {v:.3f} |" for k, v in rec.items()]
-    md += ["", "| whole process | seconds |", "|---|---|"]
+    md += ["", f"| whole process (`{exe}`) | seconds |", "|---|---|"]
     md += [f"| `{k}` | {v:.2f} |" for k, v in out["processes"].items()]
+    md += ["", "Imports (`python -X importtime`, whole-process seconds of the top-level modules):", ""]
+    md += [f"- `{k}`: {v:.3f} s" for k, v in out["imports"].items()]
     write("core", out, "\n".join(md) + "\n")
 
 

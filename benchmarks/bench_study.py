@@ -1,13 +1,16 @@
-"""Time `picfem study table-a1`: --quick (median of 3) and the full study (once), each in a fresh store.
+"""Time `picfem study table-a1 --workers 2`: --quick and the full study, medians of 5, each in a fresh store.
 
-Also reports the share of run time spent in the linear solves (from the
-stored per-run timings). Writes benchmarks/results/study.{json,md}.
-Run: python benchmarks/bench_study.py [--skip-full]
+Also reports, from the stored per-run timings, the share of run time spent in
+the linear solves and the summed numeric-factorisation time, with the ratio of
+the wall time to that sum divided by the cores. Writes
+benchmarks/results/study.{json,md}.
+Run: python benchmarks/bench_study.py [--skip-full] [--repeat K]
 """
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import sqlite3
 import statistics
@@ -31,30 +34,48 @@ def timed_study(extra):
     db.close()
     shutil.rmtree(out)
     total = sum(r["total"] for r in runs)
+    factorise = sum(r.get("factorise", 0.0) for r in runs)
+    cores = os.cpu_count() or 1
     return {"wall": wall, "runs": len(runs), "run_seconds": total,
             "solve_share": sum(r["solve"] for r in runs) / total,
-            "phase_share": {k: sum(r[k] for r in runs) / total for k in runs[0] if k != "total"}}
+            "factorise_seconds": factorise, "analyse_seconds": sum(r.get("analyse", 0.0) for r in runs),
+            "wall_over_factorise_per_core": wall / (factorise / cores) if factorise else None,
+            "phase_share": {k: sum(r[k] for r in runs) / total for k in runs[0] if k not in ("total",)}}
+
+
+def _summary(results):
+    walls = [r["wall"] for r in results]
+    mid = sorted(results, key=lambda r: r["wall"])[len(results) // 2]
+    return {"wall_median": statistics.median(walls), "walls": walls, "runs": mid["runs"], "median_run": mid}
 
 
 def main():
-    out = {"machine": machine()}
-    quick = [timed_study(["--quick"]) for _ in range(3)]
-    out["quick"] = {"wall_median": statistics.median(q["wall"] for q in quick), "runs": quick[0]["runs"],
-                    "walls": [q["wall"] for q in quick], "solve_share": quick[0]["solve_share"]}
-    md = ["# Study timings (2 workers)", "", f"Machine: {out['machine']}.", "",
-          "| study | runs | wall time | share of run time in linear solves | target |", "|---|---|---|---|---|",
-          f"| table-a1 --quick (median of 3) | {quick[0]['runs']} | {out['quick']['wall_median']:.1f} s | "
-          f"{quick[0]['solve_share']:.0%} | < 60 s |"]
+    repeat = int(sys.argv[sys.argv.index("--repeat") + 1]) if "--repeat" in sys.argv else 5
+    out = {"machine": machine(), "repeat": repeat}
+    md = ["# Study timings (`--workers 2`)", "", f"Machine: {out['machine']}; medians of {repeat}.", "",
+          "| study | runs | wall time (median) | all walls | share of run time in linear solves | "
+          "summed numeric factorisations | wall / (factorisations / cores) | target |",
+          "|---|---|---|---|---|---|---|---|"]
+    studies = [("quick", ["--quick"], "<= 25 s")]
     if "--skip-full" not in sys.argv:
-        full = timed_study([])
-        out["full"] = full
-        md.append(f"| table-a1 (full, once) | {full['runs']} | {full['wall']:.1f} s | {full['solve_share']:.0%} "
-                  "| < 600 s |")
-        md += ["", "Share of the summed run time by phase (full study): "
-               + ", ".join(f"{k} {v:.0%}" for k, v in full["phase_share"].items()) + "."]
-    md += ["", "Wall time includes writing runs.csv, rates.csv, Table A1 and the 12 convergence figures."]
+        studies.append(("full", [], "<= 150 s"))
+    for name, extra, target in studies:
+        res = _summary([timed_study(extra) for _ in range(repeat)])
+        out[name] = res
+        m = res["median_run"]
+        ratio = m["wall_over_factorise_per_core"]
+        md.append(f"| table-a1 {' '.join(extra) or '(full)'} | {res['runs']} | {res['wall_median']:.1f} s | "
+                  + ", ".join(f"{w:.1f}" for w in res["walls"]) + f" | {m['solve_share']:.0%} | "
+                  f"{m['factorise_seconds']:.1f} s (+ {m['analyse_seconds']:.1f} s analysis) | "
+                  f"{'-' if ratio is None else f'{ratio:.1f}'} | {target} |")
+        print(md[-1], flush=True)
+        md_share = ", ".join(f"{k} {v:.0%}" for k, v in m["phase_share"].items())
+        out[name]["share_text"] = md_share
+    for name, _, _ in studies:
+        md += ["", f"Share of the summed run time by phase ({name}, median run): {out[name]['share_text']}."]
+    md += ["", "Wall time includes writing runs.csv, rates.csv, Table A1 and the 12 convergence figures. Phases "
+           "overlap: `analyse` and `factorise` are parts of `solve`."]
     write("study", out, "\n".join(md) + "\n")
-
 
 if __name__ == "__main__":
     main()

@@ -94,8 +94,12 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
                    help="an option of the viscosity scheme, repeatable: integral=particles (Node: eq. 18 as a sum "
                         "over particles), weighting=particles (Element: weight by particle counts)")
     p.add_argument("--ppc", type=_positive_int, default=32, help="particles per cell (default 32)")
-    p.add_argument("--layout", default="spacefiller", help="particle layout: spacefiller (Sobol), random, regular")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the particle layout (default 0)")
+    p.add_argument("--layout", default="spacefiller",
+                   help="particle layout: spacefiller (one Sobol sequence continued from cell to cell with random "
+                        "skips, as Underworld2's), spacefiller-net (the same Sobol net in every cell), random, "
+                        "regular; default spacefiller")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seeds the space filler's skips and the random layout (default 0)")
     p.add_argument("--quadrature", type=_positive_int, default=None, help="Gauss points per axis (default 3 Q1, 5 Q2)")
     p.add_argument("--solver", default="auto", help="linear solver: auto, pardiso, cholmod, superlu")
     p.add_argument("--reference", action="store_true",
@@ -223,7 +227,8 @@ def _add_study_args(p):
                    help="fewer ensemble members and the three smallest N (a quick check, about a minute)")
     p.add_argument("--n-list", type=_int_list, default=None, help="mesh sizes N, e.g. 15,33,75")
     p.add_argument("--params", type=_float_list, default=None, help="ensemble members (alpha, beta or gamma)")
-    p.add_argument("--layout", default="spacefiller", help="particle layout (default spacefiller)")
+    p.add_argument("--layout", default="spacefiller",
+                   help="particle layout: spacefiller, spacefiller-net, random, regular (default spacefiller)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--force", action="store_true",
                    help="run even where the estimated peak memory of the workers exceeds the memory available")

@@ -35,10 +35,11 @@ def pressure_basis(mesh: Mesh, x: np.ndarray, cells: np.ndarray | None = None) -
     Returns
     -------
     (n, n_points, 1 | 3) ndarray
+        Read-only for Q1 (a broadcast of one constant).
     """
-    ones = np.ones(x.shape[:2] + (1,))
     if mesh.degree == 1:
-        return ones
+        return np.broadcast_to(1.0, x.shape[:2] + (1,))
+    ones = np.ones(x.shape[:2] + (1,))
     dx, dy = mesh.cell_size
     centres = mesh.cell_centres if cells is None else mesh.cell_centres[cells]
     rel = (x - centres[:, None, :]) / np.array([0.5 * dx, 0.5 * dy])

@@ -146,6 +146,7 @@ def _blank_pardiso():
     solver.set_iparm(1, 1)
     solver.set_iparm(2, 2)  # nested dissection (METIS)
     solver.set_iparm(8, 0)  # no iterative refinement inside PARDISO
+    solver.set_iparm(18, -1)  # report the factor's entries
     return solver
 
 
