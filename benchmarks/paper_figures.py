@@ -46,6 +46,20 @@ def main():
         out["fig6"][f"{name} {rec}"] = {"max": mx, "p999": q999, "p99": q99, "paper": paper}
         md.append(f"| {name} | {rec} | {mx:.3f} | {q999:.3f} | {q99:.3f} | {paper} |")
         plot_error_map(r, figs / f"fig6_{name}_{rec}", fields=("sxy",))
+    md += ["", "## The layout's share: Fig. 2 (alpha = 0.5) with other particle layouts", "",
+           "| scheme | spacefiller (default) | spacefiller-net (one net in every cell) | random, seeds 0 / 1 / 2 | "
+           "paper |", "|---|---|---|---|---|"]
+    out["layouts"] = {}
+    for name, paper in (("Node", 0.66), ("Direct", None)):
+        row = {}
+        for layout, seed in (("spacefiller", 0), ("spacefiller-net", 0), ("random", 0), ("random", 1), ("random", 2)):
+            r = run_model("simple-shear", element="Q1", n=133, param=0.5, viscosity=name, layout=layout, seed=seed)
+            row[f"{layout} {seed}"] = r.summary["errors"]["max_normalised"]["sxy"]
+        out["layouts"][name] = row
+        md.append(f"| {name} | {row['spacefiller 0']:.3f} | {row['spacefiller-net 0']:.3f} | "
+                  f"{row['random 0']:.3f} / {row['random 1']:.3f} / {row['random 2']:.3f} | "
+                  f"{'' if paper is None else paper} |")
+    md += ["", "(maximum over nodes and error-rule points, normalised: the `max_normalised` of `--json`.)"]
     write("paper_figures", out, "\n".join(md) + "\n")
 
 

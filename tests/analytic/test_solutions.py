@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from picfem.analytic import Manufactured, SimpleShear, SolCx
+from picfem.analytic import Inclusion, Manufactured, SimpleShear, SolCx, SolKz
 
 rng = np.random.default_rng(2)
 
@@ -122,3 +122,100 @@ def test_manufactured_is_a_stokes_solution():
     sol = Manufactured()
     xy = rng.uniform(0.05, 0.95, (100, 2))
     assert np.abs(_momentum_residual(sol, xy)).max() < 1e-5
+
+
+# ---------------------------------------------------------------- the inclusion and SolKz
+
+rng5 = np.random.default_rng(5)
+
+
+def _check_stokes(sol, xy, force_scale):
+    grad_v = _fd_grad(sol.velocity, xy, h=1e-6)
+    scale = np.abs(grad_v).max()
+    div = grad_v[:, 0, 0] + grad_v[:, 1, 1]
+    assert np.abs(div).max() < 1e-6 * scale
+    assert np.allclose(0.5 * (grad_v + grad_v.transpose(0, 2, 1)), sol.strain_rate(xy), atol=1e-6 * scale)
+    r = _momentum_residual(sol, xy, h=1e-5)
+    assert np.abs(r).max() < 1e-4 * force_scale
+
+
+@pytest.mark.parametrize("eta_c", [1e3, 1e-3, 2.0])
+def test_inclusion_is_a_stokes_solution_on_both_sides(eta_c):
+    sol = Inclusion(eta_inclusion=eta_c, centre=(0.05, -0.03))
+    th = rng5.uniform(0, 2 * np.pi, 200)
+    for rho in (rng5.uniform(0.02, 0.18, 200), rng5.uniform(0.22, 0.9, 200)):
+        xy = np.column_stack([0.05 + rho * np.cos(th), -0.03 + rho * np.sin(th)])
+        # stress scale: the far-field 2 eta_m eps, or the inner stress for a strong disc
+        _check_stokes(sol, xy, force_scale=2 * max(1.0, eta_c) * 10)
+
+
+@pytest.mark.parametrize("eta_c", [1e3, 1e-3])
+def test_inclusion_velocity_and_traction_continuous_on_the_circle(eta_c):
+    sol = Inclusion(eta_inclusion=eta_c, r_c=0.2)
+    th = np.linspace(0, 2 * np.pi, 73)
+    n = np.column_stack([np.cos(th), np.sin(th)])
+    eps = 1e-9
+    inner, outer = (0.2 - eps) * n, (0.2 + eps) * n
+    assert np.allclose(sol.velocity(inner), sol.velocity(outer), atol=1e-7)
+
+    def traction(xy):
+        sigma = sol.stress(xy) - sol.pressure(xy)[:, None, None] * np.eye(2)
+        return np.einsum("nij,nj->ni", sigma, n)
+
+    scale = max(np.abs(traction(outer)).max(), 2.0)  # 2 eta_m eps: the matrix's stress
+    assert np.allclose(traction(inner), traction(outer), atol=1e-6 * scale)
+    # a point exactly on the circle is outside
+    assert sol.viscosity(np.array([[0.2, 0.0]]))[0] == 1.0
+    # inside: uniform pure shear, zero pressure
+    assert np.allclose(sol.strain_rate(0.1 * n)[:, 0, 0], 2 / (1 + eta_c))
+    assert np.allclose(sol.pressure(0.1 * n), 0.0)
+
+
+def test_inclusion_far_field_and_box_mean_pressure():
+    sol = Inclusion(eta_inclusion=1e3)
+    far = np.array([[40.0, 30.0], [-55.0, 20.0]])
+    assert np.allclose(sol.velocity(far), far * [1, -1], rtol=1e-3)
+    # the velocity on the box edge differs from the far field by up to 0.078 (the figure)
+    t = np.linspace(-1, 1, 401)
+    edge = np.concatenate([np.column_stack([t, np.ones_like(t)]), np.column_stack([np.ones_like(t), t])])
+    d = np.abs(sol.velocity(edge) - edge * [1, -1]).max()
+    assert 0.07 < d < 0.085
+    # centred: zero mean by symmetry; moved: the mean the box integral gives, checked by brute force
+    assert abs(Inclusion(box=(-1, 1, -1, 1)).p_mean) < 1e-14
+    moved = Inclusion(centre=(0.13, -0.07), box=(-1, 1, -1, 1))
+    g = (np.arange(2000) + 0.5) / 1000 - 1
+    X, Y = np.meshgrid(g, g)
+    pts = np.column_stack([X.ravel(), Y.ravel()])
+    brute = (moved.pressure(pts) + moved.p_mean).mean()
+    assert abs(brute - moved.p_mean) < 2e-3 * abs(moved.p_mean) + 1e-4
+    assert abs(moved.pressure(pts).mean()) < 2e-3 * abs(moved.p_mean) + 1e-4
+    with pytest.raises(ValueError, match="inside the box"):
+        Inclusion(centre=(0.9, 0.0), box=(-1, 1, -1, 1))
+    with pytest.raises(ValueError, match="eta_inclusion"):
+        Inclusion(eta_inclusion=-1.0)
+
+
+@pytest.mark.parametrize("params", [{}, {"k_z": 2 * np.pi, "B": np.log(10.0)}, {"n_x": 1, "k_z": 3.0, "B": 0.0}])
+def test_solkz_is_a_stokes_solution_with_free_slip(params):
+    sol = SolKz(**params)
+    xy = rng5.uniform(0.02, 0.98, (300, 2))
+    _check_stokes(sol, xy, force_scale=sol.sigma)
+    t = rng5.uniform(0, 1, 60)
+    for wall, normal in ((np.column_stack([np.zeros(60), t]), 0), (np.column_stack([np.ones(60), t]), 0),
+                         (np.column_stack([t, np.zeros(60)]), 1), (np.column_stack([t, np.ones(60)]), 1)):
+        v = sol.velocity(wall)
+        vscale = np.abs(sol.velocity(xy)).max()
+        assert np.abs(v[:, normal]).max() < 1e-10 * vscale
+        assert np.abs(sol.stress(wall)[:, 0, 1]).max() < 1e-8 * np.abs(sol.stress(xy)).max()
+    # zero-mean pressure
+    g = (np.arange(400) + 0.5) / 400
+    X, Y = np.meshgrid(g, g)
+    p = sol.pressure(np.column_stack([X.ravel(), Y.ravel()]))
+    assert abs(p.mean()) < 1e-3 * np.abs(p).max()
+
+
+def test_solkz_bad_parameters():
+    with pytest.raises(ValueError, match="B must be finite"):
+        SolKz(B=np.inf)
+    with pytest.raises(ValueError, match="n_x"):
+        SolKz(n_x=0)

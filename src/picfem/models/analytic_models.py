@@ -7,8 +7,8 @@ import numpy as np
 from ..analytic import SimpleShear, SolCx
 from ..fem.elements import element_by_name
 from ..mesh import box_mesh, sine_distortion
-from ..stokes.bc import Dirichlet, free_slip
-from .base import ModelSpec, Problem, check_n, register_model
+from .base import ModelSpec, check_n, register_model
+from .define import define_model
 
 __all__ = ["simple_shear", "simple_shear_distorted", "solcx"]
 
@@ -24,22 +24,11 @@ def _finite(name, v):
 
 def _shear_problem(model, mesh, y_i, parameters):
     exact = SimpleShear(eta_top=ETA_STRONG, eta_bottom=ETA_WEAK, y_i=y_i, v0=1.0)
-    bcs = (
-        Dirichlet("top", 0, exact.v0),
-        Dirichlet("top", 1, 0.0),
-        Dirichlet("bottom", 0, -exact.v0),
-        Dirichlet("bottom", 1, 0.0),
-    )
-    return Problem(
-        model=model,
-        mesh=mesh,
-        bcs=bcs,
-        material_viscosity=np.array([ETA_WEAK, ETA_STRONG]),
-        material_at=lambda xy: (np.asarray(xy)[:, 1] > y_i).astype(np.int64),
-        exact=exact,
-        interface=y_i,
-        parameters=parameters,
-    )
+    return define_model(model, mesh=mesh, boundary={"top": {"vx": exact.v0, "vy": 0.0},
+                                                    "bottom": {"vx": -exact.v0, "vy": 0.0}},
+                        materials=lambda xy: (np.asarray(xy)[:, 1] > y_i).astype(np.int64),
+                        material_viscosity=[ETA_WEAK, ETA_STRONG], exact=exact, interface=y_i,
+                        parameters=parameters)
 
 
 def simple_shear(element: str = "Q1", n: int = 33, alpha: float | None = 0.5, interface: float | None = None):
@@ -117,17 +106,10 @@ def solcx(element: str = "Q1", n: int = 33, gamma: float | None = 0.5, interface
     if not 0.0 < x_c < 1.0:
         raise ValueError(f"interface x_c = {x_c!r} lies outside the domain (0, 1)")
     exact = SolCx(eta_a=ETA_WEAK, eta_b=ETA_STRONG, x_c=x_c)
-    return Problem(
-        model="solcx",
-        mesh=mesh,
-        bcs=tuple(free_slip("left", "right", "bottom", "top")),
-        material_viscosity=np.array([ETA_WEAK, ETA_STRONG]),
-        material_at=lambda xy: (np.asarray(xy)[:, 0] >= x_c).astype(np.int64),
-        exact=exact,
-        body_force=exact.body_force,
-        interface=x_c,
-        parameters={"gamma": gamma},
-    )
+    return define_model("solcx", mesh=mesh, boundary=dict.fromkeys(("left", "right", "bottom", "top"), "free-slip"),
+                        materials=lambda xy: (np.asarray(xy)[:, 0] >= x_c).astype(np.int64),
+                        material_viscosity=[ETA_WEAK, ETA_STRONG], exact=exact, body_force=exact.body_force,
+                        interface=x_c, parameters={"gamma": gamma})
 
 
 _DEFAULT_N = {"Q1": 33, "Q2": 17}

@@ -10,7 +10,7 @@ import numpy as np
 from ..analytic.base import ExactSolution
 from ..mesh.structured import Mesh
 
-__all__ = ["Problem", "ModelSpec", "MODELS", "register_model", "get_model", "model_names", "check_n"]
+__all__ = ["Problem", "ModelSpec", "MODELS", "register_model", "get_model", "model_names", "check_n", "mesh_shape"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,6 +42,9 @@ class Problem:
         Fault tips, where a model has faults.
     extra : dict
         Model-specific objects (fault traces).
+    viscosity_at : callable or None
+        ``(n, 2) points -> (n,)`` viscosity field, for models without materials
+        (particles then carry the viscosity of their own position).
     """
 
     model: str
@@ -57,6 +60,14 @@ class Problem:
     units: dict = field(default_factory=dict)
     tips: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
+    viscosity_at: Callable[[np.ndarray], np.ndarray] | None = None
+
+    def viscosity(self, xy) -> np.ndarray:
+        """(n,) the model's viscosity at points (from its materials or its field)."""
+        xy = np.asarray(xy, dtype=float)
+        if self.viscosity_at is not None:
+            return np.asarray(self.viscosity_at(xy), dtype=float)
+        return self.material_viscosity[np.asarray(self.material_at(xy), dtype=np.int64)]
 
 
 @dataclass(frozen=True)
@@ -103,10 +114,25 @@ def get_model(name: str) -> ModelSpec:
         raise ValueError(f"unknown model {name!r}; expected one of {model_names()}") from None
 
 
+def mesh_shape(n, default) -> tuple[int, int]:
+    """``n`` as ``(nx, ny)``: an int, a pair, or a string ``"400x200"``."""
+    if n is None:
+        return default
+    if isinstance(n, str):
+        try:
+            parts = [int(p) for p in n.lower().split("x")]
+        except ValueError:
+            raise ValueError(f"mesh size must look like 400x200, got {n!r}") from None
+        n = parts[0] if len(parts) == 1 else tuple(parts)
+    if isinstance(n, (int, np.integer)) and not isinstance(n, bool):
+        n = (int(n), max(1, int(n) * default[1] // default[0]))
+    if len(n) != 2 or any(int(v) != v or v < 1 for v in n):
+        raise ValueError(f"mesh size must be two whole numbers >= 1 (nx x ny), got {n!r}")
+    return int(n[0]), int(n[1])
+
+
 def check_n(n) -> int:
     if isinstance(n, str) or isinstance(n, (tuple, list)):
-        from .physical import mesh_shape
-
         nx, ny = mesh_shape(n, (1, 1))
         if nx != ny:
             raise ValueError(f"this model needs a square N x N mesh, got {nx} x {ny}")

@@ -15,8 +15,8 @@ import numpy as np
 
 from ..fem.elements import element_by_name
 from ..mesh import box_mesh, graded_box_mesh
-from ..stokes.bc import Dirichlet
-from .base import ModelSpec, Problem, register_model
+from .base import ModelSpec, mesh_shape, register_model
+from .define import define_model
 from .faults import fault_material, place_faults, read_faults
 from .units import ETA_SCALE, physical_units
 
@@ -27,23 +27,6 @@ PLATE, WEAK = 1e23 / ETA_SCALE, 1e19 / ETA_SCALE
 SHEAR_ZONE = {"box": (-40.0, 40.0, -10.0, 10.0), "angle_deg": 10.0, "thickness_km": 0.26, "half_length_km": 21.0,
               "v_cm_yr": 0.5}
 FAULT_NETWORK = {"box": (0.0, 1110.0, 0.0, 484.0), "v_base_cm_yr": 4.0}
-
-
-def mesh_shape(n, default) -> tuple[int, int]:
-    """``n`` as ``(nx, ny)``: an int, a pair, or a string ``"400x200"``."""
-    if n is None:
-        return default
-    if isinstance(n, str):
-        try:
-            parts = [int(p) for p in n.lower().split("x")]
-        except ValueError:
-            raise ValueError(f"mesh size must look like 400x200, got {n!r}") from None
-        n = parts[0] if len(parts) == 1 else tuple(parts)
-    if isinstance(n, (int, np.integer)) and not isinstance(n, bool):
-        n = (int(n), max(1, int(n) * default[1] // default[0]))
-    if len(n) != 2 or any(int(v) != v or v < 1 for v in n):
-        raise ValueError(f"mesh size must be two whole numbers >= 1 (nx x ny), got {n!r}")
-    return int(n[0]), int(n[1])
 
 
 def _graded_side(width: float, h0: float, ratio: float, hmax: float) -> np.ndarray:
@@ -121,13 +104,13 @@ def shear_zone(element: str = "Q1", n=None, interface=None, *, reference: bool =
     v = p["v_cm_yr"]
     half_h = 0.5 * (p["box"][3] - p["box"][2])
     side = lambda xy: v * xy[:, 1] / half_h  # noqa: E731  (-v at the base to +v at the top)
-    bcs = (Dirichlet("top", 0, v), Dirichlet("top", 1, 0.0), Dirichlet("bottom", 0, -v), Dirichlet("bottom", 1, 0.0),
-           Dirichlet("left", 0, side), Dirichlet("right", 0, side))
+    boundary = {"top": {"vx": v, "vy": 0.0}, "bottom": {"vx": -v, "vy": 0.0}, "left": {"vx": side},
+                "right": {"vx": side}}
     tan, w, L = _zone_geometry(p)
     tips = np.array([[-L, -L * tan], [L, L * tan]])
-    return Problem(model="shear-zone", mesh=mesh, bcs=bcs, material_viscosity=np.array([PLATE, WEAK]),
-                   material_at=_shear_zone_material(p), parameters={"reference": bool(reference)},
-                   units=physical_units(), tips=tips)
+    return define_model("shear-zone", mesh=mesh, boundary=boundary, materials=_shear_zone_material(p),
+                        material_viscosity=[PLATE, WEAK], parameters={"reference": bool(reference)},
+                        units=physical_units(), tips=tips)
 
 
 def fault_network(element: str = "Q1", n=None, interface=None, *, faults=None, **options):
@@ -151,13 +134,12 @@ def fault_network(element: str = "Q1", n=None, interface=None, *, faults=None, *
     v = p["v_base_cm_yr"]
     top = p["box"][3]
     side = lambda xy: v * (1.0 - xy[:, 1] / top)  # noqa: E731
-    bcs = (Dirichlet("bottom", 0, v), Dirichlet("bottom", 1, 0.0), Dirichlet("top", 0, 0.0), Dirichlet("top", 1, 0.0),
-           Dirichlet("left", 0, side), Dirichlet("right", 0, side))
+    boundary = {"bottom": {"vx": v, "vy": 0.0}, "top": {"vx": 0.0, "vy": 0.0}, "left": {"vx": side},
+                "right": {"vx": side}}
     tips = np.array([xy for f in placed for xy in (f.xy[0], f.xy[-1])])
-    return Problem(model="fault-network", mesh=mesh, bcs=bcs, material_viscosity=np.array([PLATE, WEAK]),
-                   material_at=lambda xy: fault_material(placed, xy),
-                   parameters={"faults": [f.name for f in placed]}, units=physical_units(), tips=tips,
-                   extra={"traces": placed})
+    return define_model("fault-network", mesh=mesh, boundary=boundary, materials=lambda xy: fault_material(placed, xy),
+                        material_viscosity=[PLATE, WEAK], parameters={"faults": [f.name for f in placed]},
+                        units=physical_units(), tips=tips, extra={"traces": placed})
 
 
 register_model(ModelSpec("shear-zone", shear_zone, None, None,

@@ -41,6 +41,9 @@ class Swarm:
         Reference coordinates in the owning cell.
     material : (n_p,) ndarray of int
     material_viscosity : (n_materials,) ndarray
+    particle_viscosity : (n_p,) ndarray or None
+        Each particle's own viscosity, for a model with a viscosity field
+        instead of materials (then every particle is of material 0).
     """
 
     mesh: Mesh
@@ -49,6 +52,7 @@ class Swarm:
     local: np.ndarray
     material: np.ndarray
     material_viscosity: np.ndarray
+    particle_viscosity: np.ndarray | None = None
 
     @property
     def n_particles(self) -> int:
@@ -61,6 +65,8 @@ class Swarm:
     @property
     def viscosity(self) -> np.ndarray:
         """(n_p,) viscosity of each particle."""
+        if self.particle_viscosity is not None:
+            return self.particle_viscosity
         return self.material_viscosity[self.material]
 
     @cached_property
@@ -137,4 +143,12 @@ def make_swarm(problem, *, ppc: int = 32, layout: str = "spacefiller", seed: int
     positions = map_cell_points(mesh.cell_coords, mesh.element, local).reshape(-1, 2)
     local = np.ascontiguousarray(local.reshape(-1, 2))
     material = np.asarray(problem.material_at(positions), dtype=np.int64)
-    return Swarm(mesh, positions, cell, local, material, table)
+    field = None
+    if getattr(problem, "viscosity_at", None) is not None:
+        field = np.asarray(problem.viscosity_at(positions), dtype=float)
+        bad = ~(np.isfinite(field) & (field > 0))
+        if field.shape != (len(positions),) or bad.any():
+            i = int(np.argmax(bad)) if field.shape == (len(positions),) else 0
+            raise ValueError(f"the model's viscosity field must be positive and finite at every particle; "
+                             f"at ({positions[i, 0]:.6g}, {positions[i, 1]:.6g}) it is {field.ravel()[i]!r}")
+    return Swarm(mesh, positions, cell, local, material, table, field)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .direct import direct
 from .registry import SchemeSpec, register_scheme
 
 __all__ = ["element"]
@@ -17,20 +18,22 @@ def element(disc, problem, swarm, *, weighting: str = "types") -> np.ndarray:
     weighting : {"types", "particles"}
         ``types`` (the paper's): ``n_k / sum_k 1/eta_k`` over the material
         types present; ``particles`` (Deubelbeiss & Kaus 2008): the harmonic
-        mean over all particles of the cell. A cell of one material keeps its
-        viscosity either way.
+        mean over all particles of the cell. A cell of one material keeps
+        Direct's values (its one material's viscosity, or, for a model with a
+        viscosity field, the nearest particle's).
     """
-    swarm.require_every_cell("Element")
-    counts = swarm.material_counts.astype(float)
-    inv = 1.0 / swarm.material_viscosity
-    if weighting == "types":
-        w = (counts > 0).astype(float)
-    elif weighting == "particles":
-        w = counts
-    else:
+    if weighting not in ("types", "particles"):
         raise ValueError(f"Element: unknown weighting {weighting!r}; expected 'types' or 'particles'")
-    eta_cell = w.sum(axis=1) / (w @ inv)
-    return np.repeat(eta_cell[:, None], disc.n_qp, axis=1)
+    swarm.require_every_cell("Element")
+    out = direct(disc, problem, swarm)
+    mixed = swarm.mixed_cells()
+    if not mixed.any():
+        return out
+    counts = swarm.material_counts[mixed].astype(float)
+    inv = 1.0 / swarm.material_viscosity
+    w = (counts > 0).astype(float) if weighting == "types" else counts
+    out[mixed] = (w.sum(axis=1) / (w @ inv))[:, None]
+    return out
 
 
 register_scheme(SchemeSpec("Element", element, True, "harmonic mean over the material types of a mixed cell (eq. 20)"))

@@ -10,10 +10,8 @@ __all__ = ["exact_viscosity"]
 
 
 def exact_viscosity(disc, problem, swarm=None) -> np.ndarray:
-    """``eta_qp`` from the model geometry at the quadrature points (no particles)."""
-    x = disc.qp.x.reshape(-1, 2)
-    mat = problem.material_at(x)
-    return problem.material_viscosity[mat].reshape(disc.mesh.n_cells, disc.n_qp)
+    """``eta_qp`` from the model geometry (or viscosity field) at the quadrature points (no particles)."""
+    return problem.viscosity(disc.qp.x.reshape(-1, 2)).reshape(disc.mesh.n_cells, disc.n_qp)
 
 
 register_scheme(SchemeSpec("exact", exact_viscosity, False, "model geometry sampled at the quadrature points"))

@@ -61,8 +61,8 @@ def node(disc, problem, swarm, *, integral: str = "quadrature") -> np.ndarray:
         raise ValueError(f"Node: unknown integral {integral!r}; expected 'quadrature' or 'particles'")
     # Q2 nodal averages weigh with shape functions that change sign, so they
     # too can leave the range of the particle values
-    inv_table = 1.0 / swarm.material_viscosity
-    inv_nodes = np.clip(inv_nodes, inv_table.min(), inv_table.max())
+    eta_p = swarm.viscosity
+    inv_nodes = np.clip(inv_nodes, 1.0 / eta_p.max(), 1.0 / eta_p.min())
     cell_inv = inv_nodes[disc.mesh.cell_dof_nodes]  # (c, a)
     inv_qp = cell_inv @ disc.qp.N.T  # (c, q)
     lo, hi = cell_inv.min(axis=1, keepdims=True), cell_inv.max(axis=1, keepdims=True)
