@@ -50,7 +50,7 @@ def test_run_text_summary():
 
 
 @pytest.mark.parametrize("args, words", [
-    (["run", "solkz"], "unknown model"),
+    (["run", "solkx"], "unknown model"),
     (["run", "solcx", "--element", "Q3"], "unknown element"),
     (["run", "solcx", "--n", "0"], ">= 1"),
     (["run", "solcx", "--interface", "1.5"], "outside the domain"),

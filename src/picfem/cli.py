@@ -70,6 +70,26 @@ def _model_options(args) -> dict:
         if args.model != "fault-network":
             raise ValueError("--faults applies to the fault-network model only")
         opts["faults"] = args.faults
+    if getattr(args, "contrast", None) is not None:
+        if not args.model.startswith("inclusion"):
+            raise ValueError("--contrast applies to the inclusion models only")
+        opts["contrast"] = args.contrast
+    geo = {"geometry": args.geometry, "box": args.box, "background": args.background,
+           "gravity": args.gravity} if hasattr(args, "geometry") else {}
+    sides = {s: getattr(args, f"bc_{s}") for s in ("left", "right", "bottom", "top")
+             if getattr(args, f"bc_{s}", None) is not None}
+    given = [k for k, v in geo.items() if v is not None] + [f"bc-{s}" for s in sides]
+    if given and args.model != "geometry":
+        raise ValueError(f"--{given[0]} applies to the geometry model only")
+    if args.model == "geometry":
+        opts.update({k: v for k, v in geo.items() if v is not None})
+        if sides:
+            opts["boundary"] = sides
+    for flag, key in (("solkz_B", "B"), ("solkz_kz", "k_z")):
+        if getattr(args, flag, None) is not None:
+            if args.model != "solkz":
+                raise ValueError(f"--{flag.replace('_', '-')} applies to the solkz model only")
+            opts[key] = getattr(args, flag)
     return opts
 
 
@@ -85,6 +105,14 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--alpha", type=float, help="simple-shear: interface height in the middle row, in cell heights")
     g.add_argument("--beta", type=float, help="simple-shear-distorted: distortion amplitude in cell heights")
     g.add_argument("--gamma", type=float, help="solcx: interface position in the middle column, in cell widths")
+    g.add_argument("--delta", type=float,
+                   help="inclusion: the disc's centre at ((delta - 0.5) dx, (delta - 0.5) dy), in (0, 1)")
+    p.add_argument("--contrast", type=float, default=None,
+                   help="inclusion: the disc's viscosity over the matrix's (default 1e3; inclusion-weak 1e-3)")
+    p.add_argument("--solkz-B", dest="solkz_B", type=float, default=None,
+                   help="solkz: viscosity exp(2 B y) (default 0.5 ln 1e6, ASPECT's; Underworld2's is ln 10)")
+    p.add_argument("--solkz-kz", dest="solkz_kz", type=float, default=None,
+                   help="solkz: wave number of the forcing in y (default 2; Underworld2's 2 pi)")
     p.add_argument("--interface", type=float, default=None,
                    help="the interface position itself (y_i or x_c), overriding alpha/gamma")
     p.add_argument("--viscosity", default="exact",
@@ -106,6 +134,18 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
                    help="shear-zone: the reference mesh, aligned with the weak zone and refined across it")
     p.add_argument("--faults", default=None,
                    help="fault-network: GeoJSON file of fault traces (default: San Andreas and Garlock, shipped)")
+    p.add_argument("--geometry", default=None,
+                   help="geometry: GeoJSON FeatureCollection of Polygons, each with a 'viscosity' (and 'density')")
+    p.add_argument("--box", type=_float_list, default=None, metavar="XMIN,XMAX,YMIN,YMAX",
+                   help="geometry: the box (default: the file's 'box' property)")
+    p.add_argument("--background", type=float, default=None,
+                   help="geometry: viscosity outside the polygons (default: the file's 'background', else 1)")
+    for side in ("left", "right", "bottom", "top"):
+        p.add_argument(f"--bc-{side}", default=None, metavar="SPEC",
+                       help=f"geometry: {side} side: free-slip (default), no-slip, or vx=V,vy=V with V a number or "
+                            "linear:A:B" if side == "left" else f"geometry: {side} side, as --bc-left")
+    p.add_argument("--gravity", type=_float_list, default=None, metavar="GX,GY",
+                   help="geometry: gravity for the densities, e.g. 0,-10")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
     p.add_argument("--out", default=None, help="write the fields of the run (XDMF/HDF5 for ParaView) to this folder")
     p.add_argument("--force", action="store_true",
@@ -113,7 +153,7 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
 
 
 def _param_of(args):
-    for name in ("alpha", "beta", "gamma"):
+    for name in ("alpha", "beta", "gamma", "delta"):
         v = getattr(args, name, None)
         if v is not None:
             return name, v
@@ -125,7 +165,7 @@ def _fmt(v):
 
 
 def _summary_text(s: dict) -> str:
-    params = " ".join(f"{k}={s[k]:g}" for k in ("alpha", "beta", "gamma") if k in s)
+    params = " ".join(f"{k}={s[k]:g}" for k in ("alpha", "beta", "gamma", "delta", "contrast") if k in s)
     iface = "" if s.get("interface") is None else f" interface={s['interface']:.6g}"
     lines = [
         f"{s['model']}  {s['element']}  n={s['n']}  {params}{iface}",
@@ -243,7 +283,7 @@ def _open_store(args):
     return ResultStore(args.store or Path(args.out) / STORE_NAME)
 
 
-def _run_study(args, cases, *, desc, table_a1=False, note="", out_dir=None):
+def _run_study(args, cases, *, desc, table_a1=False, beyond=False, note="", out_dir=None):
     from . import __version__
     from .analysis.report import write_study_outputs
     from .analysis.study import run_cases
@@ -259,13 +299,14 @@ def _run_study(args, cases, *, desc, table_a1=False, note="", out_dir=None):
     from pathlib import Path
 
     out_dir = Path(out_dir or args.out)
-    files = write_study_outputs(summaries, out_dir, table_a1=table_a1, figures=not args.no_figures, note=note,
+    files = write_study_outputs(summaries, out_dir, table_a1=table_a1, beyond=beyond, figures=not args.no_figures,
+                                note=note,
                                 workers=args.workers or os.cpu_count() or 1)
     print(f"wrote {len(files)} files to {out_dir}/")
     return 0
 
 
-QUICK_NOTE = ("--quick: reduced ensembles (alpha and gamma in 0.1, 0.5, 0.9; beta in 0.3, 0.8) and the three "
+QUICK_NOTE = ("--quick: reduced ensembles (alpha, gamma and delta in 0.1, 0.5, 0.9; beta in 0.3, 0.8) and the three "
               "smallest N (Q1 15, 33, 75; Q2 7, 17, 37); rates are indicative only.")
 
 
@@ -278,6 +319,16 @@ def cmd_study_table(args) -> int:
     if args.quick:
         print(QUICK_NOTE)
     return _run_study(args, cases, desc="table-a1", table_a1=True, note=QUICK_NOTE if args.quick else "")
+
+
+def cmd_study_beyond(args) -> int:
+    from .analysis.study import beyond_cases
+
+    cases = beyond_cases(quick=args.quick, elements=args.elements, methods=args.methods, recovery=args.recovery,
+                         ppc=args.ppc, layout=args.layout, n_values=args.n_list)
+    if args.quick:
+        print(QUICK_NOTE)
+    return _run_study(args, cases, desc="beyond", beyond=True, note=QUICK_NOTE if args.quick else "")
 
 
 def cmd_study_convergence(args) -> int:
@@ -432,6 +483,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--recovery", default="nodal", help="stress recovery (default nodal, as in Table A1)")
     p.add_argument("--ppc", type=_positive_int, default=32, help="particles per cell (default 32)")
     p.set_defaults(func=cmd_study_table)
+    p = ssub.add_parser("beyond", help="Table A1's methods on the strong and weak inclusion and SolKz")
+    _add_study_args(p)
+    p.add_argument("--elements", type=_csv_list, default=None, help="Q1,Q2 (default both)")
+    p.add_argument("--methods", type=_csv_list, default=None, help="viscosity schemes (default: the 11 of Table A1)")
+    p.add_argument("--recovery", default="nodal", help="stress recovery (default nodal)")
+    p.add_argument("--ppc", type=_positive_int, default=32, help="particles per cell (default 32)")
+    p.set_defaults(func=cmd_study_beyond)
     p = ssub.add_parser("convergence", help="one model's convergence for chosen schemes")
     p.add_argument("model")
     p.add_argument("--element", default="Q1")
@@ -503,11 +561,11 @@ def main(argv=None) -> int:
 
     try:
         return args.func(args)
+    except BrokenPipeError:  # before OSError, of which it is one: a closed pipe is no error
+        return 0
     except (ValueError, SingularSystemError, OSError, sqlite3.Error, MemoryError) as exc:
         print(f"picfem: error: {exc}", file=sys.stderr)
         return 2
-    except BrokenPipeError:
-        return 0
     except KeyboardInterrupt:
         print("picfem: interrupted", file=sys.stderr)
         return 130

@@ -132,7 +132,7 @@ def test_foreign_and_unreadable_stores_are_refused_untouched(tmp_path):
 
 def test_bad_study_names():
     with pytest.raises(ValueError, match="unknown model"):
-        table_a1_cases(models=["solkz"])
+        table_a1_cases(models=["solkx"])
     with pytest.raises(ValueError, match="Gauss-Hm<d>"):
         table_a1_cases(methods=["Nearest"])
     with pytest.raises(ValueError, match="element"):

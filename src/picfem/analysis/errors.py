@@ -101,14 +101,18 @@ class ErrorEvaluator:
     mesh : Mesh
     exact : ExactSolution
     rule : ErrorRule
+    refine : bool
+        Use the fine rule where the exact viscosity is not uniform in a cell
+        (a material interface). Off for a smooth viscosity field, whose every
+        cell would otherwise count.
     """
 
-    def __init__(self, mesh, exact, rule: ErrorRule = ErrorRule()):
+    def __init__(self, mesh, exact, rule: ErrorRule = ErrorRule(), *, refine: bool = True):
         self.mesh = mesh
         base = composite_rule(*rule.base)
         fine = composite_rule(*rule.fine)
         cv = cell_values(mesh.cell_coords, mesh.element, base.points, gradients=False)
-        mixed = _mixed_exact_cells(mesh, exact, cv.x)
+        mixed = _mixed_exact_cells(mesh, exact, cv.x) if refine else np.zeros(0, dtype=np.int64)
         keep = np.ones(mesh.n_cells, dtype=bool)
         keep[mixed] = False
         self.keep, self.mixed = keep, mixed
@@ -173,9 +177,10 @@ class ErrorEvaluator:
         return out
 
 
-def compute_errors(sol: StokesSolution, exact, stress_nodes, *, rule: ErrorRule = ErrorRule()) -> dict:
+def compute_errors(sol: StokesSolution, exact, stress_nodes, *, rule: ErrorRule = ErrorRule(),
+                   refine: bool = True) -> dict:
     """RMS and maximum errors of ``vx, vy, p, tau_xx, tau_yy, tau_xy`` (see :class:`ErrorEvaluator`)."""
-    return ErrorEvaluator(sol.disc.mesh, exact, rule)(sol, stress_nodes)
+    return ErrorEvaluator(sol.disc.mesh, exact, rule, refine=refine)(sol, stress_nodes)
 
 
 def _subset(cv, keep):

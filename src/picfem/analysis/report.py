@@ -7,7 +7,7 @@ import logging
 from pathlib import Path
 
 from ._files import atomic_open
-from .study import rates_table, table_a1_rows, write_runs_csv, write_table_a1
+from .study import BEYOND_MODELS, beyond_rows, rates_table, table_a1_rows, write_rates_table, write_runs_csv, write_table_a1
 
 __all__ = ["write_study_outputs"]
 
@@ -33,8 +33,8 @@ def _figure(args):
     return plot_convergence(summaries, stem, model=model, element=element, fields=fields, norm=norm)
 
 
-def write_study_outputs(summaries, out_dir, *, table_a1: bool = False, figures: bool = True, note: str = "",
-                        norms=("rms", "max"), fields=("vx", "sxy"), workers: int = 1) -> list[Path]:
+def write_study_outputs(summaries, out_dir, *, table_a1: bool = False, beyond: bool = False, figures: bool = True,
+                        note: str = "", norms=("rms", "max"), fields=("vx", "sxy"), workers: int = 1) -> list[Path]:
     """Write every output of a study to ``out_dir``; returns the files written.
 
     ``workers`` > 1 draws the figures in that many processes.
@@ -50,6 +50,10 @@ def write_study_outputs(summaries, out_dir, *, table_a1: bool = False, figures: 
     if table_a1:
         write_table_a1(table_a1_rows(summaries), out, note=note)
         files += [out / "table_a1.md", out / "table_a1.csv"]
+    if beyond:
+        write_rates_table(beyond_rows(summaries), out, name="table_beyond", models=BEYOND_MODELS, note=note,
+                          title="Beyond the paper: orders of accuracy on a curved interface and a smooth viscosity")
+        files += [out / "table_beyond.md", out / "table_beyond.csv"]
     if figures:
         jobs = []
         for model, element in sorted({(s["model"], s["element"]) for s in summaries}):

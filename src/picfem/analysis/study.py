@@ -25,7 +25,8 @@ from .rates import convergence_rate, ensemble_stats
 from .store import Case, ResultStore
 
 __all__ = [
-    "ENSEMBLES", "QUICK_ENSEMBLES", "N_VALUES", "TABLE_METHODS", "TABLE_MODELS",
+    "ENSEMBLES", "QUICK_ENSEMBLES", "N_VALUES", "TABLE_METHODS", "TABLE_MODELS", "BEYOND_MODELS",
+    "beyond_cases", "beyond_rows", "write_rates_table",
     "table_a1_cases", "convergence_cases", "run_cases", "run_case", "run_group", "group_cases", "rates_table",
     "paper_table_a1", "table_a1_rows", "write_table_a1", "write_runs_csv", "check_names",
 ]
@@ -36,14 +37,22 @@ ENSEMBLES = {
     "simple-shear": (0.1, 0.15, 0.25, 0.35, 0.5, 0.75, 0.9),
     "simple-shear-distorted": (0.1, 0.3, 0.6, 0.8),
     "solcx": (0.1, 0.15, 0.25, 0.35, 0.5, 0.75, 0.9),
+    "inclusion": (0.1, 0.15, 0.25, 0.35, 0.5, 0.75, 0.9),
+    "inclusion-weak": (0.1, 0.15, 0.25, 0.35, 0.5, 0.75, 0.9),
+    "solkz": (None,),
 }
 QUICK_ENSEMBLES = {
     "simple-shear": (0.1, 0.5, 0.9),
     "simple-shear-distorted": (0.3, 0.8),
     "solcx": (0.1, 0.5, 0.9),
+    "inclusion": (0.1, 0.5, 0.9),
+    "inclusion-weak": (0.1, 0.5, 0.9),
+    "solkz": (None,),
 }
 N_VALUES = {"Q1": (15, 33, 75, 133), "Q2": (7, 17, 37, 67)}
 TABLE_MODELS = ("simple-shear", "simple-shear-distorted", "solcx")
+#: The benchmarks beyond the paper's: a curved interface (strong and weak) and a smooth viscosity.
+BEYOND_MODELS = ("inclusion", "inclusion-weak", "solkz")
 TABLE_METHODS = ("Direct", "Node", "Element", "Gauss-Hm0.5", "Gauss-Hm1", "Gauss-Hm2", "Gauss-Hm4",
                  "Gauss-Am0.5", "Gauss-Am1", "Gauss-Am2", "Gauss-Am4")
 TABLE_COLUMNS = [(e, norm, f) for e in ("Q1", "Q2") for norm in ("rms", "max") for f in ("vx", "sxy")]
@@ -87,14 +96,22 @@ def table_a1_cases(*, quick=False, models=None, elements=None, methods=None, rec
     check_names(models, elements, methods, [recovery], n_values)
     cases = []
     for model in models:
-        members = params if params is not None else (QUICK_ENSEMBLES if quick else ENSEMBLES)[model]
+        members = params if params is not None else (QUICK_ENSEMBLES if quick else ENSEMBLES).get(model, (None,))
         for element in elements:
             ns = n_values if n_values is not None else N_VALUES[element][: 3 if quick else 4]
             for method in methods:
                 for n in ns:
                     for p in members:
-                        cases.append(Case(model, element, int(n), float(p), method, recovery, ppc, layout, 0))
+                        cases.append(Case(model, element, int(n), None if p is None else float(p), method, recovery,
+                                          ppc, layout, 0))
     return cases
+
+
+def beyond_cases(*, quick=False, elements=None, methods=None, recovery="nodal", ppc=32, layout="spacefiller",
+                 n_values=None) -> list[Case]:
+    """The runs of the beyond-the-paper table: Table A1's methods on :data:`BEYOND_MODELS`."""
+    return table_a1_cases(quick=quick, models=BEYOND_MODELS, elements=elements, methods=methods, recovery=recovery,
+                          ppc=ppc, layout=layout, n_values=n_values)
 
 
 def convergence_cases(model, *, element="Q1", viscosity="Direct", recovery="nodal", ppc=32, layout="spacefiller",
@@ -307,7 +324,7 @@ def rates_table(summaries, *, norms=("rms", "max"), fields=("vx", "sxy")) -> lis
             for (model, element, method, recovery, ppc), by_n in _grouped(summaries, norm, field).items():
                 stats = ensemble_stats(by_n)
                 ns = sorted(stats)
-                width = {"solcx": 1.0}.get(model, 2.0)
+                width = {"solcx": 1.0, "solkz": 1.0}.get(model, 2.0)  # the box's width; h = width / N
                 h = [width / n for n in ns]
                 rate = convergence_rate(h, [stats[n]["mean"] for n in ns]) if len(ns) >= 2 else None
                 rows.append({"model": model, "element": element, "method": method, "recovery": recovery,
@@ -347,35 +364,58 @@ def _f(v):
     return "" if v is None else f"{v:.2f}"
 
 
+def beyond_rows(summaries) -> list[dict]:
+    """Rows of the beyond-the-paper table, in Table A1's layout (no paper values)."""
+    ours = {(r["model"], r["method"], r["element"], r["norm"], r["field"]): r["rate"]
+            for r in rates_table([s for s in summaries if s["recovery"] == "nodal" and s.get("ppc") == 32])}
+    return [{"model": model, "method": method, "element": e, "norm": n, "field": f, "rate": ours.get((model, method, e, n, f)),
+             "paper_rate": None, "difference": None}
+            for model in BEYOND_MODELS for method in TABLE_METHODS for e, n, f in TABLE_COLUMNS]
+
+
 def write_table_a1(rows, out_dir, *, note: str = "") -> None:
     """``table_a1.csv`` (long form) and ``table_a1.md`` (the paper's layout, ours / paper per cell)."""
+    write_rates_table(rows, out_dir, name="table_a1", title="Table A1: orders of accuracy (ours / paper)",
+                      models=TABLE_MODELS, note=note)
+
+
+def write_rates_table(rows, out_dir, *, name: str, title: str, models, note: str = "") -> None:
+    """``NAME.csv`` (long form) and ``NAME.md`` in Table A1's layout; with paper values, ``ours / paper`` per cell."""
     from pathlib import Path
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    with atomic_open(out / "table_a1.csv", newline="") as fh:
+    with_paper = any(r["paper_rate"] is not None for r in rows)
+    with atomic_open(out / f"{name}.csv", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["model", "method", "element", "norm", "field", "rate", "paper_rate", "difference"])
+        w.writerow(["model", "method", "element", "norm", "field", "rate"]
+                   + (["paper_rate", "difference"] if with_paper else []))
         for r in rows:
-            w.writerow([r["model"], r["method"], r["element"], r["norm"], r["field"], _f(r["rate"]),
-                        _f(r["paper_rate"]), _f(r["difference"])])
+            w.writerow([r["model"], r["method"], r["element"], r["norm"], r["field"], _f(r["rate"])]
+                       + ([_f(r["paper_rate"]), _f(r["difference"])] if with_paper else []))
     idx = {(r["model"], r["method"], r["element"], r["norm"], r["field"]): r for r in rows}
     head = " | ".join(f"{e} {n.upper() if n == 'rms' else 'Max'} {'Vx' if f == 'vx' else 'σxy'}"
                       for e, n, f in TABLE_COLUMNS)
-    lines = ["# Table A1: orders of accuracy (ours / paper)", ""]
+    lines = [f"# {title}", ""]
     if note:
         lines += [note, ""]
     lines += [f"| model | method | {head} |", "|---|---|" + "---|" * len(TABLE_COLUMNS)]
-    for model in TABLE_MODELS:
+    for model in models:
         for method in TABLE_METHODS:
             cells = []
             for e, n, f in TABLE_COLUMNS:
-                r = idx[(model, method, e, n, f)]
-                mark = "" if r["difference"] is None or abs(r["difference"]) <= 0.2 else " *"
-                cells.append(f"{_f(r['rate']) or '–'} / {_f(r['paper_rate'])}{mark}")
+                r = idx.get((model, method, e, n, f))
+                if r is None:
+                    cells.append("–")
+                elif with_paper:
+                    mark = "" if r["difference"] is None or abs(r["difference"]) <= 0.2 else " *"
+                    cells.append(f"{_f(r['rate']) or '–'} / {_f(r['paper_rate'])}{mark}")
+                else:
+                    cells.append(_f(r["rate"]) or "–")
             lines.append(f"| {model} | {method} | " + " | ".join(cells) + " |")
-    lines += ["", "`*`: differs from the paper by more than 0.2."]
-    with atomic_open(out / "table_a1.md") as fh:
+    if with_paper:
+        lines += ["", "`*`: differs from the paper by more than 0.2."]
+    with atomic_open(out / f"{name}.md") as fh:
         fh.write("\n".join(lines) + "\n")
 
 
@@ -390,7 +430,7 @@ def write_runs_csv(summaries, path) -> None:
         w = csv.writer(fh)
         w.writerow(cols + err_cols + ["seconds"])
         for s in sorted(summaries, key=lambda s: (s["model"], s["element"], s["viscosity"], s["recovery"], s["n"])):
-            param = next((s[k] for k in ("alpha", "beta", "gamma") if k in s), None)
+            param = next((s[k] for k in ("alpha", "beta", "gamma", "delta") if k in s), None)
             row = [s.get(c) if c != "param" else param for c in cols]
             e = s.get("errors") or {}
             row += [(e.get(norm) or {}).get(f) for norm in ("rms", "max", "max_normalised") for f in FIELDS]

@@ -147,6 +147,33 @@ class SolKz(ExactSolution):
         eta = np.exp(2 * self.B * y)
         return (2 * self.k * eta * self.psi(y, 1) - self._T(y, 1) / self.k) * np.cos(self.k * x)
 
+    def fields(self, xy):
+        """(n, 6) ``vx, vy, p, tau_xx, tau_yy, tau_xy``, with the exponentials of Psi computed once."""
+        xy = as_points(xy)
+        x, y = xy[:, 0], xy[:, 1]
+        E = np.exp(np.outer(y, self.roots))
+        part = self._c_p * np.exp(self._lam * y)
+        P = []
+        for order in range(4):
+            r, m = self.roots, self._power
+            lead = r**order
+            extra = order * r ** max(order - 1, 0) if order else np.zeros(4)
+            basis = E * np.where(m == 1, lead * y[:, None] + extra, lead)
+            P.append((basis @ self._a).real + (part * self._lam**order).imag)
+        P0, P1, P2, P3 = P
+        k, eta = self.k, np.exp(2 * self.B * y)
+        ck, sk = np.cos(k * x), np.sin(k * x)
+        g = P2 + k**2 * P0
+        dT = eta * (2 * self.B * g + P3 + k**2 * P1)
+        out = np.empty((len(x), 6))
+        out[:, 0] = P1 * sk
+        out[:, 1] = -k * P0 * ck
+        out[:, 2] = (2 * k * eta * P1 - dT / k) * ck
+        out[:, 3] = 2 * eta * k * P1 * ck
+        out[:, 4] = -out[:, 3]
+        out[:, 5] = eta * g * sk
+        return out
+
     def strain_rate(self, xy):
         xy = as_points(xy)
         x, y = xy[:, 0], xy[:, 1]

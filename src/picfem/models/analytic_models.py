@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from ..analytic import SimpleShear, SolCx
+from ..analytic import Inclusion, SimpleShear, SolCx, SolKz
 from ..fem.elements import element_by_name
 from ..mesh import box_mesh, sine_distortion
 from .base import ModelSpec, check_n, register_model
 from .define import define_model
 
-__all__ = ["simple_shear", "simple_shear_distorted", "solcx"]
+__all__ = ["simple_shear", "simple_shear_distorted", "solcx", "inclusion", "solkz"]
 
 ETA_STRONG, ETA_WEAK = 1e3, 1.0
 
@@ -119,3 +121,108 @@ register_model(ModelSpec("simple-shear-distorted", simple_shear_distorted, "beta
                          "two-layer simple shear, sine-distorted mesh (paper 4.1.2)", _DEFAULT_N))
 register_model(ModelSpec("solcx", solcx, "gamma", 0.5,
                          "SolCx: buoyancy-driven flow over a vertical viscosity jump (paper 4.1.3)", _DEFAULT_N))
+
+
+# ---------------------------------------------------------------- beyond the paper
+
+def _boundary_flux_correction(mesh, velocity) -> float:
+    """The uniform outward normal velocity whose removal makes the boundary flux of the interpolant vanish.
+
+    The exact velocity is divergence free, but its nodal interpolant on the
+    box's sides carries a flux of O(h^2); a discretely divergence-free
+    velocity needs none, so the prescribed normal component is corrected by
+    this constant (Q1: trapezoid, Q2: Simpson on each cell edge, exact for the
+    interpolant).
+    """
+    xmin, xmax, ymin, ymax = mesh.bounds
+    flux = 0.0
+    for side, comp, sign, along in (("left", 0, -1.0, 1), ("right", 0, 1.0, 1), ("bottom", 1, -1.0, 0),
+                                    ("top", 1, 1.0, 0)):
+        nodes = mesh.boundaries[side]
+        xy = mesh.nodes[nodes]
+        order = np.argsort(xy[:, along])
+        s, v = xy[order, along], velocity(xy[order])[:, comp]
+        if mesh.degree == 1:
+            flux += sign * float(np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(s)))
+        else:  # vertex, mid-side, vertex per cell edge
+            h = s[2::2] - s[:-2:2]
+            flux += sign * float(np.sum(h / 6 * (v[:-2:2] + 4 * v[1::2] + v[2::2])))
+    perimeter = 2 * (xmax - xmin) + 2 * (ymax - ymin)
+    return flux / perimeter
+
+
+def inclusion(element: str = "Q1", n: int = 33, delta: float | None = 0.5, interface: float | None = None, *,
+              contrast: float = 1e3):
+    """A circular inclusion in pure shear (Schmid & Podladchikov 2003), box [-1, 1]^2.
+
+    Parameters
+    ----------
+    n : int
+        Cells per side (odd, as for simple shear, so the centre sits in the middle cell).
+    delta : float
+        The disc's centre at ``((delta - 0.5) dx, (delta - 0.5) dy)``: its place in the middle cell.
+    contrast : float
+        The inclusion's viscosity over the matrix's (1e3 strong, 1e-3 weak).
+
+    The velocity is prescribed on all four sides from the exact solution (not
+    the far field), its normal component corrected by a uniform O(h^2) amount
+    so that the discrete boundary flux vanishes (see ``_boundary_flux_correction``).
+    """
+    if interface is not None:
+        raise ValueError("model 'inclusion' has no --interface; move it with --delta")
+    degree = element_by_name(element).degree
+    n = check_n(n)
+    contrast = _finite("contrast", contrast)
+    if not contrast > 0:
+        raise ValueError(f"contrast (eta_inclusion / eta_matrix) must be positive and finite, got {contrast!r}")
+    delta = _finite("delta", 0.5 if delta is None else delta)
+    if not 0.0 < delta < 1.0:
+        raise ValueError(f"delta must lie in (0, 1): the centre's place inside the middle cell; got {delta!r}")
+    mesh = box_mesh(n, n, bounds=(-1.0, 1.0, -1.0, 1.0), degree=degree)
+    d = 2.0 / n
+    centre = ((delta - 0.5) * d, (delta - 0.5) * d)
+    exact = Inclusion(eta_matrix=ETA_WEAK, eta_inclusion=contrast, r_c=0.2, strain_rate=1.0, centre=centre,
+                      box=(-1.0, 1.0, -1.0, 1.0))
+    c = _boundary_flux_correction(mesh, exact.velocity)
+    vx = lambda xy: exact.velocity(xy)[:, 0]  # noqa: E731
+    vy = lambda xy: exact.velocity(xy)[:, 1]  # noqa: E731
+    boundary = {"left": {"vx": lambda xy: vx(xy) + c, "vy": vy}, "right": {"vx": lambda xy: vx(xy) - c, "vy": vy},
+                "bottom": {"vx": vx, "vy": lambda xy: vy(xy) + c}, "top": {"vx": vx, "vy": lambda xy: vy(xy) - c}}
+    cx, cy = centre
+    return define_model(
+        "inclusion", mesh=mesh, boundary=boundary,
+        materials=lambda xy: (np.hypot(np.asarray(xy)[:, 0] - cx, np.asarray(xy)[:, 1] - cy) < 0.2).astype(np.int64),
+        material_viscosity=[ETA_WEAK, contrast], exact=exact,
+        parameters={"delta": delta, "contrast": contrast, "flux_correction": c}, normalise_pressure=True)
+
+
+def solkz(element: str = "Q1", n: int = 33, interface: float | None = None, *, sigma: float = 1.0, n_x: int = 3,
+          k_z: float = 2.0, B: float = 0.5 * np.log(1e6)):
+    """SolKz: a smooth viscosity ``exp(2 B y)`` (contrast 1e6 by default, ASPECT's), free slip all round.
+
+    Particles carry the viscosity of their own position: no cell is mixed.
+    """
+    if interface is not None:
+        raise ValueError("model 'solkz' has no --interface: its viscosity is smooth")
+    degree = element_by_name(element).degree
+    n = check_n(n)
+    exact = SolKz(sigma=sigma, n_x=n_x, k_z=k_z, B=_finite("B", B))
+    mesh = box_mesh(n, n, bounds=(0.0, 1.0, 0.0, 1.0), degree=degree)
+    return define_model("solkz", mesh=mesh, boundary=dict.fromkeys(("left", "right", "bottom", "top"), "free-slip"),
+                        viscosity=exact.viscosity, exact=exact, body_force=exact.body_force,
+                        parameters={"B": exact.B, "k_z": exact.k_z, "n_x": exact.n_x, "sigma": exact.sigma})
+
+
+def inclusion_weak(element: str = "Q1", n: int = 33, delta: float | None = 0.5, interface: float | None = None, *,
+                   contrast: float = 1e-3):
+    """The weak inclusion: :func:`inclusion` with a contrast of 1e-3 by default."""
+    problem = inclusion(element=element, n=n, delta=delta, interface=interface, contrast=contrast)
+    return dataclasses.replace(problem, model="inclusion-weak")
+
+
+register_model(ModelSpec("inclusion", inclusion, "delta", 0.5,
+                         "circular inclusion in pure shear, strong: contrast 1e3 (--contrast)", _DEFAULT_N))
+register_model(ModelSpec("inclusion-weak", inclusion_weak, "delta", 0.5,
+                         "circular inclusion in pure shear, weak: contrast 1e-3 (--contrast)", _DEFAULT_N))
+register_model(ModelSpec("solkz", solkz, None, None,
+                         "SolKz: smooth viscosity exp(2By), contrast 1e6, free slip (no interface)", _DEFAULT_N))

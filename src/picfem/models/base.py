@@ -10,7 +10,10 @@ import numpy as np
 from ..analytic.base import ExactSolution
 from ..mesh.structured import Mesh
 
-__all__ = ["Problem", "ModelSpec", "MODELS", "register_model", "get_model", "model_names", "check_n", "mesh_shape"]
+#: The models' ensemble parameters, as they appear in reports.
+ENSEMBLE_PARAMETERS = ("alpha", "beta", "gamma", "delta")
+
+__all__ = ["ENSEMBLE_PARAMETERS", "Problem", "ModelSpec", "MODELS", "register_model", "get_model", "model_names", "check_n", "mesh_shape"]
 
 
 @dataclass(frozen=True, eq=False)

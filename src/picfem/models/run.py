@@ -14,7 +14,7 @@ from ..stokes import discretise, solve_stokes
 from ..stokes.discretisation import DEFAULT_QUADRATURE
 from .memory import check_memory, estimate_peak_bytes
 from ..viscosity import project_viscosity, resolve_scheme
-from .base import get_model
+from .base import ENSEMBLE_PARAMETERS, Problem, get_model
 
 __all__ = ["RunResult", "RunContext", "run_model", "build_problem", "prepare_run", "run_prepared"]
 
@@ -102,11 +102,12 @@ class RunContext:
     def error_evaluator(self):
         """The error rule with the exact fields at its points (``None`` without an exact solution)."""
         if self._errors is None and self.problem.exact is not None:
-            self._errors = ErrorEvaluator(self.problem.mesh, self.problem.exact, self.error_rule)
+            self._errors = ErrorEvaluator(self.problem.mesh, self.problem.exact, self.error_rule,
+                                          refine=self.problem.viscosity_at is None)
         return self._errors
 
 
-def prepare_run(model: str, *, element: str = "Q1", n=None, param: float | None = None,
+def prepare_run(model, *, element: str = "Q1", n=None, param: float | None = None,
                 interface: float | None = None, ppc: int = 32, layout: str = "spacefiller", seed: int = 0,
                 quadrature: int | None = None, error_rule: ErrorRule | None = None,
                 model_options: dict | None = None, discretisations: dict | None = None,
@@ -124,7 +125,14 @@ def prepare_run(model: str, *, element: str = "Q1", n=None, param: float | None 
     MemoryError
         When the estimated peak memory exceeds the memory available.
     """
-    problem = build_problem(model, element=element, n=n, param=param, interface=interface, **(model_options or {}))
+    if isinstance(model, Problem):
+        if n is not None or param is not None or interface is not None or model_options:
+            raise ValueError("a model given as a Problem carries its own mesh and parameters: "
+                             "pass neither n, param, interface nor model options")
+        problem = model
+    else:
+        problem = build_problem(model, element=element, n=n, param=param, interface=interface,
+                                **(model_options or {}))
     mesh = problem.mesh
     q = quadrature or DEFAULT_QUADRATURE[mesh.degree]
     estimate = estimate_peak_bytes(mesh.n_cells, mesh.degree, n_qp=q * q, ppc=ppc if particles else 0,
@@ -152,7 +160,7 @@ def _mesh_key(mesh, quadrature) -> tuple:
 
 
 def run_model(
-    model: str,
+    model,
     *,
     element: str = "Q1",
     n: int | None = None,
@@ -174,9 +182,12 @@ def run_model(
 
     Parameters
     ----------
-    model : str
-        ``simple-shear``, ``simple-shear-distorted``, ``solcx`` (see
-        :func:`picfem.models.model_names`).
+    model : str or Problem
+        A registered model's name (``simple-shear``, ``simple-shear-distorted``,
+        ``solcx``, ``inclusion``, ``inclusion-weak``, ``solkz``, ``shear-zone``,
+        ``fault-network``, ``geometry`` or one of your own: see
+        :func:`picfem.models.model_names`), or a model defined with
+        :func:`picfem.models.define_model`.
     element : {"Q1", "Q2"}
     n : int, optional
         Cells per side; 33 (Q1) or 17 (Q2) by default.
@@ -260,7 +271,7 @@ def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "
         "n": int(problem.mesh.shape[0]),
         **({"reference": True} if problem.parameters.get("reference") else {}),
         "shape": list(problem.mesh.shape),
-        **{k: float(v) for k, v in problem.parameters.items() if k in ("alpha", "beta", "gamma")},
+        **{k: float(v) for k, v in problem.parameters.items() if k in ENSEMBLE_PARAMETERS + ("contrast", "B")},
         "interface": problem.interface,
         "viscosity": viscosity,
         "recovery": recovery,

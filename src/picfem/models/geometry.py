@@ -1,0 +1,203 @@
+"""A model of the user's own geometry: GeoJSON polygons of viscosity (and density) in a box.
+
+A file is a GeoJSON FeatureCollection of Polygon or MultiPolygon features in
+model coordinates. Each feature's properties give its ``viscosity`` (positive,
+finite) and optionally its ``density``; the collection's properties may give
+the ``background`` viscosity (and ``background_density``) and the ``box``
+``[xmin, xmax, ymin, ymax]``. A later feature paints over an earlier one where
+they overlap; holes (a Polygon's inner rings) are background.
+
+Boundary conditions are given per side as text: ``free-slip``, ``no-slip``, or
+``vx=VALUE,vy=VALUE`` (either component alone leaves the other stress free),
+each value a number or ``linear:A:B`` (from ``A`` at the side's start to ``B``
+at its end: bottom to top on left and right, left to right on bottom and top).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .base import ModelSpec, mesh_shape, register_model
+from .define import SIDES, define_model
+from .faults import _label
+
+__all__ = ["geometry_model", "read_geometry", "parse_side"]
+
+
+def _positive(value, what):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a number, got {value!r}") from None
+    if not (np.isfinite(v) and v > 0):
+        raise ValueError(f"{what} must be positive and finite, got {value!r}")
+    return v
+
+
+def _rings(geom, label):
+    kind = geom.get("type") if isinstance(geom, dict) else None
+    coords = geom.get("coordinates") if isinstance(geom, dict) else None
+    if kind == "Polygon":
+        polys = [coords]
+    elif kind == "MultiPolygon":
+        polys = coords
+    else:
+        raise ValueError(f"{label}: expected a Polygon or MultiPolygon geometry, got {kind!r}")
+    out = []
+    for poly in polys or []:
+        rings = []
+        for ring in poly or []:
+            r = np.asarray(ring, dtype=float)
+            if r.ndim != 2 or r.shape[1] < 2 or len(r) < 4 or not np.all(np.isfinite(r)):
+                raise ValueError(f"{label}: every ring needs at least 4 finite [x, y] positions (closed)")
+            rings.append(r[:, :2])
+        if not rings:
+            raise ValueError(f"{label}: a polygon without rings")
+        out.append(rings)
+    if not out:
+        raise ValueError(f"{label}: no polygon")
+    return out
+
+
+def read_geometry(path) -> dict:
+    """Read a geometry file: ``{"features": [(rings, viscosity, density)], "background": ..., "box": ...}``.
+
+    Raises
+    ------
+    ValueError
+        For a missing or malformed file, a feature that is not a polygon, or a
+        viscosity (or density) that is not a positive (finite) number; naming the feature.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"geometry file {path} not found") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"geometry file {path} is not valid JSON: {exc}") from None
+    if not isinstance(data, dict) or data.get("type") != "FeatureCollection" or not data.get("features"):
+        raise ValueError(f"geometry file {path}: expected a GeoJSON FeatureCollection with at least one feature")
+    props = data.get("properties") or {}
+    features = []
+    for i, f in enumerate(data["features"]):
+        fp = (f or {}).get("properties") or {}
+        label = _label(i, fp)
+        if "viscosity" not in fp:
+            raise ValueError(f"{label}: needs a 'viscosity' property")
+        eta = _positive(fp["viscosity"], f"{label}: viscosity")
+        rho = fp.get("density")
+        if rho is not None:
+            rho = float(rho)
+            if not np.isfinite(rho):
+                raise ValueError(f"{label}: density must be finite, got {fp['density']!r}")
+        features.append((_rings((f or {}).get("geometry"), label), eta, rho))
+    box = props.get("box")
+    if box is not None:
+        box = [float(b) for b in box]
+    return {"features": features, "background": props.get("background"),
+            "background_density": props.get("background_density"), "box": box}
+
+
+def _inside(rings, xy) -> np.ndarray:
+    from matplotlib.path import Path as MplPath
+
+    inside = np.zeros(len(xy), dtype=bool)
+    for poly in rings:
+        here = MplPath(poly[0]).contains_points(xy)
+        for hole in poly[1:]:
+            here &= ~MplPath(hole).contains_points(xy)
+        inside |= here
+    return inside
+
+
+def parse_side(text: str, side: str, box):
+    """A side's condition from text (module docstring), as :func:`define_model` takes it."""
+    t = text.strip().lower()
+    if t in ("free-slip", "no-slip"):
+        return t
+    xmin, xmax, ymin, ymax = box
+    out = {}
+    for part in t.split(","):
+        key, sep, value = part.partition("=")
+        key = key.strip()
+        if not sep or key not in ("vx", "vy"):
+            raise ValueError(f"--bc-{side}: expected free-slip, no-slip or vx=VALUE,vy=VALUE; got {text!r}")
+        value = value.strip()
+        if value.startswith("linear:"):
+            try:
+                a, b = (float(v) for v in value.split(":")[1:3])
+            except ValueError:
+                raise ValueError(f"--bc-{side}: linear:A:B needs two numbers, got {value!r}") from None
+            along, lo, hi = (1, ymin, ymax) if side in ("left", "right") else (0, xmin, xmax)
+            out[key] = (lambda xy, a=a, b=b, along=along, lo=lo, hi=hi: a + (b - a) * (xy[:, along] - lo) / (hi - lo))
+        else:
+            try:
+                out[key] = float(value)
+            except ValueError:
+                raise ValueError(f"--bc-{side}: {key} must be a number or linear:A:B, got {value!r}") from None
+    return out
+
+
+def geometry_model(element: str = "Q1", n=None, interface=None, *, geometry=None, box=None, background=None,
+                   boundary=None, gravity=None):
+    """A model from a GeoJSON geometry file (module docstring).
+
+    Parameters
+    ----------
+    geometry : path
+        The GeoJSON file.
+    n : int, (int, int) or "NXxNY"
+        Cells; 64 x 64 by default.
+    box : (xmin, xmax, ymin, ymax), optional
+        The box; from the file's ``box`` by default.
+    background : float, optional
+        Viscosity outside every polygon; from the file's ``background`` by default (else 1).
+    boundary : dict, optional
+        ``{side: text}`` per side (see :func:`parse_side`); free slip on every side by default.
+    gravity : (float, float), optional
+        Gravity, for densities.
+    """
+    if interface is not None:
+        raise ValueError("model 'geometry' has no --interface")
+    if geometry is None:
+        raise ValueError("model 'geometry' needs --geometry FILE.geojson")
+    g = read_geometry(geometry)
+    box = box if box is not None else g["box"]
+    if box is None:
+        raise ValueError("model 'geometry' needs a box: --box xmin,xmax,ymin,ymax or 'box' in the file's properties")
+    box = tuple(float(b) for b in box)
+    if len(box) != 4 or not (box[1] > box[0] and box[3] > box[2]) or not np.all(np.isfinite(box)):
+        raise ValueError(f"box must be xmin,xmax,ymin,ymax with xmin < xmax and ymin < ymax, got {box!r}")
+    bg = _positive(background if background is not None else (g["background"] or 1.0), "background viscosity")
+    features = g["features"]
+    xmin, xmax, ymin, ymax = box
+    for i, (rings, _, _) in enumerate(features):
+        pts = np.concatenate([r for poly in rings for r in poly])
+        if pts[:, 0].max() < xmin or pts[:, 0].min() > xmax or pts[:, 1].max() < ymin or pts[:, 1].min() > ymax:
+            raise ValueError(f"feature {i} lies wholly outside the box {box}")
+    table = [bg] + [eta for _, eta, _ in features]
+    densities = [g["background_density"] or 0.0] + [rho or 0.0 for _, _, rho in features]
+    has_density = any(rho is not None for _, _, rho in features) or g["background_density"] is not None
+
+    def materials(xy):
+        xy = np.asarray(xy, dtype=float)
+        mat = np.zeros(len(xy), dtype=np.int64)
+        for k, (rings, _, _) in enumerate(features, start=1):
+            mat[_inside(rings, xy)] = k
+        return mat
+
+    sides = {s: parse_side(t, s, box) for s, t in (boundary or {}).items()}
+    for s in SIDES:
+        sides.setdefault(s, "free-slip")
+    nx, ny = mesh_shape(n, (64, 64))
+    return define_model("geometry", box=box, n=(nx, ny), element=element, boundary=sides, materials=materials,
+                        material_viscosity=table, material_density=densities if has_density else None,
+                        gravity=gravity if has_density else None, parameters={"geometry": str(geometry)})
+
+
+register_model(ModelSpec("geometry", geometry_model, None, None,
+                         "your own geometry: GeoJSON polygons of viscosity in a box (--geometry FILE)",
+                         {"Q1": (64, 64), "Q2": (32, 32)}))
