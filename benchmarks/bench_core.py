@@ -45,8 +45,8 @@ def import_times(exe) -> dict:
         if not line.startswith("import time:") or "|" not in line:
             continue
         _, cum, name = line.split("|")
-        if not name.startswith(" ") or name[1] == " ":
-            continue  # only the top level
+        if not cum.strip().isdigit() or not name.startswith(" ") or name[1] == " ":
+            continue  # the header, and all but the top level
         out[name.strip()] = int(cum) / 1e6
     return dict(sorted(out.items(), key=lambda kv: -kv[1])[:8])
 

@@ -229,6 +229,40 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_evolve(args) -> int:
+    from .evolve import EvolveSettings, evolve
+
+    name, value = _param_of(args)
+    settings = EvolveSettings(t0=args.t0, t_end=args.t_end, steps=args.steps, courant=args.courant, dt=args.dt,
+                              integrator=args.integrator, min_ppc=args.min_ppc, max_ppc=args.max_ppc,
+                              every=args.every, checkpoint_every=args.checkpoint_every, max_dt=args.max_dt)
+    opts = _model_options(args)
+    if args.viscosity_ratio is not None:
+        if args.model != "rayleigh-taylor":
+            raise ValueError("--viscosity-ratio applies to the rayleigh-taylor model only")
+        opts["viscosity_ratio"] = args.viscosity_ratio
+    res = evolve(args.model, element=args.element, n=args.n, param=value, model_options=opts, viscosity=args.viscosity,
+                 recovery=args.recovery, ppc=args.ppc, layout=args.layout, seed=args.seed, settings=settings,
+                 out=args.out, solver=args.solver)
+    h = res["history"]
+    if not h:
+        print(f"{res['model']}: nothing to do (the checkpoint in {args.out} is at the end already)")
+        return 0
+    v = [r["vrms"] for r in h]
+    peak = next((i for i in range(1, len(v) - 1) if v[i] >= v[i - 1] and v[i] > v[i + 1]),
+                max(range(len(v)), key=v.__getitem__))
+    areas = [k for k in h[0] if k.startswith("area_")]
+    drift = {k: (h[-1][k] - h[0][k]) / h[0][k] if h[0][k] else 0.0 for k in areas}
+    summary = {"model": res["model"], "steps": len(h), "time": h[-1]["time"] + h[-1]["dt"],
+               "first_vrms_peak": v[peak], "first_vrms_peak_time": h[peak]["time"],
+               "area_drift": drift, "particles_added": sum(r["added"] for r in h),
+               "particles_removed": sum(r["removed"] for r in h), "clamped": sum(r["clamped"] for r in h),
+               "particle_share_of_step_time": sum(r["particle_seconds"] for r in h) / sum(r["step_seconds"] for r in h),
+               "resumed_from_step": res["resumed_from"], "seconds": res["seconds"], "out": res["out"]}
+    print(dumps(summary) if args.json else "\n".join(f"{k}: {val}" for k, val in summary.items()))
+    return 0
+
+
 def cmd_schemes(args) -> int:
     from .recovery import recovery_names
     from .viscosity import SCHEMES
@@ -470,6 +504,25 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run one model and report its errors")
     _add_run_args(p)
     p.set_defaults(func=cmd_run)
+    p = sub.add_parser("evolve", help="run a model forward in time: advect particles, buoyancy, checkpoints")
+    _add_run_args(p)
+    p.set_defaults(viscosity="Direct")
+    p.add_argument("--t0", type=float, default=0.0, help="start time (default 0)")
+    p.add_argument("--t-end", type=float, default=None, help="end time")
+    p.add_argument("--steps", type=_positive_int, default=None, help="number of steps (instead of, or with, --t-end)")
+    p.add_argument("--courant", type=float, default=0.5,
+                   help="time step = courant * smallest cell size / max |v| (default 0.5)")
+    p.add_argument("--dt", type=float, default=None, help="a fixed time step instead")
+    p.add_argument("--max-dt", type=float, default=None, help="an upper bound on the Courant time step")
+    p.add_argument("--integrator", default="rk2", help="rk2 (midpoint, default) or rk4")
+    p.add_argument("--min-ppc", type=int, default=None, help="fewest particles per cell (default ppc / 2)")
+    p.add_argument("--max-ppc", type=int, default=None, help="most particles per cell (default 2 ppc)")
+    p.add_argument("--every", type=_positive_int, default=10, help="write fields every K steps (default 10)")
+    p.add_argument("--checkpoint-every", type=_positive_int, default=10,
+                   help="write a checkpoint every K steps (default 10); the same command resumes from it")
+    p.add_argument("--viscosity-ratio", type=float, default=None,
+                   help="rayleigh-taylor: the upper layer's viscosity over the lower's (default 1)")
+    p.set_defaults(func=cmd_evolve)
     p = sub.add_parser("schemes", help="list the viscosity and stress-recovery schemes")
     p.set_defaults(func=cmd_schemes)
 

@@ -104,6 +104,8 @@ def locate_points(mesh: Mesh, xy, *, tol: float = 1e-10, n_candidates: int | Non
     xi_out = np.zeros((n, 2))
     if n == 0:
         return cell, xi_out
+    if mesh.tensor_lines is not None:
+        return _locate_on_lines(mesh, xy, tol)
     from scipy.spatial import cKDTree  # here, not at import: most commands never locate points
 
     tree = cKDTree(mesh.cell_centres)
@@ -135,3 +137,25 @@ def locate_points(mesh: Mesh, xy, *, tol: float = 1e-10, n_candidates: int | Non
             f"expected points inside the domain {mesh.bounds}"
         )
     return cell, xi_out
+
+
+def _locate_on_lines(mesh: Mesh, xy: np.ndarray, tol: float):
+    """Point location on a tensor grid of rectangles: one binary search per axis."""
+    xl, yl = mesh.tensor_lines
+    nx, ny = mesh.shape
+    scale = max(xl[-1] - xl[0], yl[-1] - yl[0])
+    slack = tol * scale + 8 * np.finfo(float).eps * max(1.0, np.abs(xy).max())
+    outside = ((xy[:, 0] < xl[0] - slack) | (xy[:, 0] > xl[-1] + slack) | (xy[:, 1] < yl[0] - slack)
+               | (xy[:, 1] > yl[-1] + slack))
+    if outside.any():
+        p = xy[np.argmax(outside)]
+        raise ValueError(
+            f"{int(outside.sum())} point(s) lie outside the mesh, first at ({p[0]:.6g}, {p[1]:.6g}); "
+            f"expected points inside the domain {mesh.bounds}"
+        )
+    i = np.clip(np.searchsorted(xl, xy[:, 0], side="right") - 1, 0, nx - 1)
+    j = np.clip(np.searchsorted(yl, xy[:, 1], side="right") - 1, 0, ny - 1)
+    xi = np.empty_like(xy)
+    xi[:, 0] = 2 * (xy[:, 0] - xl[i]) / (xl[i + 1] - xl[i]) - 1
+    xi[:, 1] = 2 * (xy[:, 1] - yl[j]) / (yl[j + 1] - yl[j]) - 1
+    return (i + nx * j).astype(np.int64), np.clip(xi, -1.0, 1.0)

@@ -105,6 +105,27 @@ class Mesh:
         return self.nodes[self.cells]
 
     @cached_property
+    def tensor_lines(self):
+        """``(x_lines, y_lines)`` when every cell is an axis-aligned rectangle of one tensor grid, else ``None``.
+
+        Point location on such a mesh is a binary search per axis.
+        """
+        nx, ny = self.shape
+        corners = self.cell_coords[:, :4]  # counter-clockwise from (-1, -1)
+        xl = np.concatenate([corners[:nx, 0, 0], [corners[nx - 1, 1, 0]]])
+        yl = np.concatenate([corners[::nx, 0, 1], [corners[-1, 3, 1]]])
+        ci, cj = np.arange(self.n_cells) % nx, np.arange(self.n_cells) // nx
+        want = np.stack([np.column_stack([xl[ci], yl[cj]]), np.column_stack([xl[ci + 1], yl[cj]]),
+                         np.column_stack([xl[ci + 1], yl[cj + 1]]), np.column_stack([xl[ci], yl[cj + 1]])], axis=1)
+        if np.any(np.diff(xl) <= 0) or np.any(np.diff(yl) <= 0) or not np.array_equal(corners, want):
+            return None
+        if self.degree == 2:  # mid-side and centre nodes halfway: the map is affine
+            mid = 0.5 * (corners + np.roll(corners, -1, axis=1))
+            if not np.allclose(self.cell_coords[:, 4:8], mid, rtol=0, atol=1e-12 * max(1.0, np.abs(xl).max())):
+                return None
+        return xl, yl
+
+    @cached_property
     def cell_centres(self) -> np.ndarray:
         """(n_cells, 2) mean of each cell's corner nodes."""
         return self.cell_coords[:, :4].mean(axis=1)

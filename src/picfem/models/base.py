@@ -48,6 +48,10 @@ class Problem:
     viscosity_at : callable or None
         ``(n, 2) points -> (n,)`` viscosity field, for models without materials
         (particles then carry the viscosity of their own position).
+    material_density : (n_materials,) ndarray or None
+        Density of each material, where the model is driven by buoyancy.
+    gravity : (2,) ndarray or None
+        The gravity vector that goes with ``material_density``.
     """
 
     model: str
@@ -64,6 +68,8 @@ class Problem:
     tips: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
     viscosity_at: Callable[[np.ndarray], np.ndarray] | None = None
+    material_density: np.ndarray | None = None
+    gravity: np.ndarray | None = None
 
     def viscosity(self, xy) -> np.ndarray:
         """(n,) the model's viscosity at points (from its materials or its field)."""

@@ -183,6 +183,8 @@ def define_model(
 
         def body_force(xy):
             return np.asarray(rho_at(xy), dtype=float)[:, None] * g[None, :]
+    else:
+        g = None
 
     if normalise_pressure is None:
         fixed = {d.boundary for d in bcs if d.component == _NORMAL[d.boundary]}
@@ -191,7 +193,9 @@ def define_model(
     return Problem(model=name, mesh=mesh, bcs=bcs, material_viscosity=table, material_at=material_at,
                    exact=exact, body_force=body_force, interface=interface, parameters=dict(parameters or {}),
                    normalise_pressure=normalise_pressure, units=dict(units or {}), tips=tips,
-                   extra=dict(extra or {}), viscosity_at=viscosity_at)
+                   extra=dict(extra or {}), viscosity_at=viscosity_at,
+                   material_density=None if material_density is None else np.asarray(material_density, dtype=float),
+                   gravity=g)
 
 
 def register(name: str, build: Callable, *, param: str | None = None, param_default: float | None = None,

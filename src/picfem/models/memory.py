@@ -17,7 +17,7 @@ import os
 
 __all__ = ["estimate_peak_bytes", "available_bytes", "check_memory", "format_bytes"]
 
-_BASE = 0.25 * 2**30  # interpreter, NumPy, SciPy, MKL
+_BASE = 0.15 * 2**30  # interpreter, NumPy, SciPy, MKL (measured: 0.15-0.2 GiB for a small run)
 _FLOAT = 8
 
 

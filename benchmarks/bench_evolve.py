@@ -1,0 +1,69 @@
+"""The Rayleigh-Taylor benchmark of van Keken et al. (1997) with `picfem evolve`.
+
+For each scheme, element and resolution: the whole process's wall time, the first vrms peak and its time
+against the published 0.00309 at t = 209, the initial growth rate (the slope of log vrms over t <= 60)
+against linear theory's 0.01094, the share of the step time spent on the particles, and each material's
+area drift at the end. Writes benchmarks/results/evolve.{json,md}.
+Run: python benchmarks/bench_evolve.py [--quick]   (--quick: the 64-cell Q1 Direct run only)
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from _util import machine, write
+
+PEAK, PEAK_T, GROWTH = 0.00309, 209.0, 0.01094
+CASES = [(v, "Q1", n) for v in ("Direct", "Element", "Gauss-Hm2") for n in (32, 64)] + \
+        [(v, "Q2", n) for v in ("Direct", "Element", "Gauss-Hm2") for n in (16, 32)]
+
+
+def run(viscosity, element, n):
+    out = Path(tempfile.mkdtemp(prefix="picfem-rt-"))
+    t = time.perf_counter()
+    p = subprocess.run([sys.executable, "-m", "picfem.cli", "evolve", "rayleigh-taylor", "--element", element,
+                        "--n", str(n), "--viscosity", viscosity, "--t-end", "2000", "--every", "100000",
+                        "--checkpoint-every", "100000", "--out", str(out), "--json"],
+                       capture_output=True, text=True, check=True)
+    wall = time.perf_counter() - t
+    s = json.loads(p.stdout)
+    rows = list(csv.DictReader(open(out / "history.csv")))
+    tt = np.array([float(r["time"]) for r in rows])
+    v = np.array([float(r["vrms"]) for r in rows])
+    early = tt <= 60
+    growth = float(np.polyfit(tt[early], np.log(v[early]), 1)[0]) if early.sum() >= 2 else None
+    return {"wall": wall, "steps": s["steps"], "peak": s["first_vrms_peak"], "peak_time": s["first_vrms_peak_time"],
+            "growth": growth, "particle_share": s["particle_share_of_step_time"], "area_drift": s["area_drift"],
+            "added": s["particles_added"], "removed": s["particles_removed"]}
+
+
+def main():
+    cases = [("Direct", "Q1", 64)] if "--quick" in sys.argv else CASES
+    out = {"machine": machine(), "cases": {}}
+    md = ["# Rayleigh-Taylor (van Keken et al. 1997), `picfem evolve rayleigh-taylor --t-end 2000`", "",
+          f"Machine: {out['machine']}.", "",
+          "| scheme | element | cells | steps | first vrms peak (vs 0.00309) | at t (vs 209) | growth rate (vs 0.01094) "
+          "| area drift (light, dense) | particle share of step time | wall |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for v, el, n in cases:
+        r = run(v, el, n)
+        out["cases"][f"{v} {el} {n}"] = r
+        d = r["area_drift"]
+        g = "-" if r["growth"] is None else f"{r['growth']:.5f} ({100 * (r['growth'] / GROWTH - 1):+.1f} %)"
+        md.append(f"| {v} | {el} | {n} x {round(n / 0.9142)} | {r['steps']} | {r['peak']:.5f} "
+                  f"({100 * (r['peak'] / PEAK - 1):+.1f} %) | {r['peak_time']:.1f} ({100 * (r['peak_time'] / PEAK_T - 1):+.1f} %) "
+                  f"| {g} | {d.get('area_0', 0):+.2e}, {d.get('area_1', 0):+.2e} | {r['particle_share']:.0%} "
+                  f"| {r['wall']:.1f} s |")
+        print(md[-1], flush=True)
+    write("evolve", out, "\n".join(md) + "\n")
+
+
+if __name__ == "__main__":
+    main()

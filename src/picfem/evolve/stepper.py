@@ -1,0 +1,308 @@
+"""Time stepping: solve, record, move the particles, control their number, checkpoint; repeat.
+
+Each step solves the Stokes problem with the viscosity from the particles
+(any scheme of :mod:`picfem.viscosity`) and the body force ``rho g`` with the
+density of the particle nearest each quadrature point (Direct), records the
+step in the history, moves the particles through the frozen velocity field
+(:func:`~picfem.evolve.advect.advect`) and keeps every cell's population in
+range (:mod:`~picfem.evolve.population`). The time step is ``courant`` times
+the smallest cell size over the largest velocity, or fixed, and never passes
+the end time.
+
+A checkpoint (particles, time, step, history) is written atomically every
+``checkpoint_every`` steps; the same call resumes from the last one, and
+gives the same history as a run that was never interrupted.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..particles.swarm import Swarm
+from .advect import INTEGRATORS, advect
+from .population import control_population, material_areas
+
+__all__ = ["EvolveSettings", "evolve", "CHECKPOINT", "HISTORY"]
+
+log = logging.getLogger(__name__)
+
+CHECKPOINT = "checkpoint.npz"
+HISTORY = "history.csv"
+
+
+@dataclass
+class EvolveSettings:
+    """How a model runs forward in time (see :func:`evolve`)."""
+
+    t0: float = 0.0
+    t_end: float | None = None
+    steps: int | None = None
+    courant: float = 0.5
+    dt: float | None = None
+    integrator: str = "rk2"
+    min_ppc: int | None = None
+    max_ppc: int | None = None
+    every: int = 10
+    checkpoint_every: int = 10
+    max_dt: float | None = None
+
+    def check(self, ppc: int) -> None:
+        if self.t_end is None and self.steps is None:
+            raise ValueError("give an end time (--t-end) or a number of steps (--steps)")
+        for name in ("t0", "t_end"):
+            v = getattr(self, name)
+            if v is not None and not math.isfinite(v):
+                raise ValueError(f"{name} must be finite, got {v!r}")
+        if self.t_end is not None and not self.t_end > self.t0:
+            raise ValueError(f"the end time {self.t_end!r} must lie after the start time {self.t0!r}")
+        if self.steps is not None and (int(self.steps) != self.steps or self.steps < 1):
+            raise ValueError(f"steps must be a whole number >= 1, got {self.steps!r}")
+        if not (math.isfinite(self.courant) and self.courant > 0):
+            raise ValueError(f"the Courant number must be positive and finite, got {self.courant!r}")
+        for name in ("dt", "max_dt"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"the time step ({name}) must be positive and finite, got {v!r}")
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"unknown integrator {self.integrator!r}; expected one of {list(INTEGRATORS)}")
+        self.min_ppc = max(1, ppc // 2) if self.min_ppc is None else int(self.min_ppc)
+        self.max_ppc = 2 * ppc if self.max_ppc is None else int(self.max_ppc)
+        if self.min_ppc < 1:
+            raise ValueError(f"--min-ppc must be at least 1, got {self.min_ppc}")
+        if self.min_ppc > self.max_ppc:
+            raise ValueError(f"--min-ppc ({self.min_ppc}) must not exceed --max-ppc ({self.max_ppc})")
+        for name in ("every", "checkpoint_every"):
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                raise ValueError(f"{name} must be a whole number >= 1, got {v!r}")
+
+
+def _swarm(mesh, positions, material, viscosity, table, located=None) -> Swarm:
+    from ..mesh.locate import locate_points
+
+    cell, local = located if located is not None else locate_points(mesh, positions)
+    order = np.argsort(cell, kind="stable")
+    return Swarm(mesh, positions[order], cell[order], local[order], material[order], table,
+                 None if viscosity is None else viscosity[order])
+
+
+def _density_qp(disc, problem, swarm):
+    """``rho`` at the quadrature points from the nearest particle of the cell (Direct)."""
+    from ..viscosity.direct import nearest_particle_in_cell
+
+    return problem.material_density[swarm.material[nearest_particle_in_cell(disc, swarm)]]
+
+
+def _atomic_write_npz(path: Path, **arrays) -> None:
+    tmp = path.with_suffix(".tmp.npz")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _write_history(path: Path, rows: list[dict]) -> None:
+    if not rows:
+        return
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def evolve(model, *, element="Q1", n=None, param=None, model_options=None, viscosity="Direct", recovery="nodal",
+           ppc=32, layout="spacefiller", seed=0, settings: EvolveSettings | None = None, out=None,
+           progress: bool | None = None, solver="auto") -> dict:
+    """Run a model forward in time.
+
+    Parameters
+    ----------
+    model : str or Problem
+        As for :func:`picfem.models.run_model`.
+    viscosity : str
+        The pre-processing scheme, applied every step.
+    recovery : str
+        Stress recovery for the written fields.
+    settings : EvolveSettings
+        Times, time step, integrator, population bounds, output and checkpoint intervals.
+    out : path, optional
+        Folder for ``history.csv``, the checkpoint, the field time series (XDMF, one file per output
+        step) and ``vrms.png``; a run in a folder with a checkpoint resumes from it.
+    progress : bool, optional
+        A progress bar with the model time (default: on a terminal).
+
+    Returns
+    -------
+    dict
+        ``history`` (one dict per step), ``out``, ``resumed_from`` (a step, or ``None``), ``seconds``.
+    """
+    from ..models.run import prepare_run
+    from ..stokes import solve_stokes
+    from ..viscosity import project_viscosity, resolve_scheme
+
+    settings = settings or EvolveSettings()
+    settings.check(ppc)
+    spec, _ = resolve_scheme(viscosity)
+    if not spec.needs_particles:
+        raise ValueError(f"evolve moves particles: choose a particle scheme, not {viscosity!r}")
+    ctx = prepare_run(model, element=element, n=n, param=param, ppc=ppc, layout=layout, seed=seed,
+                      model_options=model_options)
+    problem, disc, mesh = ctx.problem, ctx.disc, ctx.problem.mesh
+    if problem.material_density is not None:
+        rho = problem.material_density
+        if not np.all(np.isfinite(rho)) or np.any(rho < 0):
+            raise ValueError(f"material densities must be finite and not negative, got {rho.tolist()}")
+    table = problem.material_viscosity
+    n_mat = len(table)
+    cell_area = disc.qp.dV.sum(axis=1)
+    area = float(cell_area.sum())
+    h = min(mesh.cell_size) if hasattr(mesh, "cell_size") else mesh.h
+
+    out_dir = Path(out) if out is not None else None
+    history: list[dict] = []
+    resumed = None
+    if out_dir is not None and (out_dir / CHECKPOINT).exists():
+        ck = np.load(out_dir / CHECKPOINT, allow_pickle=False)
+        meta = json.loads(str(ck["meta"]))
+        if meta.get("model") != problem.model or meta.get("n_cells") != mesh.n_cells:
+            raise ValueError(f"{out_dir / CHECKPOINT} belongs to another run ({meta.get('model')}, "
+                             f"{meta.get('n_cells')} cells); choose another --out")
+        positions, material = ck["positions"], ck["material"].astype(np.int64)
+        pvisc = ck["viscosity"] if ck["viscosity"].size else None
+        t, step = float(meta["time"]), int(meta["step"])
+        history = json.loads(str(ck["history"]))
+        resumed = step
+        log.info("resuming from step %d, t = %g", step, t)
+    else:
+        sw0 = ctx.swarm()
+        positions, material, pvisc = sw0.positions.copy(), sw0.material.copy(), sw0.particle_viscosity
+        t, step = float(settings.t0), 0
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+
+    bar = None
+    if progress if progress is not None else sys.stderr.isatty():
+        from tqdm import tqdm
+
+        total = settings.t_end - settings.t0 if settings.t_end is not None else settings.steps
+        bar = tqdm(total=total, desc=f"evolve {problem.model}", unit="time" if settings.t_end else "step",
+                   initial=(t - settings.t0) if settings.t_end else step,
+                   bar_format="{l_bar}{bar}| t={postfix} [{elapsed}<{remaining}]")
+    started = time.perf_counter()
+
+    def done():
+        if settings.steps is not None and step >= settings.steps:
+            return True
+        return settings.t_end is not None and t >= settings.t_end * (1 - 1e-12)
+
+    located = None
+    while not done():
+        ts = time.perf_counter()
+        swarm = _swarm(mesh, positions, material, pvisc, table, located)
+        swarm.require_every_cell("evolve")
+        eta = project_viscosity(viscosity, disc, problem, swarm)
+        if problem.material_density is not None and problem.gravity is not None:
+            f_qp = _density_qp(disc, problem, swarm)[:, :, None] * problem.gravity[None, None, :]
+        elif problem.body_force is not None:
+            f_qp = problem.body_force(disc.qp.x.reshape(-1, 2)).reshape(mesh.n_cells, disc.n_qp, 2)
+        else:
+            f_qp = None
+        sol = solve_stokes(disc, eta, problem.bcs, body_force_qp=f_qp, solver=solver,
+                           normalise_pressure=problem.normalise_pressure)
+        t_solve = time.perf_counter() - ts
+        v_qp = disc.qp.N[None] @ sol.cell_velocity()  # (c, q, 2)
+        vrms = math.sqrt(float((disc.qp.dV[:, :, None] * v_qp**2).sum()) / area)
+        vmax = float(np.abs(sol.velocity).max())
+        if settings.dt is not None:
+            dt = settings.dt
+        else:
+            dt = settings.courant * h / vmax if vmax > 0 else (settings.t_end or 1.0) - settings.t0
+            if settings.max_dt is not None:
+                dt = min(dt, settings.max_dt)
+        if settings.t_end is not None:
+            dt = min(dt, settings.t_end - t)
+        areas = material_areas(mesh, swarm.cell, swarm.material, n_mat, cell_area)
+        if out_dir is not None and step % settings.every == 0:
+            _write_fields(ctx, sol, swarm, recovery, out_dir, step, t)
+        tp = time.perf_counter()
+        new_xy, clamped = advect(mesh, sol.velocity, swarm.positions, dt, settings.integrator,
+                                 located=(swarm.cell, swarm.local))
+        located = _locate(mesh, new_xy)
+        positions, material, pvisc, _, added, removed = control_population(
+            mesh, new_xy, swarm.material, swarm.particle_viscosity, located[0], min_ppc=settings.min_ppc,
+            max_ppc=settings.max_ppc, seed=seed + step + 1)
+        if added or removed:
+            located = None  # the next step locates the new population
+        t_particles = time.perf_counter() - tp
+        row = {"time": t, "step": step, "dt": dt, "vrms": vrms, "vmax": vmax,
+               **{f"area_{m}": float(a) for m, a in enumerate(areas)},
+               "particles": int(len(swarm.material)), "added": added, "removed": removed, "clamped": clamped,
+               "solve_seconds": t_solve, "particle_seconds": t_particles,
+               "step_seconds": time.perf_counter() - ts}
+        history.append(row)
+        t += dt
+        step += 1
+        if bar is not None:
+            bar.postfix = f"{t:.4g}"
+            bar.update(dt if settings.t_end is not None else 1)
+        if out_dir is not None and (step % settings.checkpoint_every == 0 or done()):
+            meta = {"model": problem.model, "n_cells": mesh.n_cells, "time": t, "step": step}
+            _atomic_write_npz(out_dir / CHECKPOINT, positions=positions, material=material,
+                              viscosity=np.zeros(0) if pvisc is None else pvisc, meta=json.dumps(meta),
+                              history=json.dumps(history))
+            _write_history(out_dir / HISTORY, history)
+    if bar is not None:
+        bar.close()
+    if out_dir is not None:
+        _write_history(out_dir / HISTORY, history)
+        _plot_vrms(history, out_dir / "vrms")
+    return {"history": history, "out": None if out_dir is None else str(out_dir), "resumed_from": resumed,
+            "seconds": time.perf_counter() - started, "model": problem.model}
+
+
+def _locate(mesh, xy):
+    from ..mesh.locate import locate_points
+
+    return locate_points(mesh, xy)
+
+
+def _write_fields(ctx, sol, swarm, recovery, out_dir: Path, step: int, t: float) -> None:
+    from ..io import write_run
+    from ..models.run import RunResult
+    from ..recovery import recover
+
+    stress = recover(sol, recovery)
+    summary = {"model": ctx.problem.model, "element": sol.disc.element_name, "n": int(ctx.problem.mesh.shape[0]),
+               "shape": list(ctx.problem.mesh.shape),
+               "viscosity": "evolve", "recovery": recovery, "time": t, "step": step}
+    result = RunResult(summary=summary, problem=ctx.problem, solution=sol, stress_nodes=stress, swarm=swarm)
+    write_run(result, out_dir / "fields", stem=f"step_{step:06d}")
+
+
+def _plot_vrms(history, stem: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = [r["time"] for r in history]
+    v = [r["vrms"] for r in history]
+    fig, ax = plt.subplots(figsize=(6, 3.5), constrained_layout=True)
+    ax.plot(t, v)
+    ax.set_xlabel("time")
+    ax.set_ylabel("vrms")
+    fig.savefig(f"{stem}.png", dpi=120)
+    plt.close(fig)

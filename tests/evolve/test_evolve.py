@@ -1,0 +1,128 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from picfem.cli import main
+from picfem.evolve import EvolveSettings, advect, control_population, evolve, material_areas
+from picfem.mesh import box_mesh
+
+
+def _rotation_error(integrator, steps):
+    # a solid-body rotation is linear, so Q1 represents it exactly: the error is the integrator's
+    mesh = box_mesh(8, 8, bounds=(-1, 1, -1, 1))
+    vel = np.column_stack([-mesh.nodes[:, 1], mesh.nodes[:, 0]])  # not periodic: one unknown node per node
+    th = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    xy0 = 0.6 * np.column_stack([np.cos(th), np.sin(th)])
+    xy = xy0.copy()
+    for _ in range(steps):
+        xy, clamped = advect(mesh, vel, xy, 2 * np.pi / steps, integrator)
+        assert clamped == 0
+    return np.abs(xy - xy0).max()
+
+
+@pytest.mark.parametrize("integrator,order", [("rk2", 2), ("rk4", 4)])
+def test_rotation_returns_particles_at_the_integrators_order(integrator, order):
+    steps = np.array([20, 40, 80])
+    err = [_rotation_error(integrator, s) for s in steps]
+    rate = -np.polyfit(np.log(steps), np.log(err), 1)[0]
+    assert rate == pytest.approx(order, abs=0.2)
+    assert err[-1] < (5e-3 if order == 2 else 2e-6)
+
+
+def test_particles_stay_in_a_closed_box_and_wrap_a_periodic_one():
+    closed = box_mesh(4, 4)
+    vel = np.tile([1.0, 0.0], (closed.n_dof_nodes, 1))
+    xy, clamped = advect(closed, vel, np.array([[0.95, 0.5], [0.2, 0.5]]), 0.1, "rk2")
+    assert clamped >= 1 and np.all((xy > 0) & (xy < 1))
+    periodic = box_mesh(4, 4, periodic_x=True)
+    vel = np.tile([1.0, 0.0], (periodic.n_dof_nodes, 1))
+    xy, clamped = advect(periodic, vel, np.array([[0.95, 0.5]]), 0.1, "rk4")
+    assert clamped == 0 and xy[0, 0] == pytest.approx(0.05)
+
+
+def test_population_control_adds_and_removes_without_making_material():
+    mesh = box_mesh(2, 1, bounds=(0, 2, 0, 1))
+    rng = np.random.default_rng(0)
+    # 30 particles in cell 0, 2 in cell 1; material 0 below y = 0.5, 1 above
+    xy = np.concatenate([rng.uniform([0, 0], [1, 1], (30, 2)), [[1.5, 0.25], [1.5, 0.75]]])
+    mat = (xy[:, 1] > 0.5).astype(np.int64)
+    cell = (xy[:, 0] >= 1).astype(np.int64)
+    p, m, v, c, added, removed = control_population(mesh, xy, mat, None, cell, min_ppc=8, max_ppc=16)
+    counts = np.bincount(c, minlength=2)
+    assert removed == 14 and added == 6 and counts.tolist() == [16, 8]
+    new = p[32 - 14:]
+    assert np.array_equal(m[32 - 14:], (new[:, 1] > 0.5).astype(int))  # nearest particle's material
+    assert set(np.unique(m)) <= {0, 1} and v is None
+    area = material_areas(mesh, c, m, 2, np.array([1.0, 1.0]))
+    assert area.sum() == pytest.approx(2.0)
+
+
+def _rt(out, steps, checkpoint_every=2):
+    return evolve("rayleigh-taylor", n=8, settings=EvolveSettings(steps=steps, checkpoint_every=checkpoint_every,
+                                                                  every=3), out=out, progress=False)
+
+
+def test_a_resumed_run_has_the_uninterrupted_history(tmp_path):
+    whole = _rt(tmp_path / "a", 6)["history"]
+    part = _rt(tmp_path / "b", 3)  # stops after step 3 with a checkpoint, as a kill after it would
+    assert part["resumed_from"] is None and len(part["history"]) == 3
+    again = _rt(tmp_path / "b", 6)
+    assert again["resumed_from"] == 3
+    keys = [k for k in whole[0] if not k.endswith("seconds")]
+    assert [[r[k] for k in keys] for r in again["history"]] == [[r[k] for k in keys] for r in whole]
+    assert (tmp_path / "a" / "history.csv").exists() and (tmp_path / "a" / "vrms.png").exists()
+    assert any(p.suffix == ".xdmf" for p in (tmp_path / "a" / "fields").iterdir())
+
+
+def test_killed_evolve_resumes_with_the_same_command(tmp_path):
+    out = tmp_path / "rt"
+    cmd = [sys.executable, "-m", "picfem.cli", "evolve", "rayleigh-taylor", "--n", "8", "--steps", "40",
+           "--checkpoint-every", "5", "--every", "100", "--out", str(out), "--json"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    t0 = time.time()
+    while not (out / "checkpoint.npz").exists() and time.time() - t0 < 60:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    res = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
+    assert res["steps"] >= 1 and res["resumed_from_step"] is not None
+    whole = json.loads(subprocess.run(cmd[:-3] + ["--out", str(tmp_path / "whole"), "--json"], capture_output=True,
+                                      text=True, check=True).stdout)
+    import csv
+
+    def rows(p):
+        return [{k: v for k, v in r.items() if not k.endswith("seconds")} for r in csv.DictReader(open(p))]
+
+    assert rows(out / "history.csv") == rows(tmp_path / "whole" / "history.csv")
+    assert whole["steps"] == 40
+
+
+@pytest.mark.parametrize("argv,match", [
+    (["--dt", "-1"], "time step"),
+    (["--dt", "nan"], "time step"),
+    (["--courant", "0"], "Courant"),
+    (["--courant", "inf"], "Courant"),
+    (["--min-ppc", "40", "--max-ppc", "20"], "must not exceed"),
+    (["--integrator", "euler"], "unknown integrator"),
+    (["--viscosity", "exact"], "particle scheme"),
+])
+def test_bad_evolve_input_is_a_clear_error(argv, match, capsys, tmp_path):
+    code = main(["evolve", "rayleigh-taylor", "--n", "4", "--steps", "1", *argv])
+    assert code == 2
+    assert match in capsys.readouterr().err
+
+
+def test_negative_density_is_refused():
+    from picfem.models import define_model
+
+    pr = define_model(n=4, boundary=dict.fromkeys(("left", "right", "bottom", "top"), "free-slip"),
+                      materials=lambda xy: (xy[:, 1] > 0.5).astype(int), material_viscosity=[1.0, 1.0],
+                      material_density=[1.0, -3.0], gravity=(0.0, -10.0))
+    with pytest.raises(ValueError, match="densities must be finite and not negative"):
+        evolve(pr, settings=EvolveSettings(steps=1), progress=False)

@@ -1,0 +1,38 @@
+"""The README's Python examples run as written."""
+
+import re
+from pathlib import Path
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _block(after: str) -> str:
+    text = README.read_text()
+    start = text.index(after)
+    m = re.search(r"```python\n(.*?)```", text[start:], re.S)
+    return m.group(1)
+
+
+def test_a_model_of_your_own(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    from picfem.models.base import MODELS
+
+    try:
+        exec(compile(_block("### A model of your own"), "README.md", "exec"), {})
+        out = capsys.readouterr().out.split()
+        assert int(out[0]) > 0 and out[1] == "(2145," and out[2] == "3)"
+        assert (tmp_path / "results/lid/lid-over-weak-layer_Q1_Gauss-Hm2_spr.xdmf").exists()
+        from picfem.analysis.store import ResultStore
+
+        with ResultStore(tmp_path / "results/lid/picfem.sqlite") as store:
+            runs = store.summaries()
+        assert sorted(r["n"] for r in runs) == [16, 32]  # nx of the 2 x 1 box for n = 8, 16
+        assert all(r["model"] == "lid-over-weak-layer" and r["errors"] is None for r in runs)
+    finally:
+        MODELS.pop("lid-over-weak-layer", None)
+
+
+def test_one_model_one_call():
+    ns = {}
+    exec(compile(_block("The same from Python:"), "README.md", "exec"), ns)
+    assert 0 < ns["r"].summary["errors"]["rms"]["sxy"] < 0.2
