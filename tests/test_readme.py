@@ -20,7 +20,7 @@ def test_a_model_of_your_own(tmp_path, monkeypatch, capsys):
     try:
         exec(compile(_block("### A model of your own"), "README.md", "exec"), {})
         out = capsys.readouterr().out.split()
-        assert int(out[0]) > 0 and out[1] == "(2145," and out[2] == "3)"
+        assert int(out[0]) > 0 and out[1] == "(561," and out[2] == "3)"
         assert (tmp_path / "results/lid/lid-over-weak-layer_Q1_Gauss-Hm2_spr.xdmf").exists()
         from picfem.analysis.store import ResultStore
 
