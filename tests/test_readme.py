@@ -21,7 +21,7 @@ def test_a_model_of_your_own(tmp_path, monkeypatch, capsys):
         exec(compile(_block("### A model of your own"), "README.md", "exec"), {})
         out = capsys.readouterr().out.split()
         assert int(out[0]) > 0 and out[1] == "(561," and out[2] == "3)"
-        assert (tmp_path / "results/lid/lid-over-weak-layer_Q1_Gauss-Hm2_spr.xdmf").exists()
+        assert (tmp_path / "results/lid/lid-over-weak-layer_Q1_32x16_Gauss-Hm2_spr.xdmf").exists()
         from picfem.analysis.store import ResultStore
 
         with ResultStore(tmp_path / "results/lid/picfem.sqlite") as store:

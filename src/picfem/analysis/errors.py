@@ -68,16 +68,17 @@ def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_p
     if cv is None or (stress_nodes is None and cv.dN is None):
         cv = cell_values(mesh.cell_coords[cells], mesh.element, ref_points, gradients=stress_nodes is None)
     dofn = mesh.cell_dof_nodes[cells]
-    vel = cv.N[None] @ sol.velocity[dofn]
+    cell_vel = np.take(sol.velocity, dofn, axis=0)
+    vel = cv.N[None] @ cell_vel
     psi = pressure_basis(mesh, cv.x, cells)
     p = (psi @ sol.pressure[cells][:, :, None])[:, :, 0]
     if stress_nodes is None:
-        L = gradient(sol.velocity[dofn], cv.dN)
+        L = gradient(cell_vel, cv.dN)
         nearest = np.argmin(((ref_points[:, None, :] - disc.quadrature.points[None]) ** 2).sum(-1), axis=1)
         eta = sol.eta_qp[cells][:, nearest]
         s = np.stack([2 * eta * L[..., 0, 0], 2 * eta * L[..., 1, 1], eta * (L[..., 0, 1] + L[..., 1, 0])], -1)
     else:
-        s = cv.N[None] @ stress_nodes[dofn]
+        s = cv.N[None] @ np.take(stress_nodes, dofn, axis=0)
     return cv, np.concatenate([vel, p[..., None], s], axis=-1)
 
 

@@ -92,7 +92,7 @@ class ReferenceElement:
         vx, _ = self._1d(points[:, 0])
         vy, _ = self._1d(points[:, 1])
         i, j = np.array(self._ij).T
-        return vx[:, i] * vy[:, j]
+        return np.take(vx, i, axis=1) * np.take(vy, j, axis=1)
 
     def gradients(self, points: np.ndarray) -> np.ndarray:
         """Reference gradients of the shape functions.
