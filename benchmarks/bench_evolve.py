@@ -22,16 +22,18 @@ import numpy as np
 from _util import machine, write
 
 PEAK, PEAK_T, GROWTH = 0.00309, 209.0, 0.01094
-CASES = [(v, "Q1", n) for v in ("Direct", "Element", "Gauss-Hm2") for n in (32, 64)] + \
-        [(v, "Q2", n) for v in ("Direct", "Element", "Gauss-Hm2") for n in (16, 32)]
+SCHEMES = ("Direct", "Element", "Gauss-Hm2")
+CASES = [(v, "Q1", n, 1.0) for v in SCHEMES for n in (32, 64)] + \
+        [(v, "Q2", n, 1.0) for v in SCHEMES for n in (16, 32)] + \
+        [(v, "Q1", 64, 10.0) for v in SCHEMES]  # a viscosity contrast: the schemes differ
 
 
-def run(viscosity, element, n):
+def run(viscosity, element, n, ratio):
     out = Path(tempfile.mkdtemp(prefix="picfem-rt-"))
     t = time.perf_counter()
     p = subprocess.run([sys.executable, "-m", "picfem.cli", "evolve", "rayleigh-taylor", "--element", element,
                         "--n", str(n), "--viscosity", viscosity, "--t-end", "2000", "--every", "100000",
-                        "--checkpoint-every", "100000", "--out", str(out), "--json"],
+                        "--checkpoint-every", "100000", "--viscosity-ratio", str(ratio), "--out", str(out), "--json"],
                        capture_output=True, text=True, check=True)
     wall = time.perf_counter() - t
     s = json.loads(p.stdout)
@@ -46,23 +48,25 @@ def run(viscosity, element, n):
 
 
 def main():
-    cases = [("Direct", "Q1", 64)] if "--quick" in sys.argv else CASES
+    quick = "--quick" in sys.argv
+    cases = [("Direct", "Q1", 64, 1.0)] if quick else CASES
     out = {"machine": machine(), "cases": {}}
     md = ["# Rayleigh-Taylor (van Keken et al. 1997), `picfem evolve rayleigh-taylor --t-end 2000`", "",
           f"Machine: {out['machine']}.", "",
-          "| scheme | element | cells | steps | first vrms peak (vs 0.00309) | at t (vs 209) | growth rate (vs 0.01094) "
-          "| area drift (light, dense) | particle share of step time | wall |", "|---|---|---|---|---|---|---|---|---|---|"]
-    for v, el, n in cases:
-        r = run(v, el, n)
-        out["cases"][f"{v} {el} {n}"] = r
+          "(The peak, time and growth rate published are for the isoviscous case, viscosity ratio 1.)", "",
+          "| scheme | element | cells | viscosity ratio | steps | first vrms peak (vs 0.00309) | at t (vs 209) | growth rate (vs 0.01094) "
+          "| area drift (light, dense) | particle share of step time | wall |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for v, el, n, ratio in cases:
+        r = run(v, el, n, ratio)
+        out["cases"][f"{v} {el} {n} ratio {ratio:g}"] = r
         d = r["area_drift"]
         g = "-" if r["growth"] is None else f"{r['growth']:.5f} ({100 * (r['growth'] / GROWTH - 1):+.1f} %)"
-        md.append(f"| {v} | {el} | {n} x {round(n / 0.9142)} | {r['steps']} | {r['peak']:.5f} "
+        md.append(f"| {v} | {el} | {n} x {round(n / 0.9142)} | {ratio:g} | {r['steps']} | {r['peak']:.5f} "
                   f"({100 * (r['peak'] / PEAK - 1):+.1f} %) | {r['peak_time']:.1f} ({100 * (r['peak_time'] / PEAK_T - 1):+.1f} %) "
                   f"| {g} | {d.get('area_0', 0):+.2e}, {d.get('area_1', 0):+.2e} | {r['particle_share']:.0%} "
                   f"| {r['wall']:.1f} s |")
         print(md[-1], flush=True)
-    write("evolve", out, "\n".join(md) + "\n")
+    write("evolve_quick" if quick else "evolve", out, "\n".join(md) + "\n")
 
 
 if __name__ == "__main__":

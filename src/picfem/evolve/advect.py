@@ -22,7 +22,11 @@ def velocity_at(mesh, velocity_dof: np.ndarray, xy: np.ndarray, located=None) ->
     cell, xi = located if located is not None else locate_points(mesh, xy)
     N = mesh.element.values(xi)  # (n, a)
     # np.take gathers rows ten times faster than fancy indexing here
-    return (N[:, None, :] @ np.take(velocity_dof, np.take(mesh.cell_dof_nodes, cell, axis=0), axis=0))[:, 0, :]
+    nodes = np.take(mesh.cell_dof_nodes, cell, axis=0)  # (n, a)
+    out = np.zeros((len(cell), 2))
+    for a in range(N.shape[1]):  # the few basis functions
+        out += N[:, a, None] * np.take(velocity_dof, nodes[:, a], axis=0)
+    return out
 
 
 def keep_inside(mesh, xy: np.ndarray) -> tuple[np.ndarray, int]:

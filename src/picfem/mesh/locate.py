@@ -153,8 +153,18 @@ def _locate_on_lines(mesh: Mesh, xy: np.ndarray, tol: float):
             f"{int(outside.sum())} point(s) lie outside the mesh, first at ({p[0]:.6g}, {p[1]:.6g}); "
             f"expected points inside the domain {mesh.bounds}"
         )
-    i = np.clip(np.searchsorted(xl, xy[:, 0], side="right") - 1, 0, nx - 1)
-    j = np.clip(np.searchsorted(yl, xy[:, 1], side="right") - 1, 0, ny - 1)
+    dx, dy = np.diff(xl), np.diff(yl)
+    if np.ptp(dx) <= 1e-12 * dx[0] and np.ptp(dy) <= 1e-12 * dy[0]:  # uniform: a division, no search
+        i = np.clip(((xy[:, 0] - xl[0]) / dx[0]).astype(np.int64), 0, nx - 1)
+        j = np.clip(((xy[:, 1] - yl[0]) / dy[0]).astype(np.int64), 0, ny - 1)
+        # rounding at a grid line: step to the cell that holds the point
+        i -= (xy[:, 0] < xl[i]) & (i > 0)
+        i += (xy[:, 0] >= xl[np.minimum(i + 1, nx)]) & (i < nx - 1)
+        j -= (xy[:, 1] < yl[j]) & (j > 0)
+        j += (xy[:, 1] >= yl[np.minimum(j + 1, ny)]) & (j < ny - 1)
+    else:
+        i = np.clip(np.searchsorted(xl, xy[:, 0], side="right") - 1, 0, nx - 1)
+        j = np.clip(np.searchsorted(yl, xy[:, 1], side="right") - 1, 0, ny - 1)
     xi = np.empty_like(xy)
     xi[:, 0] = 2 * (xy[:, 0] - xl[i]) / (xl[i + 1] - xl[i]) - 1
     xi[:, 1] = 2 * (xy[:, 1] - yl[j]) / (yl[j + 1] - yl[j]) - 1
