@@ -79,6 +79,9 @@ class _Pardiso:
         if not np.diff(self._A.indptr).all():
             raise SingularSystemError("PARDISO could not factorise the matrix: it has an empty row (singular)")
         self._key = _pattern_key(self._A) if self._A.nnz <= _REUSE_MAX_NNZ else None
+        # PARDISO's 1-based index arrays, made once (pypardiso would copy them at every call)
+        self._ia = (self._A.indptr + 1).astype(np.int32)
+        self._ja = (self._A.indices + 1).astype(np.int32)
         self._solver = _ANALYSED.pop(self._key, None)
         self.timings = {"analyse": 0.0, "factorise": 0.0}
         try:
@@ -97,17 +100,36 @@ class _Pardiso:
             raise SingularSystemError(f"PARDISO could not factorise the matrix: {exc}") from exc
 
     def _phase(self, phase, b=None):
-        self._solver.set_phase(phase)
-        rhs = np.zeros((self._A.shape[0], 1)) if b is None else np.asfortranarray(b, dtype=float)
+        rhs = np.zeros(self._A.shape[0]) if b is None else np.ascontiguousarray(b, dtype=float)
         # threads cost more than they give below ~10^5 unknowns (benchmarks/solvers.py)
         threads = 1 if self._A.shape[0] < _THREADS_FROM else 0
         set_local = getattr(self._solver.libmkl, "MKL_Set_Num_Threads_Local", None)
         previous = set_local(threads) if (threads and set_local is not None) else None
         try:
-            return self._solver._call_pardiso(self._A, rhs)
+            return self._call(phase, rhs)
         finally:
             if previous is not None:
                 set_local(previous)
+
+    def _call(self, phase: int, b: np.ndarray) -> np.ndarray:
+        # MKL's pardiso through pypardiso's loaded library and handle (pt, iparm), with our index arrays
+        import ctypes
+
+        s = self._solver
+        x = np.zeros_like(b)
+        err = ctypes.c_int32(0)
+        i32 = ctypes.POINTER(ctypes.c_int32)
+        f64 = ctypes.POINTER(ctypes.c_double)
+        s.iparm[11] = 0  # CSR, not transposed
+        s._mkl_pardiso(s.pt.ctypes.data_as(ctypes.POINTER(s._pt_type[0])), ctypes.byref(ctypes.c_int32(1)),
+                       ctypes.byref(ctypes.c_int32(1)), ctypes.byref(ctypes.c_int32(s.mtype)),
+                       ctypes.byref(ctypes.c_int32(phase)), ctypes.byref(ctypes.c_int32(self._A.shape[0])),
+                       self._A.data.ctypes.data_as(f64), self._ia.ctypes.data_as(i32), self._ja.ctypes.data_as(i32),
+                       s.perm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(1)), s.iparm.ctypes.data_as(i32),
+                       ctypes.byref(ctypes.c_int32(0)), b.ctypes.data_as(f64), x.ctypes.data_as(f64), ctypes.byref(err))
+        if err.value != 0:
+            raise RuntimeError(f"PARDISO phase {phase} failed with error code {err.value}")
+        return x
 
     def solve(self, b):
         return self._phase(33, np.asarray(b, dtype=float))
