@@ -79,9 +79,9 @@ class _Pardiso:
         if not np.diff(self._A.indptr).all():
             raise SingularSystemError("PARDISO could not factorise the matrix: it has an empty row (singular)")
         self._key = _pattern_key(self._A) if self._A.nnz <= _REUSE_MAX_NNZ else None
-        # PARDISO's 1-based index arrays, made once (pypardiso would copy them at every call)
-        self._ia = (self._A.indptr + 1).astype(np.int32)
-        self._ja = (self._A.indices + 1).astype(np.int32)
+        # the matrix's own index arrays, zero-based (iparm 35): pypardiso would make 1-based copies at every call
+        self._ia = np.ascontiguousarray(self._A.indptr, dtype=np.int32)
+        self._ja = np.ascontiguousarray(self._A.indices, dtype=np.int32)
         self._solver = _ANALYSED.pop(self._key, None)
         self.timings = {"analyse": 0.0, "factorise": 0.0}
         try:
@@ -121,6 +121,7 @@ class _Pardiso:
         i32 = ctypes.POINTER(ctypes.c_int32)
         f64 = ctypes.POINTER(ctypes.c_double)
         s.iparm[11] = 0  # CSR, not transposed
+        s.iparm[34] = 1  # zero-based indices
         s._mkl_pardiso(s.pt.ctypes.data_as(ctypes.POINTER(s._pt_type[0])), ctypes.byref(ctypes.c_int32(1)),
                        ctypes.byref(ctypes.c_int32(1)), ctypes.byref(ctypes.c_int32(s.mtype)),
                        ctypes.byref(ctypes.c_int32(phase)), ctypes.byref(ctypes.c_int32(self._A.shape[0])),
