@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..mesh.locate import locate_points
+from ..mesh.locate import locate_inside
 
 __all__ = ["INTEGRATORS", "velocity_at", "advect", "keep_inside"]
 
@@ -18,21 +18,25 @@ INTEGRATORS = ("rk2", "rk4")
 
 
 def velocity_at(mesh, velocity_dof: np.ndarray, xy: np.ndarray, located=None) -> np.ndarray:
-    """(n, 2) finite-element velocity at points, from the nodal values per degree-of-freedom node."""
-    cell, xi = located if located is not None else locate_points(mesh, xy)
+    """(n, 2) finite-element velocity at points inside the mesh, from the nodal values per degree-of-freedom node.
+
+    ``located`` is ``(cell, xi)`` where the caller has it; otherwise the points are located (clamped into the
+    box first by the caller: on a tensor grid they are not checked).
+    """
+    cell, xi = located if located is not None else locate_inside(mesh, xy)
     N = mesh.element.values(xi)  # (n, a)
     # np.take gathers rows ten times faster than fancy indexing here
     nodes = np.take(mesh.cell_dof_nodes, cell, axis=0)  # (n, a)
-    out = np.zeros((len(cell), 2))
-    for a in range(N.shape[1]):  # the few basis functions
-        out += N[:, a, None] * np.take(velocity_dof, nodes[:, a], axis=0)
+    out = np.empty((len(cell), 2))
+    for k in range(2):  # per component: 1-D gathers and a row-wise dot
+        out[:, k] = np.einsum("na,na->n", N, np.take(np.ascontiguousarray(velocity_dof[:, k]), nodes))
     return out
 
 
-def keep_inside(mesh, xy: np.ndarray) -> tuple[np.ndarray, int]:
+def keep_inside(mesh, xy: np.ndarray, *, in_place: bool = False) -> tuple[np.ndarray, int]:
     """Positions wrapped across a periodic side and clamped into a closed box; and how many were clamped."""
     xmin, xmax, ymin, ymax = mesh.bounds
-    out = xy.copy()
+    out = xy if in_place else xy.copy()
     eps = 1e-12 * max(xmax - xmin, ymax - ymin)
     if mesh.periodic_x:
         out[:, 0] = xmin + np.mod(out[:, 0] - xmin, xmax - xmin)
@@ -67,9 +71,9 @@ def advect(mesh, velocity_dof: np.ndarray, xy: np.ndarray, dt: float, integrator
         raise ValueError(f"unknown integrator {integrator!r}; expected one of {list(INTEGRATORS)}")
     clamped = 0
 
-    def v(p):
+    def v(p):  # p is always a temporary of this step
         nonlocal clamped
-        p, k = keep_inside(mesh, p)
+        p, k = keep_inside(mesh, p, in_place=True)
         clamped += k
         return velocity_at(mesh, velocity_dof, p)
 
@@ -81,5 +85,5 @@ def advect(mesh, velocity_dof: np.ndarray, xy: np.ndarray, dt: float, integrator
         k3 = v(xy + 0.5 * dt * k2)
         k4 = v(xy + dt * k3)
         new = xy + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    new, k = keep_inside(mesh, new)
+    new, k = keep_inside(mesh, new, in_place=True)
     return new, clamped + k

@@ -1,8 +1,9 @@
 """Population control: every cell keeps between ``min_ppc`` and ``max_ppc`` particles.
 
 A cell short of particles gets new ones on the space filler's points of that
-cell, each of the material (and viscosity) of the nearest existing particle:
-material is never made from nothing. A crowded cell loses, first, the
+cell, each of the material (and viscosity) of the nearest existing particle of
+that cell (of the nearest anywhere where the cell is empty): material is never
+made from nothing. A crowded cell loses, first, the
 particles closest to another particle of the cell (where they are most
 redundant). The area of each material is its particle share of each cell times
 the cell's area, summed.
@@ -79,7 +80,10 @@ def control_population(mesh, positions, material, viscosity, cell, *, min_ppc: i
         new_cell = np.repeat(short, need)
         if len(positions) == 0:
             raise ValueError("population control: no particle left to take a material from")
-        _, near = cKDTree(positions).query(new_xy)
+        near = _nearest_in_own_cell(positions, cell, short, counts[short], new_xy, need)
+        empty = near < 0  # a cell with no particle left: the nearest anywhere
+        if empty.any():
+            _, near[empty] = cKDTree(positions).query(new_xy[empty])
         positions = np.concatenate([positions, new_xy])
         material = np.concatenate([material, material[near]])
         if viscosity is not None:
@@ -87,3 +91,27 @@ def control_population(mesh, positions, material, viscosity, cell, *, min_ppc: i
         cell = np.concatenate([cell, new_cell])
         added = int(need.sum())
     return positions, material, viscosity, cell, added, removed
+
+
+def _nearest_in_own_cell(positions, cell, short, have, new_xy, need) -> np.ndarray:
+    """Index of the nearest existing particle of the same cell for each new point (-1 where the cell is empty)."""
+    width = int(have.max()) if len(have) else 0
+    out = np.full(len(new_xy), -1, dtype=np.int64)
+    if width == 0:
+        return out
+    slot = np.full(cell.max() + 1 if len(cell) else 0, -1, dtype=np.int64)
+    slot[short] = np.arange(len(short))
+    mine = np.nonzero(slot[cell] >= 0)[0] if len(slot) else np.zeros(0, dtype=np.int64)
+    mine = mine[np.argsort(cell[mine], kind="stable")]
+    s = slot[cell[mine]]
+    start = np.searchsorted(s, np.arange(len(short)))
+    pad = np.full((len(short), width), -1, dtype=np.int64)
+    pad[s, np.arange(len(mine)) - start[s]] = mine
+    rows = np.repeat(np.arange(len(short)), need)  # the short cell of each new point
+    cand = pad[rows]  # (n_new, width)
+    d2 = ((positions[np.maximum(cand, 0)] - new_xy[:, None, :]) ** 2).sum(axis=-1)
+    d2[cand < 0] = np.inf
+    best = np.argmin(d2, axis=1)
+    found = np.isfinite(d2[np.arange(len(new_xy)), best])
+    out[found] = cand[found, best[found]]
+    return out

@@ -274,9 +274,9 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
 
 
 def _locate(mesh, xy):
-    from ..mesh.locate import locate_points
+    from ..mesh.locate import locate_inside
 
-    return locate_points(mesh, xy)
+    return locate_inside(mesh, xy)  # advect has kept every particle inside the box
 
 
 def _write_fields(ctx, sol, swarm, recovery, out_dir: Path, step: int, t: float) -> None:

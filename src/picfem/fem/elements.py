@@ -89,6 +89,16 @@ class ReferenceElement:
         (n_points, n_basis) ndarray
         """
         points = np.atleast_2d(np.asarray(points, dtype=float))
+        if self.degree == 1:  # the bilinear closed form: the hot path of particle advection
+            x, y = points[:, 0], points[:, 1]
+            xm, xp, ym, yp = 1.0 - x, 1.0 + x, 1.0 - y, 1.0 + y
+            out = np.empty((len(points), 4))
+            out[:, 0] = xm * ym
+            out[:, 1] = xp * ym
+            out[:, 2] = xp * yp
+            out[:, 3] = xm * yp
+            out *= 0.25
+            return out
         vx, _ = self._1d(points[:, 0])
         vy, _ = self._1d(points[:, 1])
         i, j = np.array(self._ij).T

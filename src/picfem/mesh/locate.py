@@ -6,7 +6,7 @@ import numpy as np
 
 from .structured import Mesh
 
-__all__ = ["locate_points", "inverse_map"]
+__all__ = ["locate_points", "locate_inside", "inverse_map"]
 
 
 def _newton(coords, element, x, xi, iterations, tol):
@@ -139,15 +139,27 @@ def locate_points(mesh: Mesh, xy, *, tol: float = 1e-10, n_candidates: int | Non
     return cell, xi_out
 
 
-def _locate_on_lines(mesh: Mesh, xy: np.ndarray, tol: float):
-    """Point location on a tensor grid of rectangles: one binary search per axis."""
+def locate_inside(mesh: Mesh, xy: np.ndarray):
+    """:func:`locate_points` for points known to lie in the mesh's box (clamped there), without the check.
+
+    On a tensor grid this is the fast path of particle advection; elsewhere it is ``locate_points``.
+    """
+    if mesh.tensor_lines is None:
+        return locate_points(mesh, xy)
+    return _locate_on_lines(mesh, np.asarray(xy, dtype=float), 0.0, check=False)
+
+
+def _locate_on_lines(mesh: Mesh, xy: np.ndarray, tol: float, *, check: bool = True):
+    """Point location on a tensor grid of rectangles: a division per axis if uniform, else a binary search."""
     xl, yl = mesh.tensor_lines
     nx, ny = mesh.shape
-    scale = max(xl[-1] - xl[0], yl[-1] - yl[0])
-    slack = tol * scale + 8 * np.finfo(float).eps * max(1.0, np.abs(xy).max())
-    outside = ((xy[:, 0] < xl[0] - slack) | (xy[:, 0] > xl[-1] + slack) | (xy[:, 1] < yl[0] - slack)
-               | (xy[:, 1] > yl[-1] + slack))
-    if outside.any():
+    outside = None
+    if check:
+        scale = max(xl[-1] - xl[0], yl[-1] - yl[0])
+        slack = tol * scale + 8 * np.finfo(float).eps * max(1.0, np.abs(xy).max())
+        outside = ((xy[:, 0] < xl[0] - slack) | (xy[:, 0] > xl[-1] + slack) | (xy[:, 1] < yl[0] - slack)
+                   | (xy[:, 1] > yl[-1] + slack))
+    if outside is not None and outside.any():
         p = xy[np.argmax(outside)]
         raise ValueError(
             f"{int(outside.sum())} point(s) lie outside the mesh, first at ({p[0]:.6g}, {p[1]:.6g}); "
@@ -155,13 +167,15 @@ def _locate_on_lines(mesh: Mesh, xy: np.ndarray, tol: float):
         )
     dx, dy = np.diff(xl), np.diff(yl)
     if np.ptp(dx) <= 1e-12 * dx[0] and np.ptp(dy) <= 1e-12 * dy[0]:  # uniform: a division, no search
-        i = np.clip(((xy[:, 0] - xl[0]) / dx[0]).astype(np.int64), 0, nx - 1)
-        j = np.clip(((xy[:, 1] - yl[0]) / dy[0]).astype(np.int64), 0, ny - 1)
-        # rounding at a grid line: step to the cell that holds the point
-        i -= (xy[:, 0] < xl[i]) & (i > 0)
-        i += (xy[:, 0] >= xl[np.minimum(i + 1, nx)]) & (i < nx - 1)
-        j -= (xy[:, 1] < yl[j]) & (j > 0)
-        j += (xy[:, 1] >= yl[np.minimum(j + 1, ny)]) & (j < ny - 1)
+        # a point within rounding of a grid line may land in either neighbour, with xi = -1 or 1 there
+        u = (xy[:, 0] - xl[0]) / dx[0]
+        w = (xy[:, 1] - yl[0]) / dy[0]
+        i = np.clip(u.astype(np.int64), 0, nx - 1)
+        j = np.clip(w.astype(np.int64), 0, ny - 1)
+        xi = np.empty_like(xy)
+        xi[:, 0] = 2.0 * (u - i) - 1.0
+        xi[:, 1] = 2.0 * (w - j) - 1.0
+        return (i + nx * j), np.clip(xi, -1.0, 1.0, out=xi)
     else:
         i = np.clip(np.searchsorted(xl, xy[:, 0], side="right") - 1, 0, nx - 1)
         j = np.clip(np.searchsorted(yl, xy[:, 1], side="right") - 1, 0, ny - 1)
