@@ -243,7 +243,7 @@ def cmd_evolve(args) -> int:
         opts["viscosity_ratio"] = args.viscosity_ratio
     res = evolve(args.model, element=args.element, n=args.n, param=value, model_options=opts, viscosity=args.viscosity,
                  recovery=args.recovery, ppc=args.ppc, layout=args.layout, seed=args.seed, settings=settings,
-                 out=args.out, solver=args.solver)
+                 out=args.out, solver=args.solver, density=args.density_scheme)
     h = res["history"]
     if not h:
         print(f"{res['model']}: nothing to do (the checkpoint in {args.out} is at the end already)")
@@ -520,6 +520,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--every", type=_positive_int, default=10, help="write fields every K steps (default 10)")
     p.add_argument("--checkpoint-every", type=_positive_int, default=10,
                    help="write a checkpoint every K steps (default 10); the same command resumes from it")
+    p.add_argument("--density-scheme", default="Direct",
+                   help="how particle densities reach the quadrature points: Direct (default) or any particle scheme")
     p.add_argument("--viscosity-ratio", type=float, default=None,
                    help="rayleigh-taylor: the upper layer's viscosity over the lower's (default 1)")
     p.set_defaults(func=cmd_evolve)

@@ -126,3 +126,22 @@ def test_negative_density_is_refused():
                       material_density=[1.0, -3.0], gravity=(0.0, -10.0))
     with pytest.raises(ValueError, match="densities must be finite and not negative"):
         evolve(pr, settings=EvolveSettings(steps=1), progress=False)
+
+
+def test_density_by_the_viscosity_schemes():
+    from picfem.evolve.stepper import _density_qp
+    from picfem.models.run import prepare_run
+    from picfem.viscosity.direct import nearest_particle_in_cell
+
+    ctx = prepare_run("rayleigh-taylor", n=8)
+    sw, disc, pr = ctx.swarm(), ctx.disc, ctx.problem
+    direct = _density_qp(disc, pr, sw)
+    assert np.array_equal(direct, pr.material_density[sw.material[nearest_particle_in_cell(disc, sw)]])
+    am = _density_qp(disc, pr, sw, "Gauss-Am2")
+    mixed = sw.mixed_cells()
+    assert np.array_equal(am[~mixed], direct[~mixed])  # the Gauss means touch mixed cells only
+    assert np.all((am[mixed] > 1000) & (am[mixed] < 1010)) and not np.array_equal(am[mixed], direct[mixed])
+    el = _density_qp(disc, pr, sw, "Element")
+    assert np.allclose(el[mixed], 2 / (1 / 1000 + 1 / 1010))  # the harmonic mean of the two types
+    r = evolve("rayleigh-taylor", n=8, density="Gauss-Am2", settings=EvolveSettings(steps=2), progress=False)
+    assert len(r["history"]) == 2

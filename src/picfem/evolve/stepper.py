@@ -96,11 +96,21 @@ def _swarm(mesh, positions, material, viscosity, table, located=None) -> Swarm:
                  None if viscosity is None else viscosity[order])
 
 
-def _density_qp(disc, problem, swarm):
-    """``rho`` at the quadrature points from the nearest particle of the cell (Direct)."""
+def _density_qp(disc, problem, swarm, scheme: str = "Direct"):
+    """``rho`` at the quadrature points from the particles, by a pre-processing scheme (Direct by default).
+
+    The schemes run on a swarm that carries the densities in place of the viscosities, so that
+    ``Gauss-Am2`` is an inverse-distance-weighted arithmetic mean of the densities, and so on.
+    """
+    import dataclasses
+
+    from ..viscosity import project_viscosity
     from ..viscosity.direct import nearest_particle_in_cell
 
-    return problem.material_density[swarm.material[nearest_particle_in_cell(disc, swarm)]]
+    if scheme == "Direct":
+        return problem.material_density[swarm.material[nearest_particle_in_cell(disc, swarm)]]
+    dens = dataclasses.replace(swarm, material_viscosity=problem.material_density, particle_viscosity=None)
+    return project_viscosity(scheme, disc, problem, dens)
 
 
 def _atomic_write_npz(path: Path, **arrays) -> None:
@@ -125,7 +135,7 @@ def _write_history(path: Path, rows: list[dict]) -> None:
 
 def evolve(model, *, element="Q1", n=None, param=None, model_options=None, viscosity="Direct", recovery="nodal",
            ppc=32, layout="spacefiller", seed=0, settings: EvolveSettings | None = None, out=None,
-           progress: bool | None = None, solver="auto") -> dict:
+           progress: bool | None = None, solver="auto", density: str = "Direct") -> dict:
     """Run a model forward in time.
 
     Parameters
@@ -134,6 +144,9 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
         As for :func:`picfem.models.run_model`.
     viscosity : str
         The pre-processing scheme, applied every step.
+    density : str
+        The scheme that takes the particles' densities to the quadrature points (``Direct``; any particle
+        scheme, e.g. ``Gauss-Am2``, for positive densities).
     recovery : str
         Stress recovery for the written fields.
     settings : EvolveSettings
@@ -161,10 +174,16 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
     ctx = prepare_run(model, element=element, n=n, param=param, ppc=ppc, layout=layout, seed=seed,
                       model_options=model_options)
     problem, disc, mesh = ctx.problem, ctx.disc, ctx.problem.mesh
+    dspec, _ = resolve_scheme(density)
+    if not dspec.needs_particles:
+        raise ValueError(f"the density scheme must use particles, not {density!r}")
     if problem.material_density is not None:
         rho = problem.material_density
         if not np.all(np.isfinite(rho)) or np.any(rho < 0):
             raise ValueError(f"material densities must be finite and not negative, got {rho.tolist()}")
+        if density != "Direct" and np.any(rho <= 0):
+            raise ValueError(f"density scheme {density!r} averages densities: they must be positive, got "
+                             f"{rho.tolist()}")
     table = problem.material_viscosity
     n_mat = len(table)
     cell_area = disc.qp.dV.sum(axis=1)
@@ -215,7 +234,7 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
         swarm.require_every_cell("evolve")
         eta = project_viscosity(viscosity, disc, problem, swarm)
         if problem.material_density is not None and problem.gravity is not None:
-            f_qp = _density_qp(disc, problem, swarm)[:, :, None] * problem.gravity[None, None, :]
+            f_qp = _density_qp(disc, problem, swarm, density)[:, :, None] * problem.gravity[None, None, :]
         elif problem.body_force is not None:
             f_qp = problem.body_force(disc.qp.x.reshape(-1, 2)).reshape(mesh.n_cells, disc.n_qp, 2)
         else:
