@@ -4,7 +4,7 @@ For each scheme, element and resolution: the whole process's wall time, the firs
 against the published 0.00309 at t = 209, the initial growth rate (the slope of log vrms over t <= 60)
 against linear theory's 0.01094, the share of the step time spent on the particles, and each material's
 area drift at the end. Writes benchmarks/results/evolve.{json,md}.
-Run: python benchmarks/bench_evolve.py [--quick]   (--quick: the 64-cell Q1 Direct run only)
+Run: python benchmarks/bench_evolve.py [--quick]   (--quick: the 64-cell Q1 Direct run only, five times, medians)
 """
 
 from __future__ import annotations
@@ -57,7 +57,14 @@ def main():
           "| scheme | element | cells | viscosity ratio | steps | first vrms peak (vs 0.00309) | at t (vs 209) | growth rate (vs 0.01094) "
           "| area drift (light, dense) | particle share of step time | wall |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for v, el, n, ratio in cases:
-        r = run(v, el, n, ratio)
+        if quick:
+            runs = [run(v, el, n, ratio) for _ in range(5)]
+            r = dict(runs[0])
+            for key in ("wall", "particle_share"):
+                r[key] = float(np.median([x[key] for x in runs]))
+                r[key + "_all"] = [x[key] for x in runs]
+        else:
+            r = run(v, el, n, ratio)
         out["cases"][f"{v} {el} {n} ratio {ratio:g}"] = r
         d = r["area_drift"]
         g = "-" if r["growth"] is None else f"{r['growth']:.5f} ({100 * (r['growth'] / GROWTH - 1):+.1f} %)"

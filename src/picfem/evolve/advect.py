@@ -27,10 +27,9 @@ def velocity_at(mesh, velocity_dof: np.ndarray, xy: np.ndarray, located=None) ->
     N = mesh.element.values(xi)  # (n, a)
     # np.take gathers rows ten times faster than fancy indexing here
     nodes = np.take(mesh.cell_dof_nodes, cell, axis=0)  # (n, a)
-    out = np.empty((len(cell), 2))
-    for k in range(2):  # per component: 1-D gathers and a row-wise dot
-        out[:, k] = np.einsum("na,na->n", N, np.take(np.ascontiguousarray(velocity_dof[:, k]), nodes))
-    return out
+    # both components at once as one complex number per node: one 1-D gather and one row-wise dot
+    vc = np.ascontiguousarray(velocity_dof, dtype=float).view(np.complex128).reshape(-1)
+    return np.einsum("na,na->n", N, np.take(vc, nodes)).view(np.float64).reshape(-1, 2)
 
 
 def keep_inside(mesh, xy: np.ndarray, *, in_place: bool = False) -> tuple[np.ndarray, int]:

@@ -91,13 +91,13 @@ class ReferenceElement:
         points = np.atleast_2d(np.asarray(points, dtype=float))
         if self.degree == 1:  # the bilinear closed form: the hot path of particle advection
             x, y = points[:, 0], points[:, 1]
-            xm, xp, ym, yp = 1.0 - x, 1.0 + x, 1.0 - y, 1.0 + y
+            xm, xp = 0.5 - 0.5 * x, 0.5 + 0.5 * x
+            ym, yp = 0.5 - 0.5 * y, 0.5 + 0.5 * y
             out = np.empty((len(points), 4))
-            out[:, 0] = xm * ym
-            out[:, 1] = xp * ym
-            out[:, 2] = xp * yp
-            out[:, 3] = xm * yp
-            out *= 0.25
+            np.multiply(xm, ym, out=out[:, 0])
+            np.multiply(xp, ym, out=out[:, 1])
+            np.multiply(xp, yp, out=out[:, 2])
+            np.multiply(xm, yp, out=out[:, 3])
             return out
         vx, _ = self._1d(points[:, 0])
         vy, _ = self._1d(points[:, 1])
