@@ -51,7 +51,8 @@ def gradient(nodal: np.ndarray, dN: np.ndarray) -> np.ndarray:
 
 
 def cell_values(
-    coords: np.ndarray, element: ReferenceElement, points: np.ndarray, weights=None, *, gradients: bool = True
+    coords: np.ndarray, element: ReferenceElement, points: np.ndarray, weights=None, *, gradients: bool = True,
+    uniform: bool = False,
 ) -> CellValues:
     """Map ``element`` on every cell.
 
@@ -66,7 +67,18 @@ def cell_values(
         Quadrature weights; ``dV`` is zero without them.
     gradients : bool
         Compute the physical gradients ``dN`` (``None`` otherwise).
+    uniform : bool
+        Every cell is a translate of the first (a uniform box mesh): the gradients, Jacobian
+        determinants and weights of the first cell serve all, as read-only broadcast views
+        (on a 1600 x 800 mesh that is 0.9 GB not held).
     """
+    if uniform and len(coords) > 1:
+        one = cell_values(coords[:1], element, points, weights, gradients=gradients)
+        c = len(coords)
+        x = element.values(points)[None] @ coords
+        return CellValues(N=one.N, dN=None if one.dN is None else np.broadcast_to(one.dN, (c,) + one.dN.shape[1:]),
+                          x=x, detJ=np.broadcast_to(one.detJ, (c,) + one.detJ.shape[1:]),
+                          dV=np.broadcast_to(one.dV, (c,) + one.dV.shape[1:]))
     N = element.values(points)
     dN_ref = element.gradients(points)
     J = jacobian(coords, dN_ref)

@@ -105,6 +105,13 @@ class Mesh:
         return self.nodes[self.cells]
 
     @cached_property
+    def uniform_cells(self) -> bool:
+        """Every cell is a translate of the first (a uniform, undistorted box mesh)."""
+        rel = self.cell_coords - self.cell_coords[:, :1]
+        scale = max(1.0, float(np.abs(self.cell_coords).max()))
+        return bool(np.all(np.abs(rel - rel[:1]) <= 1e-12 * scale))
+
+    @cached_property
     def tensor_lines(self):
         """``(x_lines, y_lines)`` when every cell is an axis-aligned rectangle of one tensor grid, else ``None``.
 

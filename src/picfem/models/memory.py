@@ -22,7 +22,7 @@ _FLOAT = 8
 
 
 def estimate_peak_bytes(n_cells: int, degree: int, *, n_qp: int | None = None, ppc: int = 0,
-                        n_unknowns: int | None = None) -> int:
+                        n_unknowns: int | None = None, uniform: bool = False) -> int:
     """Estimated peak resident memory of one run, in bytes.
 
     Parameters
@@ -36,6 +36,8 @@ def estimate_peak_bytes(n_cells: int, degree: int, *, n_qp: int | None = None, p
         Particles per cell (0 for a run without particles).
     n_unknowns : int, optional
         Velocity unknowns; about ``2 (degree sqrt(n_cells) + 1)^2`` by default.
+    uniform : bool
+        Every cell a translate of the first: the quadrature geometry is held for one cell only.
     """
     n_basis = (degree + 1) ** 2
     n_qp = n_qp or (3 if degree == 1 else 5) ** 2
@@ -45,7 +47,7 @@ def estimate_peak_bytes(n_cells: int, degree: int, *, n_qp: int | None = None, p
     m = 2 * n_basis
     # held: shape-function gradients, points, Jacobians, weights at the quadrature
     # points; viscosity and body force there; the free block's matrix and pattern
-    held_cell = _FLOAT * n_qp * (2 * n_basis + 2 + 2 + 3)
+    held_cell = _FLOAT * n_qp * ((0 if uniform else 2 * n_basis + 2) + 2 + 3)
     nnz_upper = n_cells * m * (m + 1) / 2 * 0.3  # shared entries summed: about 0.3 of the cell entries
     held = n_cells * held_cell + nnz_upper * (8 + 4) + n_cells * m * m * 0.55 * 8  # data+indices, entry+slot
     # particles: positions, local coordinates, cell and material indices, and the

@@ -136,7 +136,7 @@ def prepare_run(model, *, element: str = "Q1", n=None, param: float | None = Non
     mesh = problem.mesh
     q = quadrature or DEFAULT_QUADRATURE[mesh.degree]
     estimate = estimate_peak_bytes(mesh.n_cells, mesh.degree, n_qp=q * q, ppc=ppc if particles else 0,
-                                   n_unknowns=2 * mesh.n_dof_nodes)
+                                   n_unknowns=2 * mesh.n_dof_nodes, uniform=mesh.uniform_cells)
     check_memory(estimate, what=f"{model} on {mesh.shape[0]} x {mesh.shape[1]} {mesh.element.name} cells",
                  force=force)
     disc = None

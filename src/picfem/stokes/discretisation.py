@@ -75,7 +75,8 @@ class Discretisation:
     @cached_property
     def qp(self) -> CellValues:
         """Shape functions, gradients and weights at the quadrature points."""
-        return cell_values(self.mesh.cell_coords, self.mesh.element, self.quadrature.points, self.quadrature.weights)
+        return cell_values(self.mesh.cell_coords, self.mesh.element, self.quadrature.points, self.quadrature.weights,
+                           uniform=self.mesh.uniform_cells)
 
     @cached_property
     def psi_qp(self) -> np.ndarray:
