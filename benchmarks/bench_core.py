@@ -36,7 +36,7 @@ def phases(model, element, n, viscosity="exact", recovery="nodal", param=None):
     return {k: float(np.median([r["timings"][k] for r in runs])) for k in keys}, runs[0]
 
 
-def import_times(exe) -> dict:
+def import_times() -> dict:
     """Seconds of the top-level imports of `picfem run` (Direct, Q1 N = 33), from python -X importtime."""
     p = subprocess.run([sys.executable, "-X", "importtime", "-m", "picfem.cli", "run", "solcx", "--n", "33",
                         "--viscosity", "Direct", "--json"], capture_output=True, text=True, check=True)
@@ -119,7 +119,7 @@ def main():
     }
     out["processes"] = {k: median_process_time([exe, *v], REPEAT) for k, v in procs.items()}
     out["entry point"] = exe
-    out["imports"] = import_times(exe)
+    out["imports"] = import_times()
 
     md = ["# Core timings", "", f"Machine: {out['machine']}; medians of {REPEAT} runs.", "",
           "| run | unknowns | " + " | ".join(rows[0][2].keys()) + " |",

@@ -116,7 +116,7 @@ class ErrorEvaluator:
         mixed = _mixed_exact_cells(mesh, exact, cv.x) if refine else np.zeros(0, dtype=np.int64)
         keep = np.ones(mesh.n_cells, dtype=bool)
         keep[mixed] = False
-        self.keep, self.mixed = keep, mixed
+        self.mixed = mixed  # cells on the fine rule
         self.area = float((cv.detJ * base.weights[None, :]).sum())
         kept = _subset(cv, keep)
         # (cells, reference points, mapped rule, weights, exact fields) per part

@@ -2,7 +2,8 @@
 
 Each step solves the Stokes problem with the viscosity from the particles
 (any scheme of :mod:`picfem.viscosity`) and the body force ``rho g`` with the
-density of the particle nearest each quadrature point (Direct), records the
+particles' densities at the quadrature points (Direct, or another particle
+scheme), records the
 step in the history, moves the particles through the frozen velocity field
 (:func:`~picfem.evolve.advect.advect`) and keeps every cell's population in
 range (:mod:`~picfem.evolve.population`). The time step is ``courant`` times
@@ -28,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..particles.swarm import Swarm
+from ..mesh.locate import locate_inside
+from ..particles.swarm import Swarm, _sorted_swarm
 from .advect import INTEGRATORS, advect
 from .population import control_population, material_areas
 
@@ -88,12 +90,8 @@ class EvolveSettings:
 
 
 def _swarm(mesh, positions, material, viscosity, table, located=None) -> Swarm:
-    from ..mesh.locate import locate_points
-
-    cell, local = located if located is not None else locate_points(mesh, positions)
-    order = np.argsort(cell, kind="stable")
-    return Swarm(mesh, positions[order], cell[order], local[order], material[order], table,
-                 None if viscosity is None else viscosity[order])
+    cell, local = located if located is not None else locate_inside(mesh, positions)
+    return _sorted_swarm(mesh, positions, cell, local, material, table, viscosity)
 
 
 def _density_qp(disc, problem, swarm, scheme: str = "Direct"):
@@ -188,7 +186,7 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
     n_mat = len(table)
     cell_area = disc.qp.dV.sum(axis=1)
     area = float(cell_area.sum())
-    h = min(mesh.cell_size) if hasattr(mesh, "cell_size") else mesh.h
+    h = min(mesh.cell_size)
 
     out_dir = Path(out) if out is not None else None
     history: list[dict] = []
@@ -259,7 +257,7 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
         tp = time.perf_counter()
         new_xy, clamped = advect(mesh, sol.velocity, swarm.positions, dt, settings.integrator,
                                  located=(swarm.cell, swarm.local))
-        located = _locate(mesh, new_xy)
+        located = locate_inside(mesh, new_xy)  # advect has kept every particle inside the box
         positions, material, pvisc, _, added, removed = control_population(
             mesh, new_xy, swarm.material, swarm.particle_viscosity, located[0], min_ppc=settings.min_ppc,
             max_ppc=settings.max_ppc, seed=seed + step + 1)
@@ -290,12 +288,6 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
         _plot_vrms(history, out_dir / "vrms")
     return {"history": history, "out": None if out_dir is None else str(out_dir), "resumed_from": resumed,
             "seconds": time.perf_counter() - started, "model": problem.model}
-
-
-def _locate(mesh, xy):
-    from ..mesh.locate import locate_inside
-
-    return locate_inside(mesh, xy)  # advect has kept every particle inside the box
 
 
 def _write_fields(ctx, sol, swarm, recovery, out_dir: Path, step: int, t: float) -> None:

@@ -108,9 +108,10 @@ class Swarm:
             )
 
 
-def _sorted_swarm(mesh, positions, cell, local, material, table) -> Swarm:
+def _sorted_swarm(mesh, positions, cell, local, material, table, particle_viscosity=None) -> Swarm:
     order = np.argsort(cell, kind="stable")
-    return Swarm(mesh, positions[order], cell[order], local[order], material[order], table)
+    return Swarm(mesh, positions[order], cell[order], local[order], material[order], table,
+                 None if particle_viscosity is None else particle_viscosity[order])
 
 
 def swarm_from_positions(mesh: Mesh, positions, material, material_viscosity) -> Swarm:
