@@ -97,9 +97,11 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     from .models import model_names
 
     p.add_argument("model", help=f"one of: {', '.join(model_names())}")
-    p.add_argument("--element", default="Q1", help="Q1 (bilinear velocity, dQ0 pressure) or Q2 (biquadratic, dPc1); default Q1")
+    p.add_argument("--element", default="Q1",
+                   help="Q1 (bilinear velocity, dQ0 pressure), Q2 (biquadratic, dPc1) or Q2-Q1 (Taylor-Hood: "
+                        "biquadratic, continuous bilinear pressure); default Q1")
     p.add_argument("--n", type=_mesh_size, default=None,
-                   help="cells per side (default 33 for Q1, 17 for Q2), or NXxNY for shear-zone and fault-network "
+                   help="cells per side (default 33 for Q1, 17 for Q2 and Q2-Q1), or NXxNY for shear-zone and fault-network "
                         "(defaults 300x150 and 400x200)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--alpha", type=float, help="simple-shear: interface height in the middle row, in cell heights")
@@ -117,6 +119,12 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
                    help="the interface position itself (y_i or x_c), overriding alpha/gamma")
     p.add_argument("--viscosity", default="exact",
                    help="pre-processing scheme: exact, Direct, Node, Element, Gauss-Hm<d>, Gauss-Am<d>, Gauss-Gm<d>")
+    p.add_argument("--averaging", default="none",
+                   help="cell-wise averaging of the scheme's quadrature-point viscosity, as ASPECT's material "
+                        "averaging: none, arithmetic, harmonic, geometric, pick-largest, project-q1; default none")
+    p.add_argument("--pressure-normalisation", dest="pressure_normalisation", default=None,
+                   help="where the model fixes the pressure up to a constant only: volume (zero mean, the default) "
+                        "or surface (zero mean on the top boundary, ASPECT's default)")
     p.add_argument("--recovery", default="nodal", help="stress recovery: nodal, l2, spr, none; default nodal")
     p.add_argument("--scheme-option", action="append", default=[], metavar="KEY=VALUE",
                    help="an option of the viscosity scheme, repeatable: integral=particles (Node: eq. 18 as a sum "
@@ -128,7 +136,8 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
                         "regular; default spacefiller")
     p.add_argument("--seed", type=int, default=0,
                    help="seeds the space filler's skips and the random layout (default 0)")
-    p.add_argument("--quadrature", type=_positive_int, default=None, help="Gauss points per axis (default 3 Q1, 5 Q2)")
+    p.add_argument("--quadrature", type=_positive_int, default=None,
+                   help="Gauss points per axis (default 3 Q1, 5 Q2 and Q2-Q1)")
     p.add_argument("--solver", default="auto", help="linear solver: auto, pardiso, cholmod, superlu")
     p.add_argument("--reference", action="store_true",
                    help="shear-zone: the reference mesh, aligned with the weak zone and refined across it")
@@ -169,7 +178,9 @@ def _summary_text(s: dict) -> str:
     iface = "" if s.get("interface") is None else f" interface={s['interface']:.6g}"
     lines = [
         f"{s['model']}  {s['element']}  n={s['n']}  {params}{iface}",
-        f"viscosity={s['viscosity']}  recovery={s['recovery']}  dofs={s['n_dofs']}  "
+        f"viscosity={s['viscosity']}"
+        + (f"  averaging={s['averaging']}" if s.get("averaging", "none") != "none" else "")
+        + f"  recovery={s['recovery']}  dofs={s['n_dofs']}  "
         f"div residual={s['div_residual']:.2e} ({s['solver_iterations']} iterations)",
     ]
     if s.get("n_particles") is not None:
@@ -180,6 +191,8 @@ def _summary_text(s: dict) -> str:
         lines.append(f"{'field':6s} {'rms':>10s} {'max':>10s} {'max/|exact|':>12s}")
         for f in e["rms"]:
             lines.append(f"{f:6s} {_fmt(e['rms'][f]):>10s} {_fmt(e['max'][f]):>10s} {_fmt(e['max_normalised'][f]):>12s}")
+        if e.get("aspect"):
+            lines.append("ASPECT's norms: " + "  ".join(f"{k} {v:.6e}" for k, v in e["aspect"].items()))
     t = s["timings"]
     lines.append("timings [s]: " + "  ".join(f"{k} {v:.3f}" for k, v in t.items()))
     return "\n".join(lines)
@@ -209,6 +222,8 @@ def _run_from_args(args):
         solver=args.solver,
         model_options=_model_options(args),
         scheme_options=_scheme_options(args),
+        averaging=args.averaging,
+        pressure_normalisation=args.pressure_normalisation,
         force=args.force,
     )
 

@@ -14,10 +14,10 @@ import numpy as np
 
 from ..fem.mapping import cell_values, gradient
 from ..fem.quadrature import composite_rule
-from ..stokes.discretisation import pressure_basis
 from ..stokes.solve import StokesSolution
 
-__all__ = ["FIELDS", "ErrorRule", "ErrorEvaluator", "compute_errors", "numerical_fields", "exact_fields"]
+__all__ = ["FIELDS", "ErrorRule", "ErrorEvaluator", "compute_errors", "numerical_fields", "exact_fields",
+           "aspect_norms"]
 
 FIELDS = ("vx", "vy", "p", "sxx", "syy", "sxy")
 
@@ -70,7 +70,7 @@ def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_p
     dofn = mesh.cell_dof_nodes[cells]
     cell_vel = np.take(sol.velocity, dofn, axis=0)
     vel = cv.N[None] @ cell_vel
-    psi = pressure_basis(mesh, cv.x, cells)
+    psi = disc.pressure_basis_at(ref_points, cv.x, cells)
     p = (psi @ sol.pressure[cells][:, :, None])[:, :, 0]
     if stress_nodes is None:
         L = gradient(cell_vel, cv.dN)
@@ -119,13 +119,17 @@ class ErrorEvaluator:
         self.mixed = mixed  # cells on the fine rule
         self.area = float((cv.detJ * base.weights[None, :]).sum())
         kept = _subset(cv, keep)
-        # (cells, reference points, mapped rule, weights, exact fields) per part
+        # (cells, reference points, mapped rule, weights, exact fields, role) per part; the base rule
+        # (4 x 4 Gauss) also gives ASPECT's norms, which use it on every cell, mixed or not
         self._parts = [(np.nonzero(keep)[0], base.points, kept, (kept.detJ * base.weights[None, :]).reshape(-1),
-                        exact_fields(exact, kept.x.reshape(-1, 2)))]
+                        exact_fields(exact, kept.x.reshape(-1, 2)), "both")]
         if len(mixed):
             cvf = cell_values(mesh.cell_coords[mixed], mesh.element, fine.points, gradients=False)
             self._parts.append((mixed, fine.points, cvf, (cvf.detJ * fine.weights[None, :]).reshape(-1),
-                                exact_fields(exact, cvf.x.reshape(-1, 2))))
+                                exact_fields(exact, cvf.x.reshape(-1, 2)), "paper"))
+            cvm = _subset(cv, ~keep)
+            self._parts.append((mixed, base.points, cvm, (cvm.detJ * base.weights[None, :]).reshape(-1),
+                                exact_fields(exact, cvm.x.reshape(-1, 2)), "aspect"))
         self._ana_nodes = exact_fields(exact, mesh.nodes)
 
     def __call__(self, sol: StokesSolution, stress_nodes) -> dict:
@@ -137,7 +141,8 @@ class ErrorEvaluator:
             ``rms`` (eq. 22, relative; ``None`` where the exact field is zero),
             ``rms_abs`` (``sqrt(int err^2 / |Omega|)``), ``max`` (eq. 23) and
             ``max_normalised`` (``max`` over ``max |exact|``; ``None`` where the
-            exact field is zero), each a dict keyed by field.
+            exact field is zero), each a dict keyed by field; and ``aspect``,
+            ASPECT's absolute norms ``u_L1, p_L1, u_L2, p_L2`` (see :func:`aspect_norms`).
         """
         mesh = self.mesh
         if sol.disc.mesh.n_cells != mesh.n_cells:
@@ -146,11 +151,17 @@ class ErrorEvaluator:
         ana2 = np.zeros(6)
         emax = np.zeros(6)
         amax = np.zeros(6)
-        for cells, points, cv, w, ana in self._parts:
+        aspect = np.zeros(4)  # int |e_x| + |e_y|, int |e_p|, int e_x^2 + e_y^2, int e_p^2
+        for cells, points, cv, w, ana, role in self._parts:
             if len(cells) == 0:
                 continue
             _, num = numerical_fields(sol, stress_nodes, cells, points, cv)
             d = ana - num.reshape(-1, 6)
+            if role != "paper":
+                ad = np.abs(d[:, :3])
+                aspect += [w @ (ad[:, 0] + ad[:, 1]), w @ ad[:, 2], w @ (d[:, 0] ** 2 + d[:, 1] ** 2), w @ d[:, 2] ** 2]
+            if role == "aspect":
+                continue
             err2 += w @ (d * d)
             ana2 += w @ (ana * ana)
             np.maximum(emax, np.abs(d).max(axis=0), out=emax)
@@ -175,6 +186,8 @@ class ErrorEvaluator:
             zero = amax[i] <= tiny
             out["rms"][f] = None if zero else float(np.sqrt(err2[i] / ana2[i]))
             out["max_normalised"][f] = None if zero else float(emax[i] / amax[i])
+        out["aspect"] = {"u_L1": float(aspect[0]), "p_L1": float(aspect[1]), "u_L2": float(np.sqrt(aspect[2])),
+                         "p_L2": float(np.sqrt(aspect[3]))}
         return out
 
 
@@ -182,6 +195,30 @@ def compute_errors(sol: StokesSolution, exact, stress_nodes, *, rule: ErrorRule 
                    refine: bool = True) -> dict:
     """RMS and maximum errors of ``vx, vy, p, tau_xx, tau_yy, tau_xy`` (see :class:`ErrorEvaluator`)."""
     return ErrorEvaluator(sol.disc.mesh, exact, rule, refine=refine)(sol, stress_nodes)
+
+
+def aspect_norms(sol: StokesSolution, exact, *, points_per_axis: int | None = None) -> dict:
+    """ASPECT's error norms (its ``DuretzEtAl`` and inclusion postprocessors), absolute.
+
+    ``u_L1`` = int |e_x| + |e_y|, ``u_L2`` = sqrt(int e_x^2 + e_y^2), ``p_L1`` =
+    int |e_p|, ``p_L2`` = sqrt(int e_p^2), each with one 4 x 4 Gauss rule per
+    cell (ASPECT's, velocity degree + 2, for Q2 and Q2-Q1), no refinement at
+    interfaces. :class:`ErrorEvaluator` returns the same under ``aspect``.
+    """
+    from ..fem.quadrature import gauss_legendre
+
+    mesh = sol.disc.mesh
+    rule = gauss_legendre(points_per_axis or 4)
+    cells = np.arange(mesh.n_cells)
+    cv = cell_values(mesh.cell_coords, mesh.element, rule.points, gradients=False)
+    _, num = numerical_fields(sol, np.zeros((mesh.n_dof_nodes, 3)), cells, rule.points, cv)
+    ana = exact_fields(exact, cv.x.reshape(-1, 2))
+    d = (ana - num.reshape(-1, 6))[:, :3]
+    w = (cv.detJ * rule.weights[None, :]).reshape(-1)
+    return {"u_L1": float(w @ (np.abs(d[:, 0]) + np.abs(d[:, 1]))),
+            "p_L1": float(w @ np.abs(d[:, 2])),
+            "u_L2": float(np.sqrt(w @ (d[:, 0] ** 2 + d[:, 1] ** 2))),
+            "p_L2": float(np.sqrt(w @ d[:, 2] ** 2))}
 
 
 def _subset(cv, keep):

@@ -133,12 +133,13 @@ def lagrange_element(degree: int) -> ReferenceElement:
 Q1 = lagrange_element(1)
 Q2 = lagrange_element(2)
 
-ELEMENTS = {"Q1": Q1, "Q2": Q2}
+#: The Stokes element pairs by name, each with its velocity element: Q1/dQ0, Q2/dPc1 and Q2-Q1 (Taylor-Hood).
+ELEMENTS = {"Q1": Q1, "Q2": Q2, "Q2-Q1": Q2}
 
 
 def element_by_name(name: str) -> ReferenceElement:
-    """Look up ``"Q1"`` or ``"Q2"``; any other name is an error listing the valid ones."""
+    """The velocity element of the pair ``"Q1"``, ``"Q2"`` or ``"Q2-Q1"``; any other name is an error listing the valid ones."""
     try:
         return ELEMENTS[name]
-    except KeyError:
-        raise ValueError(f"unknown element {name!r}; expected one of {sorted(ELEMENTS)}") from None
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown element {name!r}; expected one of {list(ELEMENTS)}") from None

@@ -11,7 +11,7 @@ from .. import __version__
 from ..analysis.errors import ErrorEvaluator, ErrorRule
 from ..recovery import recover
 from ..stokes import discretise, solve_stokes
-from ..stokes.discretisation import DEFAULT_QUADRATURE
+from ..stokes.discretisation import DEFAULT_QUADRATURE, pair_name
 from .memory import check_memory, estimate_peak_bytes
 from ..viscosity import project_viscosity, resolve_scheme
 from .base import ENSEMBLE_PARAMETERS, Problem, get_model
@@ -51,7 +51,9 @@ def build_problem(model: str, *, element: str = "Q1", n=None, param: float | Non
     """
     spec = get_model(model)
     if n is None:
-        n = spec.default_n.get(element)
+        from ..fem.elements import element_by_name
+
+        n = spec.default_n.get(element, spec.default_n.get(element_by_name(element).name))
     kwargs = {"element": element, "n": n, "interface": interface, **model_options}
     if spec.param is not None:
         kwargs[spec.param] = param
@@ -139,12 +141,13 @@ def prepare_run(model, *, element: str = "Q1", n=None, param: float | None = Non
                                    n_unknowns=2 * mesh.n_dof_nodes, uniform=mesh.uniform_cells)
     check_memory(estimate, what=f"{model} on {mesh.shape[0]} x {mesh.shape[1]} {mesh.element.name} cells",
                  force=force)
+    pair = pair_name(element, mesh.degree)
     disc = None
     if discretisations is not None:
-        key = _mesh_key(problem.mesh, quadrature)
+        key = (pair, *_mesh_key(problem.mesh, quadrature))
         disc = discretisations.get(key)
     if disc is None:
-        disc = discretise(problem.mesh, quadrature=quadrature)
+        disc = discretise(problem.mesh, quadrature=quadrature, element=pair)
         if discretisations is not None:
             discretisations.clear()  # one mesh at a time: a study sends cases grouped by mesh
             discretisations[key] = disc
@@ -176,6 +179,8 @@ def run_model(
     error_rule: ErrorRule | None = None,
     scheme_options: dict | None = None,
     model_options: dict | None = None,
+    averaging: str = "none",
+    pressure_normalisation: str | None = None,
     force: bool = False,
 ) -> RunResult:
     """Run one model.
@@ -188,9 +193,11 @@ def run_model(
         ``fault-network``, ``geometry`` or one of your own: see
         :func:`picfem.models.model_names`), or a model defined with
         :func:`picfem.models.define_model`.
-    element : {"Q1", "Q2"}
+    element : {"Q1", "Q2", "Q2-Q1"}
+        The element pair: Q1/dQ0, Q2/dPc1 (the paper's) or Q2-Q1 Taylor-Hood
+        (continuous bilinear pressure, ASPECT's default).
     n : int, optional
-        Cells per side; 33 (Q1) or 17 (Q2) by default.
+        Cells per side; 33 (Q1) or 17 (Q2, Q2-Q1) by default.
     param : float, optional
         The model's ensemble parameter (alpha, beta or gamma).
     interface : float, optional
@@ -211,6 +218,16 @@ def run_model(
         Extra options for the viscosity scheme.
     model_options : dict, optional
         Extra options for the model (``reference``, ``faults``).
+    averaging : str
+        Cell-wise averaging of the scheme's quadrature-point viscosity, as
+        ASPECT's material averaging: ``none`` (default), ``arithmetic``,
+        ``harmonic``, ``geometric``, ``pick-largest`` or ``project-q1`` (see
+        :mod:`picfem.viscosity.averaging`).
+    pressure_normalisation : {"volume", "surface"}, optional
+        Where the model fixes the pressure only up to a constant: zero mean
+        over the domain (``volume``, the default) or over the top boundary
+        (``surface``, ASPECT's default). An error on a model whose boundaries
+        fix the pressure.
     force : bool
         Run even where the estimated peak memory exceeds the memory available.
 
@@ -220,40 +237,68 @@ def run_model(
         When the estimated peak memory exceeds the memory available (and not ``force``).
     """
     t0 = time.perf_counter()
-    spec = _check_names(viscosity, recovery)
+    spec = _check_names(viscosity, recovery, averaging)
     ctx = prepare_run(model, element=element, n=n, param=param, interface=interface, ppc=ppc, layout=layout,
                       seed=seed, quadrature=quadrature, error_rule=error_rule, model_options=model_options,
                       particles=spec.needs_particles, force=force)
     return run_prepared(ctx, viscosity=viscosity, recovery=recovery, solver=solver, scheme_options=scheme_options,
-                        started=t0)
+                        averaging=averaging, pressure_normalisation=pressure_normalisation, started=t0)
 
 
-def _check_names(viscosity, recovery):
+def _check_names(viscosity, recovery, averaging="none"):
     from ..recovery import recovery_names
+    from ..viscosity.averaging import AVERAGING
 
     spec, _ = resolve_scheme(viscosity)
     if recovery not in recovery_names():
         raise ValueError(f"unknown recovery {recovery!r}; expected one of {recovery_names()}")
+    if averaging not in AVERAGING:
+        raise ValueError(f"unknown averaging {averaging!r}; expected one of {list(AVERAGING)}")
     return spec
 
 
+def pressure_normalisation_for(problem: Problem, how: str | None) -> str | bool:
+    """The solve's normalisation: ``how`` (default ``volume``) where the model leaves a constant free, else ``False``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name, or a normalisation asked of a model whose boundaries fix the pressure.
+    """
+    from ..stokes.pressure import NORMALISATIONS
+
+    if how is not None and how not in NORMALISATIONS:
+        raise ValueError(f"unknown pressure normalisation {how!r}; expected one of {list(NORMALISATIONS)}")
+    if not problem.normalise_pressure:
+        if how is not None:
+            raise ValueError(f"model {problem.model!r} fixes the pressure through its boundaries: "
+                             f"there is no constant for pressure normalisation {how!r} to fix")
+        return False
+    return how or "volume"
+
+
 def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "nodal", solver: str = "auto",
-                 scheme_options: dict | None = None, started: float | None = None) -> RunResult:
+                 scheme_options: dict | None = None, averaging: str = "none",
+                 pressure_normalisation: str | None = None, started: float | None = None) -> RunResult:
     """Run one scheme and recovery on a prepared model instance (see :class:`RunContext`)."""
+    from ..viscosity.averaging import average_viscosity
+
     t0 = time.perf_counter() if started is None else started
-    spec_v = _check_names(viscosity, recovery)
+    spec_v = _check_names(viscosity, recovery, averaging)
     problem, disc = ctx.problem, ctx.disc
+    how = pressure_normalisation_for(problem, pressure_normalisation)
     _ = disc.qp
     swarm = ctx.swarm() if spec_v.needs_particles else None
     evaluator = ctx.error_evaluator()
     t1 = time.perf_counter()
     eta_qp = project_viscosity(viscosity, disc, problem, swarm, **(scheme_options or {}))
+    if averaging != "none":
+        eta_qp = average_viscosity(eta_qp, disc, averaging)
     t2 = time.perf_counter()
     f_qp = None
     if problem.body_force is not None:
         f_qp = problem.body_force(disc.qp.x.reshape(-1, 2)).reshape(disc.mesh.n_cells, disc.n_qp, 2)
-    sol = solve_stokes(disc, eta_qp, problem.bcs, body_force_qp=f_qp, solver=solver,
-                       normalise_pressure=problem.normalise_pressure)
+    sol = solve_stokes(disc, eta_qp, problem.bcs, body_force_qp=f_qp, solver=solver, normalise_pressure=how)
     t3 = time.perf_counter()
     stress = recover(sol, recovery)
     t4 = time.perf_counter()
@@ -274,7 +319,9 @@ def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "
         **{k: float(v) for k, v in problem.parameters.items() if k in ENSEMBLE_PARAMETERS + ("contrast", "B")},
         "interface": problem.interface,
         "viscosity": viscosity,
+        "averaging": averaging,
         "recovery": recovery,
+        "pressure_normalisation": how or None,
         "quadrature": int(round(np.sqrt(disc.n_qp))),
         "n_dofs": int(disc.n_dofs),
         "div_residual": sol.div_residual,

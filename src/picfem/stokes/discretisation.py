@@ -1,4 +1,4 @@
-"""The Stokes element pairs Q1/dQ0 and Q2/dPc1 on a mesh, with their per-cell values."""
+"""The Stokes element pairs Q1/dQ0, Q2/dPc1 and Q2-Q1 (Taylor-Hood) on a mesh, with their per-cell values."""
 
 from __future__ import annotations
 
@@ -11,13 +11,33 @@ from ..fem.mapping import CellValues, cell_values
 from ..fem.quadrature import QuadratureRule, gauss_legendre
 from ..mesh.structured import Mesh
 
-__all__ = ["Discretisation", "discretise", "DEFAULT_QUADRATURE", "pressure_basis"]
+__all__ = ["Discretisation", "discretise", "DEFAULT_QUADRATURE", "pressure_basis", "PAIRS", "pair_name"]
 
 # Patterns with more cell-matrix entries than this are not kept between solves.
 _KEEP_PATTERN_ENTRIES = 20_000_000
 
 # Gauss points per axis, as in the paper's code.
 DEFAULT_QUADRATURE = {1: 3, 2: 5}
+
+#: Element pair name -> (velocity degree, pressure space). ``dQ0``: a constant per
+#: cell; ``dPc1``: ``1, x, y`` per cell; ``Q1``: continuous bilinear (Taylor-Hood).
+PAIRS = {"Q1": (1, "dQ0"), "Q2": (2, "dPc1"), "Q2-Q1": (2, "Q1")}
+_DEFAULT_PAIR = {1: "Q1", 2: "Q2"}
+
+
+def pair_name(element: str | None, degree: int) -> str:
+    """The element pair to use on a mesh of ``degree``: ``element`` where it fits, else the mesh's default pair.
+
+    Raises
+    ------
+    ValueError
+        For a name that is no element pair.
+    """
+    if element is None:
+        return _DEFAULT_PAIR[degree]
+    if element not in PAIRS:
+        raise ValueError(f"unknown element {element!r}; expected one of {list(PAIRS)}")
+    return element if PAIRS[element][0] == degree else _DEFAULT_PAIR[degree]
 
 
 def pressure_basis(mesh: Mesh, x: np.ndarray, cells: np.ndarray | None = None) -> np.ndarray:
@@ -58,10 +78,24 @@ class Discretisation:
 
     mesh: Mesh
     quadrature: QuadratureRule
+    element_name: str = ""
+
+    def __post_init__(self):
+        name = self.element_name or _DEFAULT_PAIR[self.mesh.degree]
+        if name not in PAIRS:
+            raise ValueError(f"unknown element {name!r}; expected one of {list(PAIRS)}")
+        if PAIRS[name][0] != self.mesh.degree:
+            raise ValueError(f"element {name!r} needs a mesh of degree {PAIRS[name][0]}, got {self.mesh.degree}")
+        object.__setattr__(self, "element_name", name)
 
     @property
-    def element_name(self) -> str:
-        return f"Q{self.mesh.degree}"
+    def pressure_space(self) -> str:
+        """``"dQ0"``, ``"dPc1"`` or ``"Q1"`` (continuous)."""
+        return PAIRS[self.element_name][1]
+
+    @property
+    def continuous_pressure(self) -> bool:
+        return self.pressure_space == "Q1"
 
     @property
     def n_qp(self) -> int:
@@ -69,8 +103,34 @@ class Discretisation:
 
     @property
     def n_p(self) -> int:
-        """Pressure unknowns per cell."""
-        return 1 if self.mesh.degree == 1 else 3
+        """Pressure basis functions per cell."""
+        return {"dQ0": 1, "dPc1": 3, "Q1": 4}[self.pressure_space]
+
+    @cached_property
+    def _pressure_numbering(self) -> tuple[np.ndarray, int]:
+        corners = self.mesh.cell_dof_nodes[:, :4]  # periodic twins already share one
+        uniq, inverse = np.unique(corners, return_inverse=True)
+        return inverse.reshape(corners.shape), len(uniq)
+
+    @property
+    def pressure_dofs(self) -> np.ndarray:
+        """(n_cells, 4) global pressure unknowns of each cell's corners (continuous pressure only)."""
+        if not self.continuous_pressure:
+            raise ValueError(f"element {self.element_name} has a discontinuous pressure: no global pressure nodes")
+        return self._pressure_numbering[0]
+
+    def pressure_basis_at(self, ref_points: np.ndarray, x: np.ndarray, cells: np.ndarray | None = None) -> np.ndarray:
+        """(n, n_points, n_p) pressure basis at points given both ways, reference and physical.
+
+        The discontinuous spaces are polynomials in physical coordinates
+        (``x``, (n, n_points, 2)); the continuous bilinear one is mapped from
+        the reference cell (``ref_points``, (n_points, 2)).
+        """
+        if self.continuous_pressure:
+            from ..fem.elements import Q1
+
+            return np.broadcast_to(Q1.values(ref_points)[None], x.shape[:2] + (4,))
+        return pressure_basis(self.mesh, x, cells)
 
     @cached_property
     def qp(self) -> CellValues:
@@ -81,7 +141,7 @@ class Discretisation:
     @cached_property
     def psi_qp(self) -> np.ndarray:
         """(n_cells, n_qp, n_p) pressure basis at the quadrature points."""
-        return pressure_basis(self.mesh, self.qp.x)
+        return self.pressure_basis_at(self.quadrature.points, self.qp.x)
 
     @cached_property
     def velocity_dofs(self) -> np.ndarray:
@@ -118,6 +178,8 @@ class Discretisation:
 
     @property
     def n_pressure_dofs(self) -> int:
+        if self.continuous_pressure:
+            return self._pressure_numbering[1]
         return self.n_p * self.mesh.n_cells
 
     @property
@@ -125,13 +187,15 @@ class Discretisation:
         return self.n_velocity_dofs + self.n_pressure_dofs
 
 
-def discretise(mesh: Mesh, *, quadrature: int | None = None) -> Discretisation:
-    """Pair ``mesh`` with its element (Q1/dQ0 on a Q1 mesh, Q2/dPc1 on a Q2 mesh).
+def discretise(mesh: Mesh, *, quadrature: int | None = None, element: str | None = None) -> Discretisation:
+    """Pair ``mesh`` with an element (by default Q1/dQ0 on a Q1 mesh, Q2/dPc1 on a Q2 mesh).
 
     Parameters
     ----------
     quadrature : int, optional
-        Gauss points per axis; 3 for Q1 and 5 for Q2 by default (the paper's).
+        Gauss points per axis; 3 for Q1 and 5 for Q2 and Q2-Q1 by default (the paper's).
+    element : {"Q1", "Q2", "Q2-Q1"}, optional
+        The pair; it must fit the mesh's degree (Q2-Q1 lives on a Q2 mesh).
     """
     n = DEFAULT_QUADRATURE[mesh.degree] if quadrature is None else quadrature
-    return Discretisation(mesh, gauss_legendre(n))
+    return Discretisation(mesh, gauss_legendre(n), element or "")

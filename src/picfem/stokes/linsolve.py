@@ -1,4 +1,4 @@
-"""Sparse direct solvers for symmetric positive definite systems, behind one interface.
+"""Sparse direct solvers for symmetric systems (positive definite, or indefinite saddle points), behind one interface.
 
 Each back-end takes a SciPy CSR matrix and returns a :class:`Factor` whose
 ``solve(b)`` may be called many times. ``"auto"`` picks the first installed of
@@ -73,12 +73,14 @@ class _Pardiso:
     # The phases are called one by one (pypardiso's set_phase and its call into
     # MKL): analysis (11) once per pattern, numeric factorisation (22) per
     # matrix, solve (33) per right-hand side.
-    def __init__(self, A: sp.csr_matrix, upper: bool = False):
+    def __init__(self, A: sp.csr_matrix, upper: bool = False, indefinite: bool = False):
         self._A = A if upper else sp.triu(A, format="csr")
         self._A.sort_indices()
         if not np.diff(self._A.indptr).all():
             raise SingularSystemError("PARDISO could not factorise the matrix: it has an empty row (singular)")
-        self._key = _pattern_key(self._A) if self._A.nnz <= _REUSE_MAX_NNZ else None
+        self._mtype = -2 if indefinite else 2
+        # an indefinite matrix's analysis depends on its values (matching, scaling): never reused
+        self._key = _pattern_key(self._A) if (self._A.nnz <= _REUSE_MAX_NNZ and not indefinite) else None
         # the matrix's own index arrays, zero-based (iparm 35): pypardiso would make 1-based copies at every call
         self._ia = np.ascontiguousarray(self._A.indptr, dtype=np.int32)
         self._ja = np.ascontiguousarray(self._A.indices, dtype=np.int32)
@@ -87,7 +89,7 @@ class _Pardiso:
         try:
             t0 = time.perf_counter()
             if self._solver is None:
-                self._solver = _blank_pardiso()
+                self._solver = _blank_pardiso(self._mtype)
                 self._phase(11)
             t1 = time.perf_counter()
             self._phase(22)
@@ -157,18 +159,24 @@ class _Pardiso:
             return
 
 
-def _blank_pardiso():
+def _blank_pardiso(mtype: int = 2):
     _point_pypardiso_at_mkl()
     from pypardiso import PyPardisoSolver
 
-    solver = _PARDISO_POOL.pop() if _PARDISO_POOL else PyPardisoSolver(mtype=2)
-    solver.set_matrix_type(2)  # real symmetric positive definite
+    solver = _PARDISO_POOL.pop() if _PARDISO_POOL else PyPardisoSolver(mtype=mtype)
+    solver.set_matrix_type(mtype)  # 2: real symmetric positive definite; -2: real symmetric indefinite
     # Our own parameters instead of PARDISO's defaults, which refine every
     # solve twice (three times the cost of a back-solve); the Stokes solve
     # refines on the true residuals of the saddle point itself.
     solver.set_iparm(1, 1)
     solver.set_iparm(2, 2)  # nested dissection (METIS)
     solver.set_iparm(8, 0)  # no iterative refinement inside PARDISO
+    indefinite = mtype == -2
+    # saddle points (zero pressure block): tiny pivots perturbed to 1e-13, with
+    # symmetric scaling and weighted matching, as PARDISO advises for them
+    solver.set_iparm(10, 13 if indefinite else 8)
+    solver.set_iparm(11, 1 if indefinite else 0)
+    solver.set_iparm(13, 1 if indefinite else 0)
     solver.set_iparm(18, -1)  # report the factor's entries
     return solver
 
@@ -232,16 +240,20 @@ def symmetric_matvec(U: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
     return U @ x + U.T @ x - U.diagonal() * x
 
 
-def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False) -> Factor:
-    """Factorise the SPD matrix ``A`` with the named back-end.
+def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, indefinite: bool = False) -> Factor:
+    """Factorise the symmetric matrix ``A`` with the named back-end.
 
     Parameters
     ----------
     A : (n, n) sparse matrix
-        Symmetric positive definite.
+        Symmetric; positive definite unless ``indefinite``.
     solver : {"auto", "pardiso", "cholmod", "superlu"}
+        ``cholmod`` (a Cholesky factorisation) takes positive definite matrices only.
     upper : bool
         ``A`` holds only the upper triangle (CSR, sorted) of the matrix.
+    indefinite : bool
+        ``A`` is indefinite (a saddle point): PARDISO with pivoting (``mtype -2``)
+        or SuperLU.
 
     Raises
     ------
@@ -252,14 +264,17 @@ def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False) -> F
     """
     avail = available_solvers()
     if solver == "auto":
-        solver = next(n for n in PREFERENCE if n in avail)
+        solver = next(n for n in PREFERENCE if n in avail and not (indefinite and n == "cholmod"))
     if solver not in SOLVERS:
         raise ValueError(f"unknown linear solver {solver!r}; expected 'auto' or one of {sorted(SOLVERS)}")
     if solver not in avail:
         raise ValueError(f"linear solver {solver!r} needs the package {SOLVERS[solver][0]!r}, which is not installed")
+    if indefinite and solver == "cholmod":
+        raise ValueError("linear solver 'cholmod' factorises positive definite matrices only; this system is a "
+                         "saddle point (Q2-Q1): use 'pardiso', 'superlu' or 'auto'")
     log.debug("factorising %d x %d matrix (%d nonzeros) with %s", A.shape[0], A.shape[1], A.nnz, solver)
     if solver == "pardiso":
-        return _Pardiso(sp.csr_matrix(A), upper=upper)
+        return _Pardiso(sp.csr_matrix(A), upper=upper, indefinite=indefinite)
     if upper:
         A = A + sp.triu(A, k=1, format="csr").T
     t0 = time.perf_counter()

@@ -1,6 +1,7 @@
-"""The Stokes solve: augmented Lagrangian with one direct factorisation.
+"""The Stokes solve: augmented Lagrangian with one direct factorisation (Q1, Q2).
 
-The pressure spaces (dQ0, dPc1) are discontinuous, so the penalty term
+Q2-Q1's continuous pressure is solved as a saddle point instead
+(:mod:`picfem.stokes.taylor_hood`). The pressure spaces of Q1 and Q2 (dQ0, dPc1) are discontinuous, so the penalty term
 ``lambda B^T M_p^{-1} B`` is assembled cell by cell (``lambda`` proportional
 to each cell's viscosity). The augmented system has the same saddle point as
 the original one. One factorisation of ``A = K + lambda B^T M_p^{-1} B``
@@ -30,6 +31,9 @@ from .assembly import (
 from .bc import constrained_dofs
 from .discretisation import Discretisation
 from .linsolve import SingularSystemError, factorize, symmetric_matvec
+from .pressure import NORMALISATIONS, pressure_mean
+from .pressure import normalise_pressure as normalise
+from .taylor_hood import solve_taylor_hood
 
 __all__ = ["StokesSolution", "solve_stokes", "check_viscosity"]
 
@@ -84,14 +88,16 @@ class StokesSolution:
     velocity : (n_dof_nodes, 2) ndarray
         Nodal velocity per degree-of-freedom node (periodic twins share one).
     pressure : (n_cells, n_p) ndarray
-        Coefficients of the discontinuous pressure basis per cell.
+        Coefficients of each cell's pressure basis (for Q2-Q1 the values at
+        the cell's corners, gathered from ``pressure_nodes``).
     eta_qp : (n_cells, n_qp) ndarray
         The viscosity used.
     div_residual : float
         ``||P div u|| / ||grad u||`` (L2 norms; ``P`` the projection onto the
         pressure space): the discrete incompressibility error.
     iterations : int
-        Pressure (conjugate-gradient) iterations taken.
+        Pressure (conjugate-gradient) iterations taken; for Q2-Q1 the
+        refinement steps of the saddle-point solve.
     timings : dict
         Seconds spent in ``assemble`` and ``solve``, and within ``solve`` in
         the factorisation's symbolic ``analyse`` (zero where a kept analysis
@@ -105,6 +111,8 @@ class StokesSolution:
     div_residual: float
     iterations: int
     timings: dict = field(default_factory=dict)
+    pressure_nodes: np.ndarray | None = None
+    """(n_pressure_dofs,) the continuous pressure's nodal values (Q2-Q1 only; see ``disc.pressure_dofs``)."""
 
     @property
     def node_velocity(self) -> np.ndarray:
@@ -140,7 +148,7 @@ def solve_stokes(
     penalty: float = 1e5,
     tol: float = 1e-13,
     max_iterations: int = 300,
-    normalise_pressure: bool = True,
+    normalise_pressure: bool | str = True,
 ) -> StokesSolution:
     """Solve ``-grad p + div(2 eta edot(v)) + f = 0``, ``div v = 0``.
 
@@ -162,9 +170,11 @@ def solve_stokes(
         Stop when the relative divergence residual falls below this (or when
         rounding stops it falling; a residual above 1e-9 is logged as a warning).
     max_iterations : int
-    normalise_pressure : bool
-        Shift the pressure to zero mean (for problems where it is defined
-        up to a constant only).
+    normalise_pressure : bool or {"volume", "surface"}
+        Shift the pressure to zero mean, over the domain (``True`` or
+        ``"volume"``) or over the top boundary (``"surface"``, ASPECT's
+        default), for problems where it is defined up to a constant only;
+        ``False`` leaves it as the boundary conditions fix it.
 
     Raises
     ------
@@ -187,6 +197,22 @@ def solve_stokes(
             raise ValueError("body_force_qp must be finite")
     if not (np.isfinite(penalty) and penalty > 0):
         raise ValueError(f"penalty must be positive and finite, got {penalty!r}")
+    how = "volume" if normalise_pressure is True else normalise_pressure
+    if how not in (False, None, *NORMALISATIONS):
+        raise ValueError(f"unknown pressure normalisation {normalise_pressure!r}; "
+                         f"expected True, False or one of {list(NORMALISATIONS)}")
+    if how == "surface":
+        pressure_mean(disc, np.zeros((mesh.n_cells, disc.n_p)), "surface")  # no top boundary: an error before the solve
+
+    if disc.continuous_pressure:
+        u, p_nodes, div_res, steps, timings = solve_taylor_hood(disc, eta, bcs, f_qp, solver=solver, tol=tol,
+                                                                pin_pressure=bool(how))
+        p = p_nodes[disc.pressure_dofs]
+        if how:
+            mean = pressure_mean(disc, p, how)
+            p, p_nodes = p - mean, p_nodes - mean
+        return StokesSolution(disc=disc, velocity=u.reshape(-1, 2), pressure=p, eta_qp=eta, div_residual=div_res,
+                              iterations=steps, timings=timings, pressure_nodes=p_nodes)
 
     dofs = disc.velocity_dofs
     n = disc.n_velocity_dofs
@@ -346,11 +372,8 @@ def solve_stokes(
     del factor  # the factor is the largest thing in memory: gone before anything else is made
     if div_res >= 1e-9:
         log.warning("Stokes iteration stopped after %d updates at divergence residual %.2e", it, div_res)
-    if normalise_pressure:
-        area = disc.qp.dV.sum()
-        mean = np.einsum("cq,cqm,cm->", disc.qp.dV, disc.psi_qp, p) / area
-        p = p.copy()
-        p[:, 0] -= mean
+    if how:
+        p = normalise(disc, p, how)
     t2 = time.perf_counter()
     return StokesSolution(
         disc=disc,
