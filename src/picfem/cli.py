@@ -258,7 +258,8 @@ def cmd_evolve(args) -> int:
         opts["viscosity_ratio"] = args.viscosity_ratio
     res = evolve(args.model, element=args.element, n=args.n, param=value, model_options=opts, viscosity=args.viscosity,
                  recovery=args.recovery, ppc=args.ppc, layout=args.layout, seed=args.seed, settings=settings,
-                 out=args.out, solver=args.solver, density=args.density_scheme)
+                 out=args.out, solver=args.solver, density=args.density_scheme, averaging=args.averaging,
+                 pressure_normalisation=args.pressure_normalisation)
     h = res["history"]
     if not h:
         print(f"{res['model']}: nothing to do (the checkpoint in {args.out} is at the end already)")
@@ -364,7 +365,7 @@ def cmd_study_table(args) -> int:
 
     cases = table_a1_cases(quick=args.quick, models=args.models, elements=args.elements, methods=args.methods,
                            recovery=args.recovery, ppc=args.ppc, layout=args.layout, n_values=args.n_list,
-                           params=args.params)
+                           params=args.params, averaging=args.averaging)
     if args.quick:
         print(QUICK_NOTE)
     return _run_study(args, cases, desc="table-a1", table_a1=True, note=QUICK_NOTE if args.quick else "")
@@ -374,7 +375,7 @@ def cmd_study_beyond(args) -> int:
     from .analysis.study import beyond_cases
 
     cases = beyond_cases(quick=args.quick, elements=args.elements, methods=args.methods, recovery=args.recovery,
-                         ppc=args.ppc, layout=args.layout, n_values=args.n_list)
+                         ppc=args.ppc, layout=args.layout, n_values=args.n_list, averaging=args.averaging)
     if args.quick:
         print(QUICK_NOTE)
     return _run_study(args, cases, desc="beyond", beyond=True, note=QUICK_NOTE if args.quick else "")
@@ -389,7 +390,7 @@ def cmd_study_convergence(args) -> int:
             for ppc in args.ppc:
                 cases += convergence_cases(args.model, element=args.element, viscosity=v, recovery=r, ppc=ppc,
                                            layout=args.layout, n_values=args.n_list, params=args.params,
-                                           quick=args.quick)
+                                           quick=args.quick, averaging=args.averaging)
     if args.quick:
         print(QUICK_NOTE)
     return _run_study(args, cases, desc=f"convergence {args.model}")
@@ -548,14 +549,20 @@ def build_parser() -> argparse.ArgumentParser:
     p = ssub.add_parser("table-a1", help="the paper's Table A1: every model, element and method")
     _add_study_args(p)
     p.add_argument("--models", type=_csv_list, default=None, help="models, comma-separated (default: all three)")
-    p.add_argument("--elements", type=_csv_list, default=None, help="Q1,Q2 (default both)")
+    p.add_argument("--elements", type=_csv_list, default=None,
+                   help="element pairs, comma-separated: Q1, Q2, Q2-Q1 (default Q1,Q2, the paper's)")
+    p.add_argument("--averaging", default="none",
+                   help="cell-wise viscosity averaging applied to every method (default none; see picfem run --help)")
     p.add_argument("--methods", type=_csv_list, default=None, help="viscosity schemes (default: the 11 of Table A1)")
     p.add_argument("--recovery", default="nodal", help="stress recovery (default nodal, as in Table A1)")
     p.add_argument("--ppc", type=_positive_int, default=32, help="particles per cell (default 32)")
     p.set_defaults(func=cmd_study_table)
     p = ssub.add_parser("beyond", help="Table A1's methods on the strong and weak inclusion and SolKz")
     _add_study_args(p)
-    p.add_argument("--elements", type=_csv_list, default=None, help="Q1,Q2 (default both)")
+    p.add_argument("--elements", type=_csv_list, default=None,
+                   help="element pairs, comma-separated: Q1, Q2, Q2-Q1 (default Q1,Q2, the paper's)")
+    p.add_argument("--averaging", default="none",
+                   help="cell-wise viscosity averaging applied to every method (default none; see picfem run --help)")
     p.add_argument("--methods", type=_csv_list, default=None, help="viscosity schemes (default: the 11 of Table A1)")
     p.add_argument("--recovery", default="nodal", help="stress recovery (default nodal)")
     p.add_argument("--ppc", type=_positive_int, default=32, help="particles per cell (default 32)")
@@ -566,6 +573,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--viscosity", type=_csv_list, default=["Direct"], help="schemes, comma-separated")
     p.add_argument("--recovery", type=_csv_list, default=["nodal"], help="recoveries, comma-separated")
     p.add_argument("--ppc", type=_int_list, default=[32], help="particles per cell, comma-separated")
+    p.add_argument("--averaging", default="none", help="cell-wise viscosity averaging (default none)")
     _add_study_args(p)
     p.set_defaults(func=cmd_study_convergence)
     for name, (text, _) in NAMED_STUDIES.items():

@@ -15,10 +15,10 @@ def _rate(h, e):
     return np.polyfit(np.log(h), np.log(e), 1)[0]
 
 
-def _manufactured(degree, n):
+def _manufactured(degree, n, element=None):
     ex = Manufactured()
     mesh = box_mesh(n, n, degree=degree)
-    disc = discretise(mesh)
+    disc = discretise(mesh, element=element)
     x = disc.qp.x.reshape(-1, 2)
     bcs = [Dirichlet(s, k, (lambda k: lambda xy: ex.velocity(xy)[:, k])(k))
            for s in ("left", "right", "bottom", "top") for k in (0, 1)]
@@ -27,9 +27,11 @@ def _manufactured(degree, n):
     return compute_errors(sol, ex, recover(sol, "nodal"))
 
 
-@pytest.mark.parametrize("degree, rv, rp, ns, cap_v", [(1, 2, 1, (8, 16, 32), 2e-3), (2, 3, 2, (4, 8, 16), 1e-4)])
-def test_manufactured_rates(degree, rv, rp, ns, cap_v):
-    errs = [_manufactured(degree, n) for n in ns]
+@pytest.mark.parametrize("degree, element, rv, rp, ns, cap_v", [(1, "Q1", 2, 1, (8, 16, 32), 2e-3),
+                                                              (2, "Q2", 3, 2, (4, 8, 16), 1e-4),
+                                                              (2, "Q2-Q1", 3, 2, (4, 8, 16), 1e-4)])
+def test_manufactured_rates(degree, element, rv, rp, ns, cap_v):
+    errs = [_manufactured(degree, n, element) for n in ns]
     h = 1.0 / np.array(ns)
     ev = [e["rms"]["vx"] for e in errs]
     ep = [e["rms"]["p"] for e in errs]
@@ -38,16 +40,18 @@ def test_manufactured_rates(degree, rv, rp, ns, cap_v):
     assert ev[-1] < cap_v
 
 
-@pytest.mark.parametrize("element, ns, rv", [("Q1", (8, 16, 32), 2), ("Q2", (4, 8, 16), 3)])
-def test_solcx_interface_on_cell_edge_converges_at_smooth_rates(element, ns, rv):
-    # even N: x_c = 0.5 is a cell edge
+@pytest.mark.parametrize("element, ns, rv, rp", [("Q1", (8, 16, 32), 2, 1), ("Q2", (4, 8, 16), 3, 2),
+                                                 ("Q2-Q1", (4, 8, 16), 3, 0.5)])
+def test_solcx_interface_on_cell_edge_converges_at_smooth_rates(element, ns, rv, rp):
+    # even N: x_c = 0.5 is a cell edge. Q2-Q1's pressure is continuous and cannot
+    # follow SolCx's pressure jump there: its L2 error falls as h^(1/2)
     errs = [run_model("solcx", element=element, n=n, interface=0.5).summary["errors"] for n in ns]
     h = 1.0 / np.array(ns)
     assert _rate(h, [e["rms"]["vx"] for e in errs]) == pytest.approx(rv, abs=0.25)
-    assert _rate(h, [e["rms"]["p"] for e in errs]) == pytest.approx(rv - 1, abs=0.3)
+    assert _rate(h, [e["rms"]["p"] for e in errs]) == pytest.approx(rp, abs=0.3)
 
 
-@pytest.mark.parametrize("element, ns", [("Q1", (15, 33, 75)), ("Q2", (7, 17, 37))])
+@pytest.mark.parametrize("element, ns", [("Q1", (15, 33, 75)), ("Q2", (7, 17, 37)), ("Q2-Q1", (7, 17, 37))])
 def test_solcx_jump_inside_cells_velocity_rate_near_one(element, ns):
     errs = [run_model("solcx", element=element, n=n, param=0.35).summary["errors"] for n in ns]
     h = 1.0 / np.array(ns)
@@ -55,7 +59,7 @@ def test_solcx_jump_inside_cells_velocity_rate_near_one(element, ns):
     assert 0.7 < r < 1.4
 
 
-@pytest.mark.parametrize("element, n", [("Q1", 9), ("Q2", 5)])
+@pytest.mark.parametrize("element, n", [("Q1", 9), ("Q2", 5), ("Q2-Q1", 5)])
 def test_simple_shear_interface_on_cell_edge_is_exact(element, n):
     # alpha = 1: y_i = dy / 2, the top edge of the middle row
     s = run_model("simple-shear", element=element, n=n, param=1.0).summary

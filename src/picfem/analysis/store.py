@@ -38,11 +38,14 @@ class Case:
     ppc: int = 32
     layout: str = "spacefiller"
     seed: int = 0
+    averaging: str = "none"
 
     def key(self, version: str) -> str:
         d = asdict(self)
         d["param"] = None if self.param is None else float(f"{self.param:.12g}")
         d["version"] = version
+        if d["averaging"] == "none":  # the runs stored before averaging existed keep their keys
+            del d["averaging"]
         return json.dumps(d, sort_keys=True)
 
 

@@ -25,7 +25,7 @@ from .rates import convergence_rate, ensemble_stats
 from .store import Case, ResultStore
 
 __all__ = [
-    "ENSEMBLES", "QUICK_ENSEMBLES", "N_VALUES", "TABLE_METHODS", "TABLE_MODELS", "BEYOND_MODELS",
+    "ENSEMBLES", "QUICK_ENSEMBLES", "N_VALUES", "ELEMENT_PAIRS", "table_columns", "TABLE_METHODS", "TABLE_MODELS", "BEYOND_MODELS",
     "beyond_cases", "beyond_rows", "write_rates_table",
     "table_a1_cases", "convergence_cases", "run_cases", "run_case", "run_group", "group_cases", "rates_table",
     "paper_table_a1", "table_a1_rows", "write_table_a1", "write_runs_csv", "check_names",
@@ -49,7 +49,9 @@ QUICK_ENSEMBLES = {
     "inclusion-weak": (0.1, 0.5, 0.9),
     "solkz": (None,),
 }
-N_VALUES = {"Q1": (15, 33, 75, 133), "Q2": (7, 17, 37, 67)}
+N_VALUES = {"Q1": (15, 33, 75, 133), "Q2": (7, 17, 37, 67), "Q2-Q1": (7, 17, 37, 67)}
+#: The element pairs a study may name, in table order.
+ELEMENT_PAIRS = ("Q1", "Q2", "Q2-Q1")
 TABLE_MODELS = ("simple-shear", "simple-shear-distorted", "solcx")
 #: The benchmarks beyond the paper's: a curved interface (strong and weak) and a smooth viscosity.
 BEYOND_MODELS = ("inclusion", "inclusion-weak", "solkz")
@@ -58,7 +60,22 @@ TABLE_METHODS = ("Direct", "Node", "Element", "Gauss-Hm0.5", "Gauss-Hm1", "Gauss
 TABLE_COLUMNS = [(e, norm, f) for e in ("Q1", "Q2") for norm in ("rms", "max") for f in ("vx", "sxy")]
 
 
-def check_names(models=None, elements=None, methods=None, recoveries=None, n_values=None):
+def table_columns(elements=("Q1", "Q2")) -> list[tuple[str, str, str]]:
+    """Table A1's columns (element, norm, field) for the given element pairs, in table order."""
+    return [(e, norm, f) for e in ELEMENT_PAIRS if e in elements for norm in ("rms", "max") for f in ("vx", "sxy")]
+
+
+def _elements_of(rows) -> list[str]:
+    present = {r["element"] for r in rows}
+    return [e for e in ELEMENT_PAIRS if e in present] or ["Q1", "Q2"]
+
+
+def _weight(case) -> int:
+    """A case's relative size (cells times velocity nodes per cell), to send the heaviest first."""
+    return case.n ** 2 * (1 if case.element == "Q1" else 4)
+
+
+def check_names(models=None, elements=None, methods=None, recoveries=None, n_values=None, averaging="none"):
     """Validate study names before any run starts; errors list the valid names."""
     from ..models import model_names
     from ..recovery import recovery_names
@@ -67,9 +84,13 @@ def check_names(models=None, elements=None, methods=None, recoveries=None, n_val
     for m in models or ():
         if m not in model_names():
             raise ValueError(f"unknown model {m!r}; expected one of {model_names()}")
+    from ..viscosity.averaging import AVERAGING
+
     for e in elements or ():
-        if e not in ("Q1", "Q2"):
-            raise ValueError(f"unknown element {e!r}; expected one of ['Q1', 'Q2']")
+        if e not in ELEMENT_PAIRS:
+            raise ValueError(f"unknown element {e!r}; expected one of {list(ELEMENT_PAIRS)}")
+    if averaging not in AVERAGING:
+        raise ValueError(f"unknown averaging {averaging!r}; expected one of {list(AVERAGING)}")
     for v in methods or ():
         resolve_scheme(v)
     for r in recoveries or ():
@@ -84,16 +105,18 @@ def check_names(models=None, elements=None, methods=None, recoveries=None, n_val
 
 
 def table_a1_cases(*, quick=False, models=None, elements=None, methods=None, recovery="nodal", ppc=32,
-                   layout="spacefiller", n_values=None, params=None) -> list[Case]:
+                   layout="spacefiller", n_values=None, params=None, averaging="none") -> list[Case]:
     """The runs behind Table A1 (or a subset of it).
 
     ``quick`` keeps every model, element and method but uses
-    :data:`QUICK_ENSEMBLES` and the three smallest N.
+    :data:`QUICK_ENSEMBLES` and the three smallest N. ``elements`` may add
+    ``Q2-Q1`` to the paper's Q1 and Q2; ``averaging`` applies one cell-wise
+    averaging (:mod:`picfem.viscosity.averaging`) to every method.
     """
     models = list(models or TABLE_MODELS)
     elements = list(elements or ("Q1", "Q2"))
     methods = list(methods or TABLE_METHODS)
-    check_names(models, elements, methods, [recovery], n_values)
+    check_names(models, elements, methods, [recovery], n_values, averaging)
     cases = []
     for model in models:
         members = params if params is not None else (QUICK_ENSEMBLES if quick else ENSEMBLES).get(model, (None,))
@@ -103,22 +126,22 @@ def table_a1_cases(*, quick=False, models=None, elements=None, methods=None, rec
                 for n in ns:
                     for p in members:
                         cases.append(Case(model, element, int(n), None if p is None else float(p), method, recovery,
-                                          ppc, layout, 0))
+                                          ppc, layout, 0, averaging))
     return cases
 
 
 def beyond_cases(*, quick=False, elements=None, methods=None, recovery="nodal", ppc=32, layout="spacefiller",
-                 n_values=None) -> list[Case]:
+                 n_values=None, averaging="none") -> list[Case]:
     """The runs of the beyond-the-paper table: Table A1's methods on :data:`BEYOND_MODELS`."""
     return table_a1_cases(quick=quick, models=BEYOND_MODELS, elements=elements, methods=methods, recovery=recovery,
-                          ppc=ppc, layout=layout, n_values=n_values)
+                          ppc=ppc, layout=layout, n_values=n_values, averaging=averaging)
 
 
 def convergence_cases(model, *, element="Q1", viscosity="Direct", recovery="nodal", ppc=32, layout="spacefiller",
-                      n_values=None, params=None, quick=False) -> list[Case]:
+                      n_values=None, params=None, quick=False, averaging="none") -> list[Case]:
     """One method's ensemble over the mesh sizes."""
     return table_a1_cases(quick=quick, models=[model], elements=[element], methods=[viscosity], recovery=recovery,
-                          ppc=ppc, layout=layout, n_values=n_values, params=params)
+                          ppc=ppc, layout=layout, n_values=n_values, params=params, averaging=averaging)
 
 
 def run_case(case: Case) -> dict:
@@ -145,8 +168,7 @@ def group_cases(cases) -> list[list[Case]]:
     groups: dict = {}
     for c in cases:
         groups.setdefault(_group_key(c), []).append(c)
-    return sorted(groups.values(),
-                  key=lambda g: (-(g[0].n ** 2) * (4 if g[0].element == "Q2" else 1), g[0].model, g[0].param or 0.0))
+    return sorted(groups.values(), key=lambda g: (-_weight(g[0]), g[0].model, g[0].element, g[0].param or 0.0))
 
 
 def run_group(cases) -> list[tuple[Case, dict]]:
@@ -164,7 +186,8 @@ def run_group(cases) -> list[tuple[Case, dict]]:
         raise ValueError("run_group takes the cases of one model instance")
     ctx = prepare_run(first.model, element=first.element, n=first.n, param=first.param, ppc=first.ppc,
                       layout=first.layout, seed=first.seed, discretisations=_DISCRETISATIONS)
-    return [(c, run_prepared(ctx, viscosity=c.viscosity, recovery=c.recovery).summary) for c in cases]
+    return [(c, run_prepared(ctx, viscosity=c.viscosity, recovery=c.recovery, averaging=c.averaging).summary)
+            for c in cases]
 
 
 def _check_memory(cases, workers: int, force: bool) -> None:
@@ -174,9 +197,9 @@ def _check_memory(cases, workers: int, force: bool) -> None:
 
     if force or not cases:
         return
-    big = max(cases, key=lambda c: (c.n ** 2) * (4 if c.element == "Q2" else 1))
+    big = max(cases, key=_weight)
     particles = any(resolve_scheme(c.viscosity)[0].needs_particles for c in cases)
-    degree = 2 if big.element == "Q2" else 1
+    degree = 1 if big.element == "Q1" else 2
     est = estimate_peak_bytes(big.n * big.n, degree, ppc=big.ppc if particles else 0)
     check_memory(est, what=f"the study's largest case ({big.model}, {big.element}, N = {big.n})",
                  processes=workers)
@@ -312,7 +335,8 @@ def _grouped(summaries, norm, field):
         v = s["errors"][norm][field]
         if v is None or not math.isfinite(v):
             continue
-        out[(s["model"], s["element"], s["viscosity"], s["recovery"], s.get("ppc"))][s["n"]].append(v)
+        key = (s["model"], s["element"], s["viscosity"], s["recovery"], s.get("ppc"), s.get("averaging", "none"))
+        out[key][s["n"]].append(v)
     return out
 
 
@@ -321,14 +345,14 @@ def rates_table(summaries, *, norms=("rms", "max"), fields=("vx", "sxy")) -> lis
     rows = []
     for norm in norms:
         for field in fields:
-            for (model, element, method, recovery, ppc), by_n in _grouped(summaries, norm, field).items():
+            for (model, element, method, recovery, ppc, averaging), by_n in _grouped(summaries, norm, field).items():
                 stats = ensemble_stats(by_n)
                 ns = sorted(stats)
                 width = {"solcx": 1.0, "solkz": 1.0}.get(model, 2.0)  # the box's width; h = width / N
                 h = [width / n for n in ns]
                 rate = convergence_rate(h, [stats[n]["mean"] for n in ns]) if len(ns) >= 2 else None
                 rows.append({"model": model, "element": element, "method": method, "recovery": recovery,
-                             "ppc": ppc, "norm": norm, "field": field, "rate": rate,
+                             "ppc": ppc, "averaging": averaging, "norm": norm, "field": field, "rate": rate,
                              "h": h, "stats": {str(n): stats[n] for n in ns}})
     return rows
 
@@ -349,14 +373,16 @@ def table_a1_rows(summaries) -> list[dict]:
     ours = {(r["model"], r["method"], r["element"], r["norm"], r["field"]): r["rate"]
             for r in rates_table([s for s in summaries if s["recovery"] == "nodal" and s.get("ppc") == 32])}
     rows = []
+    columns = table_columns(_elements_of(summaries))
     for model in TABLE_MODELS:
         for method in TABLE_METHODS:
-            for element, norm, field in TABLE_COLUMNS:
+            for element, norm, field in columns:
                 k = (model, method, element, norm, field)
                 rate = ours.get(k)
-                pr = paper[k]
+                pr = paper.get(k)  # the paper has Q1 and Q2 only
                 rows.append({"model": model, "method": method, "element": element, "norm": norm, "field": field,
-                             "rate": rate, "paper_rate": pr, "difference": None if rate is None else rate - pr})
+                             "rate": rate, "paper_rate": pr,
+                             "difference": None if rate is None or pr is None else rate - pr})
     return rows
 
 
@@ -370,7 +396,7 @@ def beyond_rows(summaries) -> list[dict]:
             for r in rates_table([s for s in summaries if s["recovery"] == "nodal" and s.get("ppc") == 32])}
     return [{"model": model, "method": method, "element": e, "norm": n, "field": f, "rate": ours.get((model, method, e, n, f)),
              "paper_rate": None, "difference": None}
-            for model in BEYOND_MODELS for method in TABLE_METHODS for e, n, f in TABLE_COLUMNS]
+            for model in BEYOND_MODELS for method in TABLE_METHODS for e, n, f in table_columns(_elements_of(summaries))]
 
 
 def write_table_a1(rows, out_dir, *, note: str = "") -> None:
@@ -394,20 +420,21 @@ def write_rates_table(rows, out_dir, *, name: str, title: str, models, note: str
             w.writerow([r["model"], r["method"], r["element"], r["norm"], r["field"], _f(r["rate"])]
                        + ([_f(r["paper_rate"]), _f(r["difference"])] if with_paper else []))
     idx = {(r["model"], r["method"], r["element"], r["norm"], r["field"]): r for r in rows}
+    columns = table_columns(_elements_of(rows))
     head = " | ".join(f"{e} {n.upper() if n == 'rms' else 'Max'} {'Vx' if f == 'vx' else 'σxy'}"
-                      for e, n, f in TABLE_COLUMNS)
+                      for e, n, f in columns)
     lines = [f"# {title}", ""]
     if note:
         lines += [note, ""]
-    lines += [f"| model | method | {head} |", "|---|---|" + "---|" * len(TABLE_COLUMNS)]
+    lines += [f"| model | method | {head} |", "|---|---|" + "---|" * len(columns)]
     for model in models:
         for method in TABLE_METHODS:
             cells = []
-            for e, n, f in TABLE_COLUMNS:
+            for e, n, f in columns:
                 r = idx.get((model, method, e, n, f))
                 if r is None:
                     cells.append("–")
-                elif with_paper:
+                elif with_paper and r["paper_rate"] is not None:
                     mark = "" if r["difference"] is None or abs(r["difference"]) <= 0.2 else " *"
                     cells.append(f"{_f(r['rate']) or '–'} / {_f(r['paper_rate'])}{mark}")
                 else:

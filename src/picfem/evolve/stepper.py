@@ -133,7 +133,8 @@ def _write_history(path: Path, rows: list[dict]) -> None:
 
 def evolve(model, *, element="Q1", n=None, param=None, model_options=None, viscosity="Direct", recovery="nodal",
            ppc=32, layout="spacefiller", seed=0, settings: EvolveSettings | None = None, out=None,
-           progress: bool | None = None, solver="auto", density: str = "Direct") -> dict:
+           progress: bool | None = None, solver="auto", density: str = "Direct", averaging: str = "none",
+           pressure_normalisation: str | None = None) -> dict:
     """Run a model forward in time.
 
     Parameters
@@ -147,6 +148,8 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
         scheme, e.g. ``Gauss-Am2``, for positive densities).
     recovery : str
         Stress recovery for the written fields.
+    averaging, pressure_normalisation : str
+        As for :func:`picfem.models.run_model`, applied every step.
     settings : EvolveSettings
         Times, time step, integrator, population bounds, output and checkpoint intervals.
     out : path, optional
@@ -160,18 +163,21 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
     dict
         ``history`` (one dict per step), ``out``, ``resumed_from`` (a step, or ``None``), ``seconds``.
     """
-    from ..models.run import prepare_run
+    from ..models.run import _check_names, prepare_run, pressure_normalisation_for
     from ..stokes import solve_stokes
     from ..viscosity import project_viscosity, resolve_scheme
+    from ..viscosity.averaging import average_viscosity
 
     settings = settings or EvolveSettings()
     settings.check(ppc)
     spec, _ = resolve_scheme(viscosity)
     if not spec.needs_particles:
         raise ValueError(f"evolve moves particles: choose a particle scheme, not {viscosity!r}")
+    _check_names(viscosity, recovery, averaging)
     ctx = prepare_run(model, element=element, n=n, param=param, ppc=ppc, layout=layout, seed=seed,
                       model_options=model_options)
     problem, disc, mesh = ctx.problem, ctx.disc, ctx.problem.mesh
+    how = pressure_normalisation_for(problem, pressure_normalisation)
     dspec, _ = resolve_scheme(density)
     if not dspec.needs_particles:
         raise ValueError(f"the density scheme must use particles, not {density!r}")
@@ -231,14 +237,15 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
         swarm = _swarm(mesh, positions, material, pvisc, table, located)
         swarm.require_every_cell("evolve")
         eta = project_viscosity(viscosity, disc, problem, swarm)
+        if averaging != "none":
+            eta = average_viscosity(eta, disc, averaging)
         if problem.material_density is not None and problem.gravity is not None:
             f_qp = _density_qp(disc, problem, swarm, density)[:, :, None] * problem.gravity[None, None, :]
         elif problem.body_force is not None:
             f_qp = problem.body_force(disc.qp.x.reshape(-1, 2)).reshape(mesh.n_cells, disc.n_qp, 2)
         else:
             f_qp = None
-        sol = solve_stokes(disc, eta, problem.bcs, body_force_qp=f_qp, solver=solver,
-                           normalise_pressure=problem.normalise_pressure)
+        sol = solve_stokes(disc, eta, problem.bcs, body_force_qp=f_qp, solver=solver, normalise_pressure=how)
         t_solve = time.perf_counter() - ts
         v_qp = disc.qp.N[None] @ sol.cell_velocity()  # (c, q, 2)
         vrms = math.sqrt(float((disc.qp.dV[:, :, None] * v_qp**2).sum()) / area)

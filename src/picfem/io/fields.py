@@ -65,7 +65,10 @@ def write_run(result, out_dir, *, stem: str | None = None, particles: bool = Tru
         point_data["stress_II"] = second_invariant(sn)
     cell_type = "quad" if mesh.degree == 1 else "quad9"
     eta_cell = (sol.eta_qp * sol.disc.qp.dV).sum(1) / sol.disc.qp.dV.sum(1)
-    cell_data = {"viscosity": [eta_cell], "pressure": [sol.pressure[:, 0] * factor]}
+    cell_data = {"viscosity": [eta_cell], "pressure": [sol.cell_pressure() * factor]}
+    p_nodes = sol.nodal_pressure()
+    if p_nodes is not None:  # Q2-Q1: the continuous pressure, at the nodes too
+        point_data["pressure"] = p_nodes * factor
     if result.swarm is not None:
         sw = result.swarm
         cell_data["n_particles"] = [sw.counts.astype(float)]

@@ -11,7 +11,7 @@ from .. import __version__
 from ..analysis.errors import ErrorEvaluator, ErrorRule
 from ..recovery import recover
 from ..stokes import discretise, solve_stokes
-from ..stokes.discretisation import DEFAULT_QUADRATURE, pair_name
+from ..stokes.discretisation import DEFAULT_QUADRATURE, PAIRS, pair_name
 from .memory import check_memory, estimate_peak_bytes
 from ..viscosity import project_viscosity, resolve_scheme
 from .base import ENSEMBLE_PARAMETERS, Problem, get_model
@@ -137,11 +137,13 @@ def prepare_run(model, *, element: str = "Q1", n=None, param: float | None = Non
                                 **(model_options or {}))
     mesh = problem.mesh
     q = quadrature or DEFAULT_QUADRATURE[mesh.degree]
+    pair = pair_name(element, mesh.degree)
+    # Q2-Q1 factorises the pressure too: about one unknown per cell corner
+    n_unknowns = 2 * mesh.n_dof_nodes + (mesh.n_dof_nodes // 4 if PAIRS[pair][1] == "Q1" else 0)
     estimate = estimate_peak_bytes(mesh.n_cells, mesh.degree, n_qp=q * q, ppc=ppc if particles else 0,
-                                   n_unknowns=2 * mesh.n_dof_nodes, uniform=mesh.uniform_cells)
+                                   n_unknowns=n_unknowns, uniform=mesh.uniform_cells)
     check_memory(estimate, what=f"{model} on {mesh.shape[0]} x {mesh.shape[1]} {mesh.element.name} cells",
                  force=force)
-    pair = pair_name(element, mesh.degree)
     disc = None
     if discretisations is not None:
         key = (pair, *_mesh_key(problem.mesh, quadrature))

@@ -35,10 +35,8 @@ def error_fields(result, field):
     if field not in MAP_FIELDS:
         raise ValueError(f"unknown field {field!r}; expected one of {list(MAP_FIELDS)}")
     if field == "p":
-        from ..stokes.discretisation import pressure_basis
-
         xc = mesh.cell_centres
-        ph = np.einsum("cqm,cm->cq", pressure_basis(mesh, xc[:, None, :]), sol.pressure)[:, 0]
+        ph = sol.cell_pressure()
         pe = exact.pressure(xc)
         return np.abs(ph - pe) / max(np.abs(pe).max(), 1e-300), "cells"
     if field == "v":

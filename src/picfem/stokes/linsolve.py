@@ -267,11 +267,11 @@ def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, inde
         solver = next(n for n in PREFERENCE if n in avail and not (indefinite and n == "cholmod"))
     if solver not in SOLVERS:
         raise ValueError(f"unknown linear solver {solver!r}; expected 'auto' or one of {sorted(SOLVERS)}")
-    if solver not in avail:
-        raise ValueError(f"linear solver {solver!r} needs the package {SOLVERS[solver][0]!r}, which is not installed")
     if indefinite and solver == "cholmod":
         raise ValueError("linear solver 'cholmod' factorises positive definite matrices only; this system is a "
                          "saddle point (Q2-Q1): use 'pardiso', 'superlu' or 'auto'")
+    if solver not in avail:
+        raise ValueError(f"linear solver {solver!r} needs the package {SOLVERS[solver][0]!r}, which is not installed")
     log.debug("factorising %d x %d matrix (%d nonzeros) with %s", A.shape[0], A.shape[1], A.nnz, solver)
     if solver == "pardiso":
         return _Pardiso(sp.csr_matrix(A), upper=upper, indefinite=indefinite)

@@ -119,6 +119,24 @@ class StokesSolution:
         """(n_nodes, 2) velocity at every mesh node."""
         return np.take(self.velocity, self.disc.mesh.node_dof, axis=0)
 
+    def cell_pressure(self) -> np.ndarray:
+        """(n_cells,) the pressure at each cell's centre (reference point (0, 0))."""
+        if self.disc.continuous_pressure:
+            return self.pressure.mean(axis=1)  # bilinear: the corners' mean
+        return self.pressure[:, 0]  # dQ0's constant; dPc1's basis is 1, 0, 0 at the centre
+
+    def nodal_pressure(self) -> np.ndarray | None:
+        """(n_nodes,) the continuous pressure at every mesh node (Q2-Q1), else ``None``."""
+        if not self.disc.continuous_pressure:
+            return None
+        from ..fem.elements import Q1
+
+        mesh = self.disc.mesh
+        at_nodes = self.pressure @ Q1.values(mesh.element.nodes).T  # (c, 9)
+        out = np.empty(mesh.n_nodes)
+        out[mesh.cells] = at_nodes
+        return out
+
     def cell_velocity(self) -> np.ndarray:
         """(n_cells, n_basis, 2) nodal velocity per cell."""
         # np.take gathers rows ten times faster than fancy indexing here
