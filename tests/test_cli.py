@@ -44,6 +44,14 @@ def test_scheme_options_change_the_result():
     assert base != pytest.approx(counted, rel=1e-3)
 
 
+def test_run_q2q1_with_averaging_json():
+    s = json.loads(run("run", "inclusion", "--element", "Q2-Q1", "--n", "4", "--quadrature", "3", "--averaging",
+                       "project-q1", "--json").stdout)
+    assert s["element"] == "Q2-Q1" and s["averaging"] == "project-q1" and s["pressure_normalisation"] == "volume"
+    assert s["n_dofs"] == 187  # ASPECT's 162 + 25
+    assert s["errors"]["aspect"]["u_L1"] == pytest.approx(1.013775, rel=1e-5)
+
+
 def test_run_text_summary():
     out = run("run", "simple-shear", "--n", "7", "--viscosity", "Gauss-Hm2", "--recovery", "spr").stdout
     assert "sxy" in out and "mixed cells=7" in out
@@ -51,7 +59,11 @@ def test_run_text_summary():
 
 @pytest.mark.parametrize("args, words", [
     (["run", "solkx"], "unknown model"),
-    (["run", "solcx", "--element", "Q3"], "unknown element"),
+    (["run", "solcx", "--element", "Q3"], "Q2-Q1"),
+    (["run", "solcx", "--averaging", "median"], "pick-largest"),
+    (["run", "solcx", "--pressure-normalisation", "top"], "surface"),
+    (["run", "solcx", "--element", "Q2-Q1", "--solver", "cholmod"], "positive definite"),
+    (["study", "table-a1", "--elements", "Q1,Q3", "--quick"], "Q2-Q1"),
     (["run", "solcx", "--n", "0"], ">= 1"),
     (["run", "solcx", "--interface", "1.5"], "outside the domain"),
     (["run", "simple-shear", "--viscosity", "Nearest"], "Gauss-Hm<d>"),

@@ -6,7 +6,7 @@ from picfem.io import second_invariant, write_run
 from picfem.models import run_model
 
 
-@pytest.mark.parametrize("element", ["Q1", "Q2"])
+@pytest.mark.parametrize("element", ["Q1", "Q2", "Q2-Q1"])
 def test_fields_read_back_with_meshio(tmp_path, element):
     r = run_model("simple-shear", element=element, n=5, param=0.3, viscosity="Element")
     files = write_run(r, tmp_path)
@@ -15,6 +15,7 @@ def test_fields_read_back_with_meshio(tmp_path, element):
     mesh = r.problem.mesh
     assert np.allclose(m.points[:, :2], mesh.nodes)
     assert m.cells[0].type == ("quad" if element == "Q1" else "quad9")
+    assert r.summary["element"] == element
     assert np.array_equal(m.cells[0].data, mesh.cells)
     assert np.allclose(m.point_data["velocity"][:, :2], r.solution.node_velocity)
     s = r.stress_nodes[mesh.node_dof]
@@ -26,6 +27,10 @@ def test_fields_read_back_with_meshio(tmp_path, element):
     frac = m.cell_data["material_fraction_1"][0]
     assert np.all((frac[mixed] > 0) & (frac[mixed] < 1))
     assert np.allclose(frac + m.cell_data["material_fraction_0"][0], 1)
+    if element == "Q2-Q1":  # the continuous pressure at the nodes, and at the cell centres
+        pn = m.point_data["pressure"]
+        assert np.allclose(pn[mesh.cells[:, :4]], r.solution.pressure)
+        assert np.allclose(m.cell_data["pressure"][0], pn[mesh.cells[:, 8]])  # the centre node
     p = meshio.read(tmp_path / f"{files[0].stem}_particles.xdmf")
     assert len(p.points) == r.swarm.n_particles
     assert np.allclose(p.point_data["viscosity"], r.swarm.viscosity)

@@ -357,7 +357,7 @@ def _run_study(args, cases, *, desc, table_a1=False, beyond=False, note="", out_
 
 
 QUICK_NOTE = ("--quick: reduced ensembles (alpha, gamma and delta in 0.1, 0.5, 0.9; beta in 0.3, 0.8) and the three "
-              "smallest N (Q1 15, 33, 75; Q2 7, 17, 37); rates are indicative only.")
+              "smallest N (Q1 15, 33, 75; Q2 and Q2-Q1 7, 17, 37); rates are indicative only.")
 
 
 def cmd_study_table(args) -> int:
