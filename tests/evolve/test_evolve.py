@@ -145,3 +145,20 @@ def test_density_by_the_viscosity_schemes():
     assert np.allclose(el[mixed], 2 / (1 / 1000 + 1 / 1010))  # the harmonic mean of the two types
     r = evolve("rayleigh-taylor", n=8, density="Gauss-Am2", settings=EvolveSettings(steps=2), progress=False)
     assert len(r["history"]) == 2
+
+
+@pytest.mark.parametrize("degree", [1, 2])
+def test_velocity_field_equals_the_shape_function_interpolant(degree):
+    from picfem.evolve.advect import VelocityField, velocity_at
+    from picfem.mesh import box_mesh, sine_distortion
+    from picfem.mesh.locate import locate_inside
+
+    mesh = sine_distortion(box_mesh(7, 5, degree=degree), 0.3)
+    rng = np.random.default_rng(4)
+    v = rng.normal(size=(mesh.n_dof_nodes, 2))
+    xy = rng.uniform(0.01, 0.99, size=(2000, 2)) * [1.0, 0.5] + [0.0, 0.25]  # inside the distorted band too
+    cell, xi = locate_inside(mesh, xy)
+    # the slow reference: shape functions times the cell's nodal values
+    ref = np.einsum("na,nak->nk", mesh.element.values(xi), v[mesh.cell_dof_nodes[cell]])
+    assert np.abs(VelocityField(mesh, v)(xy, (cell, xi)) - ref).max() < 1e-12
+    assert np.abs(velocity_at(mesh, v, xy) - ref).max() < 1e-12

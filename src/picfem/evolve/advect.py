@@ -12,24 +12,57 @@ import numpy as np
 
 from ..mesh.locate import locate_inside
 
-__all__ = ["INTEGRATORS", "velocity_at", "advect", "keep_inside"]
+__all__ = ["INTEGRATORS", "VelocityField", "velocity_at", "advect", "keep_inside"]
 
 INTEGRATORS = ("rk2", "rk4")
+
+
+class VelocityField:
+    """The finite-element velocity as one polynomial per cell, ready to evaluate at many points.
+
+    Each cell's nodal velocity (both components as one complex number) is turned
+    into the coefficients of its monomials ``xi^i eta^j`` once; a point then
+    costs one gather per coefficient and a Horner evaluation, instead of
+    gathering the cell's nodes, their values and the shape functions.
+    """
+
+    def __init__(self, mesh, velocity_dof: np.ndarray):
+        el = mesh.element
+        p = el.degree
+        ij = np.array(el._ij)  # (a, 2) the 1-D node indices of each local node
+        nodes1 = np.linspace(-1.0, 1.0, p + 1)
+        xi_a, eta_a = nodes1[ij[:, 0]], nodes1[ij[:, 1]]
+        powers = [(i, j) for i in range(p + 1) for j in range(p + 1)]
+        V = np.stack([xi_a**i * eta_a**j for i, j in powers], axis=1)  # (a, m): monomials at the nodes
+        vc = np.ascontiguousarray(velocity_dof, dtype=float).view(np.complex128).reshape(-1)
+        coef = np.take(vc, mesh.cell_dof_nodes) @ np.linalg.inv(V).T  # (c, m)
+        self._p = p
+        # one contiguous array per monomial: 1-D gathers are the fast ones
+        self._coef = {ij_: np.ascontiguousarray(coef[:, k]) for k, ij_ in enumerate(powers)}
+        self.mesh = mesh
+
+    def __call__(self, xy: np.ndarray, located=None) -> np.ndarray:
+        """(n, 2) velocity at points inside the mesh (``located`` = ``(cell, xi)`` where known)."""
+        cell, xi = located if located is not None else locate_inside(self.mesh, xy)
+        x, y = xi[:, 0], xi[:, 1]
+        p = self._p
+        out = None
+        for i in range(p, -1, -1):  # Horner in xi of polynomials in eta (Horner too)
+            row = np.take(self._coef[(i, p)], cell)
+            for j in range(p - 1, -1, -1):
+                row = row * y + np.take(self._coef[(i, j)], cell)
+            out = row if out is None else out * x + row
+        return out.view(np.float64).reshape(-1, 2)
 
 
 def velocity_at(mesh, velocity_dof: np.ndarray, xy: np.ndarray, located=None) -> np.ndarray:
     """(n, 2) finite-element velocity at points inside the mesh, from the nodal values per degree-of-freedom node.
 
     ``located`` is ``(cell, xi)`` where the caller has it; otherwise the points are located (clamped into the
-    box first by the caller: on a tensor grid they are not checked).
+    box first by the caller: on a tensor grid they are not checked). Many calls on one velocity: use
+    :class:`VelocityField`.
     """
-    cell, xi = located if located is not None else locate_inside(mesh, xy)
-    N = mesh.element.values(xi)  # (n, a)
-    # np.take gathers rows ten times faster than fancy indexing here
-    nodes = np.take(mesh.cell_dof_nodes, cell, axis=0)  # (n, a)
-    # both components at once as one complex number per node: one 1-D gather and one row-wise dot
-    vc = np.ascontiguousarray(velocity_dof, dtype=float).view(np.complex128).reshape(-1)
-    return np.einsum("na,na->n", N, np.take(vc, nodes)).view(np.float64).reshape(-1, 2)
+    return VelocityField(mesh, velocity_dof)(xy, located)
 
 
 def keep_inside(mesh, xy: np.ndarray, *, in_place: bool = False) -> tuple[np.ndarray, int]:
@@ -69,14 +102,15 @@ def advect(mesh, velocity_dof: np.ndarray, xy: np.ndarray, dt: float, integrator
     if integrator not in INTEGRATORS:
         raise ValueError(f"unknown integrator {integrator!r}; expected one of {list(INTEGRATORS)}")
     clamped = 0
+    field = VelocityField(mesh, velocity_dof)
 
     def v(p):  # p is always a temporary of this step
         nonlocal clamped
         p, k = keep_inside(mesh, p, in_place=True)
         clamped += k
-        return velocity_at(mesh, velocity_dof, p)
+        return field(p)
 
-    k1 = velocity_at(mesh, velocity_dof, xy, located) if located is not None else v(xy)
+    k1 = field(xy, located) if located is not None else v(xy)
     if integrator == "rk2":
         new = xy + dt * v(xy + 0.5 * dt * k1)
     else:
