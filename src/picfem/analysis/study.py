@@ -70,6 +70,12 @@ def _elements_of(rows) -> list[str]:
     return [e for e in ELEMENT_PAIRS if e in present] or ["Q1", "Q2"]
 
 
+def _methods_of(rows) -> list[str]:
+    """Table A1's methods, then any other method present (``Fitted``), in that order."""
+    present = {r.get("method", r.get("viscosity")) for r in rows}
+    return list(TABLE_METHODS) + sorted(m for m in present if m not in TABLE_METHODS and m is not None)
+
+
 def _weight(case) -> int:
     """A case's relative size (cells times velocity nodes per cell), to send the heaviest first."""
     return case.n ** 2 * (1 if case.element == "Q1" else 4)
@@ -375,7 +381,7 @@ def table_a1_rows(summaries) -> list[dict]:
     rows = []
     columns = table_columns(_elements_of(summaries))
     for model in TABLE_MODELS:
-        for method in TABLE_METHODS:
+        for method in _methods_of(summaries):
             for element, norm, field in columns:
                 k = (model, method, element, norm, field)
                 rate = ours.get(k)
@@ -396,7 +402,8 @@ def beyond_rows(summaries) -> list[dict]:
             for r in rates_table([s for s in summaries if s["recovery"] == "nodal" and s.get("ppc") == 32])}
     return [{"model": model, "method": method, "element": e, "norm": n, "field": f, "rate": ours.get((model, method, e, n, f)),
              "paper_rate": None, "difference": None}
-            for model in BEYOND_MODELS for method in TABLE_METHODS for e, n, f in table_columns(_elements_of(summaries))]
+            for model in BEYOND_MODELS for method in _methods_of(summaries)
+            for e, n, f in table_columns(_elements_of(summaries))]
 
 
 def write_table_a1(rows, out_dir, *, note: str = "") -> None:
@@ -428,7 +435,7 @@ def write_rates_table(rows, out_dir, *, name: str, title: str, models, note: str
         lines += [note, ""]
     lines += [f"| model | method | {head} |", "|---|---|" + "---|" * len(columns)]
     for model in models:
-        for method in TABLE_METHODS:
+        for method in _methods_of(rows):
             cells = []
             for e, n, f in columns:
                 r = idx.get((model, method, e, n, f))

@@ -279,6 +279,52 @@ def pressure_normalisation_for(problem: Problem, how: str | None) -> str | bool:
     return how or "volume"
 
 
+def _fit_to_particles(ctx, problem, disc, swarm, evaluator):
+    """The problem, discretisation, swarm and error rule on the mesh fitted to the swarm's interface, and the fit.
+
+    No mixed cell (the mesh follows the interface already): the unmoved mesh. More than two materials:
+    a logged warning, and the unmoved mesh (``Fitted`` is then ``Direct``).
+    """
+    import dataclasses
+    import logging
+
+    from ..mesh.fit import InterfaceFitError, fit_mesh_to_particles
+    from ..mesh.locate import inverse_map, locate_points
+    from ..particles.swarm import _sorted_swarm
+
+    if not swarm.mixed_cells().any():  # the mesh follows the interface already: nothing to move
+        return problem, disc, swarm, evaluator, None
+    try:
+        area = disc.qp.dV.sum(axis=1)  # each particle stands for its cell's area over its cell's particles
+        weights = (area / np.maximum(swarm.counts, 1))[swarm.cell]
+        fit = fit_mesh_to_particles(problem.mesh, swarm.positions, swarm.material, weights=weights)
+    except InterfaceFitError as exc:
+        logging.getLogger(__name__).warning("%s: Fitted falls back to Direct on the unmoved mesh", exc)
+        return problem, disc, swarm, evaluator, None
+    if fit.n_moved == 0:
+        return problem, disc, swarm, evaluator, fit
+    mesh = fit.mesh
+    disc = discretise(mesh, quadrature=int(round(np.sqrt(disc.n_qp))), element=disc.element_name)
+    # particles of cells that did not change keep cell and local coordinates; the others are found
+    # again, first in their old cell, then anywhere
+    touched = np.any(mesh.nodes != problem.mesh.nodes, axis=1)[problem.mesh.cells].any(axis=1)
+    idx = np.nonzero(touched[swarm.cell])[0]
+    cell, local = swarm.cell.copy(), swarm.local.copy()
+    if len(idx):
+        xi, conv = inverse_map(mesh.cell_coords[cell[idx]], mesh.element, swarm.positions[idx])
+        inside = conv & np.all(np.abs(xi) <= 1 + 1e-10, axis=1)
+        local[idx[inside]] = np.clip(xi[inside], -1.0, 1.0)
+        rest = idx[~inside]
+        if len(rest):
+            cell[rest], local[rest] = locate_points(mesh, swarm.positions[rest])
+    swarm = _sorted_swarm(mesh, swarm.positions, cell, local, swarm.material, swarm.material_viscosity,
+                          swarm.particle_viscosity)
+    problem = dataclasses.replace(problem, mesh=mesh)
+    if problem.exact is not None:
+        evaluator = ErrorEvaluator(mesh, problem.exact, ctx.error_rule, refine=problem.viscosity_at is None)
+    return problem, disc, swarm, evaluator, fit
+
+
 def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "nodal", solver: str = "auto",
                  scheme_options: dict | None = None, averaging: str = "none",
                  pressure_normalisation: str | None = None, started: float | None = None) -> RunResult:
@@ -292,6 +338,10 @@ def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "
     _ = disc.qp
     swarm = ctx.swarm() if spec_v.needs_particles else None
     evaluator = ctx.error_evaluator()
+    fit = None
+    if spec_v.moves_mesh:  # Fitted: the solve's mesh follows the particles' interface
+        problem, disc, swarm, evaluator, fit = _fit_to_particles(ctx, problem, disc, swarm, evaluator)
+        scheme_options = {**(scheme_options or {}), "fit": fit}
     t1 = time.perf_counter()
     eta_qp = project_viscosity(viscosity, disc, problem, swarm, **(scheme_options or {}))
     if averaging != "none":
@@ -308,7 +358,9 @@ def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "
     t5 = time.perf_counter()
     ppc, layout, seed = ctx.ppc, ctx.layout, ctx.seed
 
-    if swarm is not None:
+    if fit is not None:  # the cells the interface still crosses
+        mixed = int(len(fit.cut_cells))
+    elif swarm is not None:
         mixed = int(swarm.mixed_cells().sum())
     else:  # cells whose quadrature points see more than one viscosity
         mixed = int(np.count_nonzero(eta_qp.min(axis=1) != eta_qp.max(axis=1)))
@@ -334,6 +386,8 @@ def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "
         "n_particles": int(swarm.n_particles) if swarm is not None else None,
         "n_mixed_cells": mixed,
         "memory_estimate_bytes": ctx.memory_estimate,
+        **({"fit": {"vertices_moved": fit.n_moved, "moves_undone": fit.n_undone, "cut_cells": int(len(fit.cut_cells))}}
+           if fit is not None else {}),
         "errors": errors,
         "units": {k: v for k, v in problem.units.items() if isinstance(v, str)} or None,
         "tips": None if problem.tips is None else problem.tips.tolist(),

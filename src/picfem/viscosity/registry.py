@@ -26,12 +26,16 @@ class SchemeSpec:
         ``fn(disc, problem, swarm, **options) -> eta_qp``.
     needs_particles : bool
     description : str
+    moves_mesh : bool
+        The scheme solves on a mesh moved to fit the particles (``Fitted``):
+        the run moves it first and passes the fit as ``fit=``.
     """
 
     name: str
     fn: Callable
     needs_particles: bool
     description: str
+    moves_mesh: bool = False
 
 
 SCHEMES: dict[str, SchemeSpec] = {}

@@ -1,0 +1,446 @@
+"""Fitting a mesh to the material interface that the particles carry, by moving nodes onto it.
+
+The interface is reconstructed from the particles alone, as the 0.5 level of a
+smoothed material fraction: the share of material 1 among the particles in each
+bin of a regular grid of the box (the mesh's cell counts, in physical space),
+smoothed by a Gaussian of ``sigma`` bins (default
+``max(1, N^(1/3) / 2)``, so that the smoothing radius ``sigma h`` shrinks like
+``h^(2/3)``, slower than the cell), and interpolated bilinearly between bin
+centres; ``phi`` is that field minus 0.5. Smoothing matters: the particles' own
+boundary (halfway across the gap between either side's particles) wanders by a
+fixed fraction of a cell from column to column, so a mesh moved onto it has
+interface slopes wrong by O(1) at every N, and the worst stress with them; over
+``sigma`` cells the wander averages out. Every edge of the vertex lattice whose
+ends ``phi`` puts on opposite sides crosses the interface (found by bisection);
+the end nearer the crossing moves onto it, so that the interface runs through
+mesh vertices and, between them, along the cell edges joining them. A cell none
+of whose remaining vertices lie on opposite sides is then of one material.
+
+Moves keep the mesh valid: a vertex on the box's boundary moves only along it
+(corners and a periodic seam's vertices not at all), and moves that would
+leave a cell's corner Jacobian below a fraction of the original are undone.
+Cells still cut (the interface through a cell's diagonal, a node claimed by
+two crossings) are reported; a scheme uses its own rule there. On a Q2 mesh
+the vertices move as on the Q1 lattice, each mid-side node between two
+interface vertices is put on the interface too (so that the cell edge follows
+the curve), the other mid-side and centre nodes follow their vertices.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from .structured import Mesh
+
+__all__ = ["FittedMesh", "InterfaceFitError", "fit_mesh_to_particles", "material_level_set", "default_sigma"]
+
+log = logging.getLogger(__name__)
+
+#: A move that leaves a cell's corner Jacobian below this fraction of the original is undone.
+MIN_JACOBIAN_FRACTION = 0.05
+_BISECTIONS = 40
+
+
+class InterfaceFitError(ValueError):
+    """The particles' interface cannot be fitted (more than two materials, ...)."""
+
+
+@dataclass(frozen=True, eq=False)
+class FittedMesh:
+    """A mesh moved onto the particles' interface.
+
+    Attributes
+    ----------
+    mesh : Mesh
+        The moved mesh (same topology as the original).
+    cell_material : (n_cells,) ndarray of int
+        The material of each cell the interface does not cross; -1 where it still does.
+    materials : (int, int)
+        The two material indices (negative ``phi``, positive ``phi``).
+    n_moved : int
+        Vertices moved onto the interface.
+    n_undone : int
+        Moves undone to keep cells valid.
+    phi : callable or None
+        The level set the fit followed (``phi(points) > 0`` on ``materials[1]``'s side).
+    """
+
+    mesh: Mesh
+    cell_material: np.ndarray
+    materials: tuple[int, int]
+    n_moved: int
+    n_undone: int
+    phi: object = None
+
+    @property
+    def cut_cells(self) -> np.ndarray:
+        """Indices of the cells the interface still crosses."""
+        return np.nonzero(self.cell_material < 0)[0]
+
+
+def default_sigma(mesh: Mesh) -> float:
+    """The smoothing width in cells: ``max(1, N^(1/3) / 2)`` with ``N`` the larger cell count per side."""
+    return max(1.0, 0.5 * max(mesh.shape) ** (1.0 / 3.0))
+
+
+def material_level_set(mesh: Mesh, positions: np.ndarray, material: np.ndarray, materials: tuple[int, int], *,
+                       sigma: float | None = None, weights: np.ndarray | None = None):
+    """``phi(points)`` (n,): the smoothed share of ``materials[1]`` among the particles, minus 0.5 (see the module).
+
+    The particles are binned on a regular grid of the box with the mesh's
+    cell counts (physical space, whatever the mesh's distortion), the shares
+    smoothed by a Gaussian of ``sigma`` bins (a normalised convolution: empty
+    bins carry no weight; periodic in x where the mesh is) and interpolated
+    bilinearly between bin centres.
+
+    Parameters
+    ----------
+    positions : (n_p, 2) ndarray
+    material : (n_p,) ndarray of int
+    sigma : float, optional
+        Smoothing width in cells (:func:`default_sigma` by default).
+    weights : (n_p,) ndarray, optional
+        The area each particle stands for (its cell's area over its cell's
+        particles): the share is then one of area, not of particle count,
+        which a mesh that packs particles unevenly (a distorted one) would bias.
+    """
+    from scipy.ndimage import gaussian_filter, map_coordinates
+
+    nx, ny = mesh.shape
+    xmin, xmax, ymin, ymax = mesh.bounds
+    dx, dy = (xmax - xmin) / nx, (ymax - ymin) / ny
+    sigma = default_sigma(mesh) if sigma is None else float(sigma)
+    bi = np.clip(((positions[:, 0] - xmin) / dx).astype(np.int64), 0, nx - 1)
+    bj = np.clip(((positions[:, 1] - ymin) / dy).astype(np.int64), 0, ny - 1)
+    b = bj * nx + bi
+    w = np.ones(len(b)) if weights is None else np.asarray(weights, dtype=float)
+    counts = np.bincount(b, weights=w, minlength=nx * ny)
+    ones = np.bincount(b, weights=w * (material == materials[1]), minlength=nx * ny)
+    modes = ("nearest", "wrap" if mesh.periodic_x else "nearest")  # axes (y, x)
+    share = gaussian_filter(ones.reshape(ny, nx), sigma, mode=modes, truncate=3.0)
+    weight = gaussian_filter(counts.reshape(ny, nx), sigma, mode=modes, truncate=3.0)
+    field = share / np.maximum(weight, 1e-300) - 0.5
+    if mesh.periodic_x:
+        field = np.concatenate([field[:, -1:], field, field[:, :1]], axis=1)
+
+    def phi(points):
+        points = np.asarray(points, dtype=float)
+        if len(points) == 0:
+            return np.zeros(0)
+        fi = (points[:, 0] - xmin) / dx - 0.5 + (1.0 if mesh.periodic_x else 0.0)
+        fj = (points[:, 1] - ymin) / dy - 0.5
+        return map_coordinates(field, [fj, fi], order=1, mode="nearest")
+
+    return phi
+
+
+def _bisect(phi, a, b, fa):
+    """Points on the segments ``a -> b`` (n, 2) where ``phi`` changes sign (``phi(a)`` = ``fa``); and their ``t``."""
+    lo, hi = np.zeros(len(a)), np.ones(len(a))
+    for _ in range(_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        f = phi(a + mid[:, None] * (b - a))
+        same = np.sign(f) == np.sign(fa)
+        lo = np.where(same, mid, lo)
+        hi = np.where(same, hi, mid)
+    t = 0.5 * (lo + hi)
+    return a + t[:, None] * (b - a), t
+
+
+def _valid(mesh: Mesh) -> bool:
+    """Every cell's Jacobian is positive at its nodes and at 4 x 4 Gauss points."""
+    from ..fem.mapping import jacobian
+    from ..fem.quadrature import gauss_legendre
+
+    pts = np.concatenate([mesh.element.nodes, gauss_legendre(4).points])
+    J = jacobian(mesh.cell_coords, mesh.element.gradients(pts))
+    det = J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0]
+    return bool(np.all(det > 0))
+
+
+def _corner_jacobians(xy: np.ndarray, quads: np.ndarray) -> np.ndarray:
+    """(n_quads, 4) twice the area of the corner triangles of each quad (counter-clockwise corners)."""
+    p = xy[quads]  # (q, 4, 2)
+    e1 = np.roll(p, -1, axis=1) - p
+    e0 = p - np.roll(p, 1, axis=1)
+    return e0[..., 0] * e1[..., 1] - e0[..., 1] * e1[..., 0]
+
+
+def fit_mesh_to_particles(mesh: Mesh, positions: np.ndarray, material: np.ndarray, *,
+                          sigma: float | None = None, weights: np.ndarray | None = None) -> FittedMesh:
+    """Move the mesh's nodes onto the interface between the particles' two materials (see the module).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    positions : (n_p, 2) ndarray
+    material : (n_p,) ndarray of int
+    sigma : float, optional
+        Smoothing width of the reconstruction, in cells (:func:`default_sigma`).
+    weights : (n_p,) ndarray, optional
+        The area each particle stands for (see :func:`material_level_set`).
+
+    Raises
+    ------
+    InterfaceFitError
+        When the particles carry more than two materials.
+    """
+    positions = np.asarray(positions, dtype=float)
+    material = np.asarray(material)
+    present = np.unique(material)
+    if len(present) > 2:
+        raise InterfaceFitError(f"the particles carry {len(present)} materials ({present.tolist()}); "
+                                "fitting follows the interface between two")
+    nx, ny = mesh.shape
+    p = mesh.degree
+    mx, my = mesh.lattice_shape
+    lat = np.arange(mesh.n_nodes).reshape(my, mx)
+    vert = lat[::p, ::p]  # (ny + 1, nx + 1) the vertex lattice
+    quads = np.stack([vert[:-1, :-1], vert[:-1, 1:], vert[1:, 1:], vert[1:, :-1]], axis=-1).reshape(-1, 4)
+    if len(present) < 2:  # one material: nothing to fit
+        cm = np.full(mesh.n_cells, int(present[0]) if len(present) else 0)
+        return FittedMesh(mesh, cm, (int(present[0]) if len(present) else 0,) * 2, 0, 0)
+    mats = (int(present[0]), int(present[1]))
+    phi = material_level_set(mesh, positions, material, mats, sigma=sigma, weights=weights)
+    xy = mesh.nodes.copy()
+    vid = vert.ravel()
+    f = np.zeros(mesh.n_nodes)
+    f[vid] = phi(xy[vid])
+    graph = _fit_graph(mesh, lat, f.reshape(lat.shape)[::p, ::p], phi, mats)
+    if graph is not None:
+        return graph
+
+    # the lattice's edges (a, b) and whether each runs along x
+    h_edges = np.stack([vert[:, :-1].ravel(), vert[:, 1:].ravel()], axis=1)
+    v_edges = np.stack([vert[:-1, :].ravel(), vert[1:, :].ravel()], axis=1)
+    all_edges = np.concatenate([h_edges, v_edges])
+    all_horizontal = np.concatenate([np.ones(len(h_edges), bool), np.zeros(len(v_edges), bool)])
+    # each quad's four edges, as indices into all_edges
+    nxv = nx + 1
+    qi, qj = np.meshgrid(np.arange(nx), np.arange(ny))
+    qi, qj = qi.ravel(), qj.ravel()
+    n_h = len(h_edges)
+    quad_edges = np.stack([qj * nx + qi, n_h + qj * nxv + qi + 1, (qj + 1) * nx + qi, n_h + qj * nxv + qi], axis=1)
+
+    # which vertices may move along which edges: boundary vertices only along the boundary
+    on = {k: np.zeros(mesh.n_nodes, bool) for k in ("left", "right", "bottom", "top")}
+    for k in on:
+        if k in mesh.boundaries:
+            on[k][mesh.boundaries[k]] = True
+    side_x = on["left"] | on["right"]  # may move only vertically
+    side_y = on["bottom"] | on["top"]  # may move only horizontally
+    twin = np.arange(mesh.n_nodes)
+    if mesh.periodic_x:  # one seam: the right column's vertices are the left's, and move with them
+        twin[vert[:, -1]] = vert[:, 0]
+
+    new = xy.copy()
+    moved = np.zeros(mesh.n_nodes, bool)
+    ref = _corner_jacobians(xy, quads)
+
+    def snap(edge_ids):
+        """Move, for each given cut edge, its nearer free end onto the crossing; undo what flattens a cell."""
+        e, hor = all_edges[edge_ids], all_horizontal[edge_ids]
+        cross, t = _bisect(phi, xy[e[:, 0]], xy[e[:, 1]], f[e[:, 0]])
+        length = np.linalg.norm(xy[e[:, 1]] - xy[e[:, 0]], axis=1)
+        # either end, the nearer first; an end already moved is not moved again
+        mover = np.concatenate([e[:, 0], e[:, 1]])
+        dist = np.concatenate([t, 1 - t]) * np.concatenate([length, length])
+        cross2 = np.concatenate([cross, cross])
+        hor2 = np.concatenate([hor, hor])
+        near = np.concatenate([t <= 0.5, t > 0.5])
+        ok = ~((side_x[mover] & hor2) | (side_y[mover] & ~hor2) | (side_x[mover] & side_y[mover]))
+        # the farther end only where the nearer has moved already (for another crossing)
+        ok &= ~moved[mover] & (near | moved[np.concatenate([e[:, 1], e[:, 0]])])
+        mover, dist, cross2 = twin[mover[ok]], dist[ok], cross2[ok]
+        order = np.lexsort((dist, mover))  # a vertex claimed twice takes its nearest crossing
+        first = np.ones(len(order), bool)
+        first[1:] = mover[order][1:] != mover[order][:-1]
+        take = order[first]
+        mover, cross2 = mover[take], cross2[take]
+        if len(mover) == 0:
+            return 0, 0
+        new[mover] = cross2
+        moved[mover] = True
+        recent = np.zeros(mesh.n_nodes, bool)
+        recent[mover] = True
+        if mesh.periodic_x:
+            left, right = vert[:, 0], vert[:, -1]
+            new[right, 1] = new[left, 1]
+            moved[right] = moved[left]
+            recent[right] = recent[left]
+        undone = 0
+        for _ in range(10):  # undo this pass's moves that flatten a cell, until none does
+            bad = (_corner_jacobians(new, quads) < MIN_JACOBIAN_FRACTION * ref).any(axis=1)
+            if not bad.any():
+                break
+            back = np.unique(quads[bad])
+            back = back[recent[back]]
+            if len(back) == 0:
+                break
+            back = np.unique(np.concatenate([back, np.nonzero(np.isin(twin, twin[back]))[0]]))
+            new[back] = xy[back]
+            moved[back] = False
+            recent[back] = False
+            undone += len(back)
+        return int(recent.sum()), undone
+
+    def signs():
+        fv = np.where(moved, 0.0, f)
+        sq = np.sign(fv[quads])
+        return fv, (sq > 0).any(axis=1), (sq < 0).any(axis=1)
+
+    fv = f
+    cut_edge = fv[all_edges[:, 0]] * fv[all_edges[:, 1]] < 0
+    _, undone = snap(np.nonzero(cut_edge)[0])
+    for _ in range(4):  # cells still cut: snap the crossings of their own edges, the nearer free end
+        fv, pos, neg = signs()
+        still = np.nonzero(pos & neg)[0]
+        if len(still) == 0:
+            break
+        ids = np.unique(quad_edges[still])
+        ids = ids[fv[all_edges[ids, 0]] * fv[all_edges[ids, 1]] < 0]
+        n_new, u = snap(ids)
+        undone += u
+        if n_new == 0:
+            break
+    fv, pos, neg = signs()
+    # cells of one material: no two remaining corners on opposite sides
+    cell_material = np.where(pos & neg, -1, np.where(pos, mats[1], np.where(neg, mats[0], -1)))
+
+    if p == 2:
+        q2 = _place_q2_nodes(mesh, xy, new, moved | (np.abs(f) == 0) & np.isin(np.arange(mesh.n_nodes), vid),
+                              lat, phi)
+        if _valid(mesh.with_nodes(q2)):
+            new = q2
+        else:  # the mid-side nodes on the curve would fold a cell: they follow their vertices instead
+            new = _place_q2_nodes(mesh, xy, new, np.zeros(mesh.n_nodes, bool), lat, phi)
+    fitted = mesh.with_nodes(new)
+    if not _valid(fitted):
+        log.warning("the fitted mesh would fold a cell; the mesh is left as it is")
+        return FittedMesh(mesh, np.full(mesh.n_cells, -1), mats, 0, int(moved.sum()), phi)
+    log.debug("fitted mesh: %d vertices moved, %d moves undone, %d cells still cut", int(moved.sum()), undone,
+              int((cell_material < 0).sum()))
+    return FittedMesh(fitted, cell_material, mats, int(moved.sum()), undone, phi)
+
+
+#: Rows (or columns) on either side of the interface's that are re-spaced to follow it.
+RESPACED = 3
+#: The crossings' regression window: WIDTH_FACTOR * N^WIDTH_POWER cells (at least 3); it follows
+#: interfaces whose wavelength is longer than the window, their curvature by the local quadratic.
+WIDTH_FACTOR, WIDTH_POWER = 0.5, 0.85
+
+
+def _local_quadratic(s: np.ndarray, v: np.ndarray, at: np.ndarray, width: float, period: float | None) -> np.ndarray:
+    """Locally weighted quadratic regression of ``v(s)`` at ``at`` (tricube weights over ``width``)."""
+    d = at[:, None] - s[None, :]
+    if period is not None:
+        d = (d + 0.5 * period) % period - 0.5 * period
+    w = np.clip(1 - (np.abs(d) / width) ** 3, 0, None) ** 3
+    A = np.stack([np.ones_like(d), d, d * d], axis=-1)  # (m, n, 3) about each evaluation point
+    AtW = np.swapaxes(A * w[..., None], 1, 2)
+    coef = np.linalg.solve(AtW @ A + 1e-14 * np.eye(3), (AtW @ v[:, None])[..., 0][..., None])[..., 0]
+    return coef[:, 0]
+
+
+def _fit_graph(mesh, lat, fv, phi, mats):
+    """The fit where the interface crosses every lattice column once (or every row): None where it does not.
+
+    One lattice row (column) is moved onto the interface, whose crossings of the
+    columns (rows) are smoothed by a local quadratic regression over ``N^(2/3)``
+    cells; :data:`RESPACED` rows on either side are re-spaced between it and the
+    unmoved rows beyond, keeping their order. No cell is then cut.
+    """
+    nx, ny = mesh.shape
+    p = mesh.degree
+    for axis in (0, 1):  # 0: interface across the columns (y = g(x)); 1: across the rows (x = g(y))
+        F = fv if axis == 0 else fv.T  # (lines across the interface, lines along it) -> F[k, i] along line i
+        L = lat if axis == 0 else lat.T  # full lattice, same orientation
+        n_along, n_lines = F.shape
+        change = np.sign(F[1:]) * np.sign(F[:-1]) < 0  # (edges along each line, lines)
+        if not np.all(change.sum(axis=0) == 1) or np.any(F == 0):
+            continue
+        k = np.argmax(change, axis=0)  # the cut edge on each line: between vertices k and k + 1
+        lines = np.arange(n_lines)
+        va, vb = L[::p, ::p][k, lines], L[::p, ::p][k + 1, lines]
+        xy = mesh.nodes
+        cross, t = _bisect(phi, xy[va], xy[vb], F[k, lines])
+        row = int(np.bincount(np.where(t < 0.5, k, k + 1)).argmax())  # the vertex row most lines would pick
+        periodic = mesh.periodic_x and axis == 0
+        if row - RESPACED - 1 < 0 or row + RESPACED + 1 > n_along - 1:
+            continue  # too near the box's side to re-space
+        comp = 1 - axis  # the coordinate that moves (y for axis 0)
+        along = xy[L[::p, ::p][row, lines], axis]  # where each line sits along the interface
+        width = max(3.0, WIDTH_FACTOR * max(nx, ny) ** WIDTH_POWER) * (mesh.cell_size[axis])
+        span = (mesh.bounds[1] - mesh.bounds[0]) if periodic else None
+        # targets for every node of the interface row of the full lattice (Q2: the mid-side nodes too)
+        R = p * row
+        full_along = xy[L[R], axis]
+        target = _local_quadratic(along, cross[:, comp], full_along, width, span)
+        lo_fixed, hi_fixed = p * (row - RESPACED - 1), p * (row + RESPACED + 1)
+        col = xy[L[:, :], comp]  # (n_full_along, n_full_lines) the moving coordinate
+        old_r = col[R]
+        if np.any(target <= col[lo_fixed]) or np.any(target >= col[hi_fixed]):
+            continue
+        new_col = col.copy()
+        below = slice(lo_fixed + 1, R)
+        above = slice(R + 1, hi_fixed)
+        a0, b0 = col[lo_fixed], col[hi_fixed]
+        new_col[below] = a0 + (col[below] - a0) * (target - a0) / (old_r - a0)
+        new_col[above] = b0 + (col[above] - b0) * (b0 - target) / (b0 - old_r)
+        new_col[R] = target
+        nodes = xy.copy()
+        nodes[L.ravel(), comp] = new_col.ravel()
+        if periodic:
+            nodes[lat[:, -1], 1] = nodes[lat[:, 0], 1]
+        fitted = mesh.with_nodes(nodes)
+        if not _valid(fitted):
+            log.debug("fitted mesh: re-spacing along lattice %s %d would fold a cell", "row" if axis == 0 else
+                      "column", row)
+            continue
+        # cells on the low side of the interface row take the low side's material
+        ci, cj = np.arange(mesh.n_cells) % nx, np.arange(mesh.n_cells) // nx
+        low = (cj if axis == 0 else ci) < row
+        low_mat = mats[0] if np.median(F[: max(k.min(), 1)]) < 0 else mats[1]
+        high_mat = mats[1] if low_mat == mats[0] else mats[0]
+        cell_material = np.where(low, low_mat, high_mat)
+        log.debug("fitted mesh: interface along lattice %s %d, %d nodes moved", "row" if axis == 0 else "column",
+                  row, int(np.count_nonzero(np.any(nodes != xy, axis=1))))
+        return FittedMesh(fitted, cell_material, mats, int(n_lines), 0, phi)
+    return None
+
+
+def _place_q2_nodes(mesh, old, new, on_interface, lat, phi):
+    """Mid-side nodes between two interface vertices onto the interface; the rest follow their vertices."""
+    out = new.copy()
+    disp = new - old
+    my, mx = lat.shape
+    # mid-side nodes: odd i, even j (horizontal edges) and even i, odd j (vertical edges)
+    for mids, a, b in ((lat[::2, 1::2], lat[::2, :-1:2], lat[::2, 2::2]),
+                       (lat[1::2, ::2], lat[:-1:2, ::2], lat[2::2, ::2])):
+        mids, a, b = mids.ravel(), a.ravel(), b.ravel()
+        out[mids] = old[mids] + 0.5 * (disp[a] + disp[b])
+        both = on_interface[a] & on_interface[b]
+        if both.any():
+            m, pa, pb = mids[both], new[a[both]], new[b[both]]
+            chord = pb - pa
+            normal = np.column_stack([-chord[:, 1], chord[:, 0]])
+            mid = 0.5 * (pa + pb)
+            lo, hi = mid - 0.25 * normal, mid + 0.25 * normal
+            flo, fhi = phi(lo), phi(hi)
+            ok = flo * fhi < 0
+            if ok.any():
+                pts, _ = _bisect(phi, lo[ok], hi[ok], flo[ok])
+                out[m[ok]] = pts
+            out[m[~ok]] = mid[~ok]
+    # centre nodes: transfinite (Gordon-Hall) from the moved edges
+    centre = lat[1::2, 1::2].ravel()
+    c0, c1 = lat[:-1:2, :-1:2].ravel(), lat[:-1:2, 2::2].ravel()
+    c2, c3 = lat[2::2, 2::2].ravel(), lat[2::2, :-1:2].ravel()
+    m0, m1 = lat[:-1:2, 1::2].ravel(), lat[1::2, 2::2].ravel()
+    m2, m3 = lat[2::2, 1::2].ravel(), lat[1::2, :-1:2].ravel()
+    dm = (out - old)
+    out[centre] = old[centre] + 0.5 * (dm[m0] + dm[m1] + dm[m2] + dm[m3]) - 0.25 * (dm[c0] + dm[c1] + dm[c2] + dm[c3])
+    return out

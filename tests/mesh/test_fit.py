@@ -1,0 +1,95 @@
+"""Fitting the mesh to the particles' interface (picfem.mesh.fit) and the Fitted scheme."""
+
+import logging
+
+import numpy as np
+import pytest
+
+from picfem.fem.mapping import jacobian
+from picfem.fem.quadrature import gauss_legendre
+from picfem.mesh.fit import InterfaceFitError, fit_mesh_to_particles
+from picfem.models import run_model
+from picfem.models.run import prepare_run
+
+
+def _min_det(mesh):
+    pts = np.concatenate([mesh.element.nodes, gauss_legendre(5).points])
+    J = jacobian(mesh.cell_coords, mesh.element.gradients(pts))
+    return (J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0]).min()
+
+
+@pytest.mark.parametrize("element, n", [("Q1", 9), ("Q2", 5)])
+def test_interface_on_a_cell_edge_is_left_alone_and_exact(element, n):
+    # alpha = 1: the interface is the top edge of the middle row; no cell mixes, nothing moves
+    s = run_model("simple-shear", element=element, n=n, param=1.0, viscosity="Fitted").summary
+    assert "fit" not in s
+    e = s["errors"]["max"]
+    assert e["vx"] < 1e-11 and e["sxy"] < 1e-8
+
+
+@pytest.mark.parametrize("model, members", [("simple-shear", (0.1, 0.35, 0.5, 0.9)),
+                                            ("simple-shear-distorted", (0.1, 0.3, 0.6, 0.8)),
+                                            ("solcx", (0.1, 0.35, 0.5, 0.9)),
+                                            ("inclusion", (0.1, 0.5, 0.9))])
+@pytest.mark.parametrize("element, n", [("Q1", 15), ("Q1", 33), ("Q2", 7), ("Q2", 17)])
+def test_fitted_meshes_stay_valid(model, members, element, n):
+    for p in members:
+        ctx = prepare_run(model, element=element, n=n, param=p)
+        sw = ctx.swarm()
+        fit = fit_mesh_to_particles(ctx.problem.mesh, sw.positions, sw.material)
+        assert _min_det(fit.mesh) > 0, (model, element, n, p)
+        assert fit.mesh.n_cells == ctx.problem.mesh.n_cells
+        # boundary nodes stay on their sides
+        for side, k, v in (("left", 0, ctx.problem.mesh.bounds[0]), ("bottom", 1, ctx.problem.mesh.bounds[2])):
+            assert np.allclose(fit.mesh.nodes[ctx.problem.mesh.boundaries[side], k], v)
+
+
+def test_straight_interfaces_are_not_cut_after_the_fit():
+    for model, p in (("simple-shear", 0.35), ("simple-shear-distorted", 0.8), ("solcx", 0.35)):
+        s = run_model(model, n=33, param=p, viscosity="Fitted").summary
+        assert s["fit"]["cut_cells"] == 0 and s["n_mixed_cells"] == 0, model
+
+
+def test_an_unseen_sliver_still_gives_a_valid_mesh():
+    # very few particles per cell: many cells see one material only although the interface crosses them
+    for p in (0.05, 0.5, 0.97):
+        ctx = prepare_run("solcx", n=15, param=p, ppc=4)
+        sw = ctx.swarm()
+        fit = fit_mesh_to_particles(ctx.problem.mesh, sw.positions, sw.material)
+        assert _min_det(fit.mesh) > 0
+
+
+def test_more_than_two_materials_falls_back_with_a_warning(caplog):
+    ctx = prepare_run("simple-shear", n=9, param=0.35)
+    sw = ctx.swarm()
+    three = sw.material.copy()
+    three[: len(three) // 3] = 2
+    with pytest.raises(InterfaceFitError, match="3 materials"):
+        fit_mesh_to_particles(ctx.problem.mesh, sw.positions, three)
+    import dataclasses
+
+    from picfem.models.run import run_prepared
+
+    ctx._swarm = dataclasses.replace(sw, material=three, material_viscosity=np.array([1.0, 1e3, 10.0]))
+    with caplog.at_level(logging.WARNING):
+        s = run_prepared(ctx, viscosity="Fitted").summary
+    assert "falls back to Direct" in caplog.text
+    assert "fit" not in s
+
+
+@pytest.mark.parametrize("element, ns", [("Q1", (15, 33, 75)), ("Q2", (7, 17, 37))])
+def test_fitted_max_stress_converges_on_simple_shear_and_solcx(element, ns):
+    h = 1.0 / np.array(ns)
+    for model, members in (("simple-shear", (0.1, 0.35, 0.9)), ("solcx", (0.1, 0.35, 0.9))):
+        err = [np.mean([run_model(model, element=element, n=n, param=p, viscosity="Fitted").summary["errors"]
+                        ["max_normalised"]["sxy"] for p in members]) for n in ns]
+        assert np.polyfit(np.log(h), np.log(err), 1)[0] > 0.5, (model, element, err)
+        assert err[-1] < 0.05
+
+
+def test_fitted_beats_every_paper_method_on_the_distorted_mesh():
+    fitted = run_model("simple-shear-distorted", n=33, param=0.8, viscosity="Fitted").summary["errors"]
+    for v in ("Direct", "Element", "Gauss-Hm2", "Gauss-Am2"):
+        other = run_model("simple-shear-distorted", n=33, param=0.8, viscosity=v).summary["errors"]
+        assert fitted["max_normalised"]["sxy"] < 0.1 * other["max_normalised"]["sxy"], v
+        assert fitted["rms"]["vx"] < other["rms"]["vx"], v
