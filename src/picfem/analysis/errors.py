@@ -112,7 +112,7 @@ class ErrorEvaluator:
         self.mesh = mesh
         base = composite_rule(*rule.base)
         fine = composite_rule(*rule.fine)
-        cv = cell_values(mesh.cell_coords, mesh.element, base.points, gradients=False)
+        cv = cell_values(mesh.cell_coords, mesh.element, base.points, gradients=False, uniform=mesh.uniform_cells)
         mixed = _mixed_exact_cells(mesh, exact, cv.x) if refine else np.zeros(0, dtype=np.int64)
         keep = np.ones(mesh.n_cells, dtype=bool)
         keep[mixed] = False

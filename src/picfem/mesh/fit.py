@@ -319,7 +319,7 @@ def fit_mesh_to_particles(mesh: Mesh, positions: np.ndarray, material: np.ndarra
             new = _place_q2_nodes(mesh, xy, new, np.zeros(mesh.n_nodes, bool), lat, phi)
     fitted = mesh.with_nodes(new)
     if not _valid(fitted):
-        log.warning("the fitted mesh would fold a cell; the mesh is left as it is")
+        log.warning("the fitted mesh would fold a cell; the mesh is left as it is (Fitted runs as Direct)")
         return FittedMesh(mesh, np.full(mesh.n_cells, -1), mats, 0, int(moved.sum()), phi)
     log.debug("fitted mesh: %d vertices moved, %d moves undone, %d cells still cut", int(moved.sum()), undone,
               int((cell_material < 0).sum()))

@@ -301,8 +301,8 @@ def _fit_to_particles(ctx, problem, disc, swarm, evaluator):
     except InterfaceFitError as exc:
         logging.getLogger(__name__).warning("%s: Fitted falls back to Direct on the unmoved mesh", exc)
         return problem, disc, swarm, evaluator, None
-    if fit.n_moved == 0:
-        return problem, disc, swarm, evaluator, fit
+    if fit.n_moved == 0:  # nothing could move (a fold avoided, logged): Direct on the unmoved mesh
+        return problem, disc, swarm, evaluator, None
     mesh = fit.mesh
     disc = discretise(mesh, quadrature=int(round(np.sqrt(disc.n_qp))), element=disc.element_name)
     # particles of cells that did not change keep cell and local coordinates; the others are found
