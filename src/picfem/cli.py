@@ -581,10 +581,10 @@ def build_parser() -> argparse.ArgumentParser:
         _add_study_args(p)
         p.set_defaults(func=cmd_study_named)
 
-    for name, text in (("fault-network", "Direct, Node, Element, Gauss-Hm2 at 400x200 and Direct at 800x400 against "
-                                          "a 1600x800 reference (paper Fig. 17)"),
-                       ("shear-zone", "Direct, Node, Element, Gauss-Hm2 against the aligned, refined reference "
-                                      "(paper Fig. 16)")):
+    for name, text in (("fault-network", "Direct, Node, Element, Gauss-Hm2, Fitted at 400x200 and Direct at 800x400 "
+                                          "against a 1600x800 reference (paper Fig. 17)"),
+                       ("shear-zone", "Direct, Node, Element, Gauss-Hm2, Fitted against the aligned, refined "
+                                      "reference (paper Fig. 16)")):
         p = ssub.add_parser(name, help=text)
         p.add_argument("--out", default=f"results/{name}", help=f"output folder (default results/{name})")
         p.add_argument("--quick", action="store_true", help="every mesh halved in each direction")

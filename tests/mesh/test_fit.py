@@ -93,3 +93,30 @@ def test_fitted_beats_every_paper_method_on_the_distorted_mesh():
         other = run_model("simple-shear-distorted", n=33, param=0.8, viscosity=v).summary["errors"]
         assert fitted["max_normalised"]["sxy"] < 0.1 * other["max_normalised"]["sxy"], v
         assert fitted["rms"]["vx"] < other["rms"]["vx"], v
+
+
+def test_a_band_thinner_than_the_smoothing_is_not_lost(caplog):
+    from picfem.models import define_model
+
+    # a weak band 0.8 cells thick, oblique: smoothed over a cell or more its share never reaches one half
+    n = 40
+    band = lambda xy: (np.abs(np.asarray(xy)[:, 1] - 0.3 * np.asarray(xy)[:, 0] - 0.35) < 0.4 / n).astype(np.int64)  # noqa: E731
+    problem = define_model("band", n=n, boundary={"left": "free-slip", "right": "free-slip", "bottom": "no-slip",
+                                                  "top": {"vx": 1.0, "vy": 0.0}},
+                           materials=band, material_viscosity=[1.0, 1e-3])
+    ctx = prepare_run(problem)
+    sw = ctx.swarm()
+    try:
+        fit = fit_mesh_to_particles(problem.mesh, sw.positions, sw.material, cell=sw.cell)
+    except InterfaceFitError as exc:
+        assert "thinner" in str(exc)
+    else:  # the fit kept every pure cell it left alone
+        same = ~np.any(fit.mesh.nodes != problem.mesh.nodes, axis=1)[problem.mesh.cells].any(axis=1)
+        pure = np.bincount(sw.cell, weights=sw.material == 1, minlength=problem.mesh.n_cells)
+        counts = np.bincount(sw.cell, minlength=problem.mesh.n_cells)
+        weak = same & (pure == counts) & (counts >= 2)
+        assert np.all(fit.cell_material[weak] == 1)
+    with caplog.at_level(logging.WARNING):
+        s = run_model(problem, viscosity="Fitted").summary
+    assert s["div_residual"] < 1e-9
+    assert ("fit" in s) or ("falls back to Direct" in caplog.text)

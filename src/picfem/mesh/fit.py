@@ -170,24 +170,51 @@ def _corner_jacobians(xy: np.ndarray, quads: np.ndarray) -> np.ndarray:
 
 
 def fit_mesh_to_particles(mesh: Mesh, positions: np.ndarray, material: np.ndarray, *,
-                          sigma: float | None = None, weights: np.ndarray | None = None) -> FittedMesh:
+                          sigma: float | None = None, weights: np.ndarray | None = None,
+                          cell: np.ndarray | None = None) -> FittedMesh:
     """Move the mesh's nodes onto the interface between the particles' two materials (see the module).
 
-    Parameters
-    ----------
-    mesh : Mesh
-    positions : (n_p, 2) ndarray
-    material : (n_p,) ndarray of int
-    sigma : float, optional
-        Smoothing width of the reconstruction, in cells (:func:`default_sigma`).
-    weights : (n_p,) ndarray, optional
-        The area each particle stands for (see :func:`material_level_set`).
+    With ``cell`` (each particle's cell in ``mesh``) the fit is checked against
+    the particles: a cell the fit leaves unmoved, all of whose particles (two or
+    more) are of one material, must not be given the other. Where one is, the smoothing was wider
+    than a feature of the geometry (a thin band, a fault); the fit is tried
+    again with half the smoothing, down to half a cell, and then given up.
 
     Raises
     ------
     InterfaceFitError
-        When the particles carry more than two materials.
+        When the particles carry more than two materials, or (with ``cell``) the
+        reconstruction cannot follow the interface at any smoothing.
     """
+    if cell is None:
+        return _fit(mesh, positions, material, sigma=sigma, weights=weights)
+    cell = np.asarray(cell, dtype=np.int64)
+    material = np.asarray(material)
+    counts = np.bincount(cell, minlength=mesh.n_cells)
+    first = np.bincount(cell, weights=(material == material.min()), minlength=mesh.n_cells)
+    pure_low = (counts >= 2) & (first == counts)
+    pure_high = (counts >= 2) & (first == 0)
+    s = default_sigma(mesh) if sigma is None else float(sigma)
+    while True:
+        fit = _fit(mesh, positions, material, sigma=s, weights=weights)
+        lo, hi = fit.materials
+        # cells the fit left as they were must keep their particles' material (moved ones change their particles)
+        same = ~np.any(fit.mesh.nodes != mesh.nodes, axis=1)[mesh.cells].any(axis=1)
+        wrong = int(np.count_nonzero(same & ((pure_low & (fit.cell_material == hi))
+                                             | (pure_high & (fit.cell_material == lo)))))
+        if wrong == 0 or lo == hi:
+            return fit
+        if s <= 0.5:
+            raise InterfaceFitError(f"the reconstructed interface misses the particles in {wrong} cell(s) even "
+                                    "with half a cell of smoothing: a feature of the geometry is thinner than "
+                                    "the reconstruction can follow")
+        log.debug("fit with smoothing %.2f cells gives %d cell(s) the wrong material; halving it", s, wrong)
+        s = max(0.5, 0.5 * s)
+
+
+def _fit(mesh: Mesh, positions: np.ndarray, material: np.ndarray, *, sigma: float | None = None,
+         weights: np.ndarray | None = None) -> FittedMesh:
+    """The fit with one smoothing (see :func:`fit_mesh_to_particles`)."""
     positions = np.asarray(positions, dtype=float)
     material = np.asarray(material)
     present = np.unique(material)

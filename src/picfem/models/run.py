@@ -297,11 +297,15 @@ def _fit_to_particles(ctx, problem, disc, swarm, evaluator):
     try:
         area = disc.qp.dV.sum(axis=1)  # each particle stands for its cell's area over its cell's particles
         weights = (area / np.maximum(swarm.counts, 1))[swarm.cell]
-        fit = fit_mesh_to_particles(problem.mesh, swarm.positions, swarm.material, weights=weights)
+        fit = fit_mesh_to_particles(problem.mesh, swarm.positions, swarm.material, weights=weights, cell=swarm.cell)
     except InterfaceFitError as exc:
         logging.getLogger(__name__).warning("%s: Fitted falls back to Direct on the unmoved mesh", exc)
         return problem, disc, swarm, evaluator, None
-    if fit.n_moved == 0:  # nothing could move (a fold avoided, logged): Direct on the unmoved mesh
+    if fit.n_moved == 0:  # mixed cells, yet nothing could move: Direct on the unmoved mesh
+        logging.getLogger(__name__).warning(
+            "Fitted moved no node although %d cell(s) mix materials (an interface thinner than its smoothing, "
+            "or a fit that would fold a cell): Fitted falls back to Direct on the unmoved mesh",
+            int(swarm.mixed_cells().sum()))
         return problem, disc, swarm, evaluator, None
     mesh = fit.mesh
     disc = discretise(mesh, quadrature=int(round(np.sqrt(disc.n_qp))), element=disc.element_name)
