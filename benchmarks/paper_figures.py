@@ -14,8 +14,8 @@ from picfem.models import run_model
 from picfem.plot.error_map import plot_error_map
 
 FIG2 = [("Direct", None), ("Node", 0.66), ("Element", 0.02), ("Gauss-Hm0.5", None), ("Gauss-Hm1", None),
-        ("Gauss-Hm2", None), ("Gauss-Hm4", None)]
-FIG6 = [("Element", "nodal", 0.52), ("Gauss-Hm2", "nodal", 0.41), ("Gauss-Hm2", "spr", 0.27)]
+        ("Gauss-Hm2", None), ("Gauss-Hm4", None), ("Fitted", None)]  # Fitted: beyond the paper
+FIG6 = [("Element", "nodal", 0.52), ("Gauss-Hm2", "nodal", 0.41), ("Gauss-Hm2", "spr", 0.27), ("Fitted", "nodal", None)]
 
 
 def nodal_errors(r):
@@ -44,7 +44,7 @@ def main():
         r = run_model("simple-shear-distorted", element="Q1", n=133, param=0.8, viscosity=name, recovery=rec)
         mx, q999, q99 = nodal_errors(r)
         out["fig6"][f"{name} {rec}"] = {"max": mx, "p999": q999, "p99": q99, "paper": paper}
-        md.append(f"| {name} | {rec} | {mx:.3f} | {q999:.3f} | {q99:.3f} | {paper} |")
+        md.append(f"| {name} | {rec} | {mx:.3f} | {q999:.3f} | {q99:.3f} | {'' if paper is None else paper} |")
         plot_error_map(r, figs / f"fig6_{name}_{rec}", fields=("sxy",))
     md += ["", "## The layout's share: Fig. 2 (alpha = 0.5) with other particle layouts", "",
            "| scheme | spacefiller (default) | spacefiller-net (one net in every cell) | random, seeds 0 / 1 / 2 | "

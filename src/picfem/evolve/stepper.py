@@ -173,6 +173,9 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
     spec, _ = resolve_scheme(viscosity)
     if not spec.needs_particles:
         raise ValueError(f"evolve moves particles: choose a particle scheme, not {viscosity!r}")
+    if spec.moves_mesh:
+        raise ValueError(f"evolve does not yet run {viscosity!r}, which moves the mesh onto the interface: "
+                         "choose Direct, Node, Element or a Gauss mean")
     _check_names(viscosity, recovery, averaging)
     ctx = prepare_run(model, element=element, n=n, param=param, ppc=ppc, layout=layout, seed=seed,
                       model_options=model_options)
