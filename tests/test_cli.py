@@ -61,6 +61,8 @@ def test_run_text_summary():
     (["run", "solkx"], "unknown model"),
     (["run", "solcx", "--element", "Q3"], "Q2-Q1"),
     (["run", "solcx", "--averaging", "median"], "pick-largest"),
+    (["run", "solcx", "--viscosity", "Fitted", "--scheme-option", "sigma=0"], "positive number"),
+    (["run", "solcx", "--viscosity", "Fitted", "--scheme-option", "fit=1"], "its options: ['sigma']"),
     (["run", "solcx", "--pressure-normalisation", "top"], "surface"),
     (["run", "solcx", "--element", "Q2-Q1", "--solver", "cholmod"], "positive definite"),
     (["study", "table-a1", "--elements", "Q1,Q3", "--quick"], "Q2-Q1"),

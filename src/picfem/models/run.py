@@ -279,7 +279,7 @@ def pressure_normalisation_for(problem: Problem, how: str | None) -> str | bool:
     return how or "volume"
 
 
-def _fit_to_particles(ctx, problem, disc, swarm, evaluator):
+def _fit_to_particles(ctx, problem, disc, swarm, evaluator, *, sigma=None):
     """The problem, discretisation, swarm and error rule on the mesh fitted to the swarm's interface, and the fit.
 
     No mixed cell (the mesh follows the interface already): the unmoved mesh. More than two materials:
@@ -292,12 +292,20 @@ def _fit_to_particles(ctx, problem, disc, swarm, evaluator):
     from ..mesh.locate import inverse_map, locate_points
     from ..particles.swarm import _sorted_swarm
 
+    if sigma is not None:
+        try:
+            sigma = float(sigma)
+        except ValueError:
+            sigma = float("nan")
+        if not (np.isfinite(sigma) and sigma > 0):
+            raise ValueError(f"Fitted's sigma (the smoothing width, in cells) must be a positive number, got {sigma!r}")
     if not swarm.mixed_cells().any():  # the mesh follows the interface already: nothing to move
         return problem, disc, swarm, evaluator, None
     try:
         area = disc.qp.dV.sum(axis=1)  # each particle stands for its cell's area over its cell's particles
         weights = (area / np.maximum(swarm.counts, 1))[swarm.cell]
-        fit = fit_mesh_to_particles(problem.mesh, swarm.positions, swarm.material, weights=weights, cell=swarm.cell)
+        fit = fit_mesh_to_particles(problem.mesh, swarm.positions, swarm.material, weights=weights, cell=swarm.cell,
+                                    sigma=sigma)
     except InterfaceFitError as exc:
         logging.getLogger(__name__).warning("%s: Fitted falls back to Direct on the unmoved mesh", exc)
         return problem, disc, swarm, evaluator, None
@@ -344,7 +352,10 @@ def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "
     evaluator = ctx.error_evaluator()
     fit = None
     if spec_v.moves_mesh:  # Fitted: the solve's mesh follows the particles' interface
-        problem, disc, swarm, evaluator, fit = _fit_to_particles(ctx, problem, disc, swarm, evaluator)
+        if "fit" in (scheme_options or {}):
+            raise ValueError(f"viscosity scheme {viscosity!r} has no option 'fit'; its options: ['sigma']")
+        sigma = (scheme_options or {}).get("sigma")
+        problem, disc, swarm, evaluator, fit = _fit_to_particles(ctx, problem, disc, swarm, evaluator, sigma=sigma)
         scheme_options = {**(scheme_options or {}), "fit": fit}
     t1 = time.perf_counter()
     eta_qp = project_viscosity(viscosity, disc, problem, swarm, **(scheme_options or {}))

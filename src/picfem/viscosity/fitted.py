@@ -20,8 +20,12 @@ from .registry import SchemeSpec, register_scheme
 __all__ = ["fitted"]
 
 
-def fitted(disc, problem, swarm, *, fit=None) -> np.ndarray:
-    """``eta_qp`` on the fitted mesh ``disc.mesh`` from its :class:`~picfem.mesh.fit.FittedMesh` ``fit``."""
+def fitted(disc, problem, swarm, *, fit=None, sigma: float | None = None) -> np.ndarray:
+    """``eta_qp`` on the fitted mesh ``disc.mesh`` from its :class:`~picfem.mesh.fit.FittedMesh` ``fit``.
+
+    ``sigma`` (``--scheme-option sigma=S``) is the reconstruction's smoothing width in cells
+    (default ``max(1, N^(1/3) / 2)``); the run uses it when it fits the mesh, before this is called.
+    """
     from .direct import direct
 
     if fit is None or fit.materials[0] == fit.materials[1]:
