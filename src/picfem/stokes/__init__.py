@@ -9,7 +9,8 @@ import importlib
 _WHERE = {
     "Dirichlet": "bc", "constrained_dofs": "bc", "free_slip": "bc",
     "DEFAULT_QUADRATURE": "discretisation", "Discretisation": "discretisation", "discretise": "discretisation",
-    "pressure_basis": "discretisation",
+    "pressure_basis": "discretisation", "PAIRS": "discretisation",
+    "normalise_pressure": "pressure", "pressure_mean": "pressure",
     "SingularSystemError": "errors", "available_solvers": "linsolve", "factorize": "linsolve",
     "StokesSolution": "solve", "check_viscosity": "solve", "solve_stokes": "solve",
 }
