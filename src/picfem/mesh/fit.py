@@ -10,11 +10,16 @@ centres; ``phi`` is that field minus 0.5. Smoothing matters: the particles' own
 boundary (halfway across the gap between either side's particles) wanders by a
 fixed fraction of a cell from column to column, so a mesh moved onto it has
 interface slopes wrong by O(1) at every N, and the worst stress with them; over
-``sigma`` cells the wander averages out. Every edge of the vertex lattice whose
-ends ``phi`` puts on opposite sides crosses the interface (found by bisection);
-the end nearer the crossing moves onto it, so that the interface runs through
-mesh vertices and, between them, along the cell edges joining them. A cell none
-of whose remaining vertices lie on opposite sides is then of one material.
+``sigma`` cells the wander averages out.
+
+Where the interface crosses every column of the vertex lattice once (or every
+row), one vertex row (column) is moved onto a local quadratic regression of the
+crossings and the rows on either side are re-spaced: no cell is cut. Otherwise
+every lattice edge whose ends ``phi`` puts on opposite sides crosses the
+interface (found by bisection); its nearer free end moves onto the crossing, in
+passes, so that the interface runs through mesh vertices and, between them,
+along the cell edges joining them. A cell none of whose remaining vertices lie
+on opposite sides is then of one material.
 
 Moves keep the mesh valid: a vertex on the box's boundary moves only along it
 (corners and a periodic seam's vertices not at all), and moves that would
@@ -45,7 +50,7 @@ _BISECTIONS = 40
 
 
 class InterfaceFitError(ValueError):
-    """The particles' interface cannot be fitted (more than two materials, ...)."""
+    """The particles' interface cannot be fitted (more than two materials, a feature thinner than the smoothing)."""
 
 
 @dataclass(frozen=True, eq=False)
