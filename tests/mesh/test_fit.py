@@ -120,3 +120,17 @@ def test_a_band_thinner_than_the_smoothing_is_not_lost(caplog):
         s = run_model(problem, viscosity="Fitted").summary
     assert s["div_residual"] < 1e-9
     assert ("fit" in s) or ("falls back to Direct" in caplog.text)
+
+
+def test_fields_are_written_on_the_moved_mesh(tmp_path):
+    import meshio
+
+    from picfem.io import write_run
+
+    r = run_model("simple-shear-distorted", n=15, param=0.8, viscosity="Fitted")
+    files = write_run(r, tmp_path, particles=False)
+    m = meshio.read(files[0])
+    original = prepare_run("simple-shear-distorted", n=15, param=0.8).problem.mesh
+    assert np.allclose(m.points[:, :2], r.problem.mesh.nodes)
+    assert np.any(np.abs(m.points[:, :2] - original.nodes) > 1e-6)
+    assert r.summary["fit"]["vertices_moved"] > 0
