@@ -31,7 +31,7 @@ import numpy as np
 
 from ..mesh.locate import locate_inside
 from ..particles.swarm import Swarm, _sorted_swarm
-from .advect import INTEGRATORS, advect
+from .advect import INTEGRATORS, VelocityField, advect
 from .population import control_population, material_areas
 
 __all__ = ["EvolveSettings", "evolve", "CHECKPOINT", "HISTORY"]
@@ -163,7 +163,10 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
     dict
         ``history`` (one dict per step), ``out``, ``resumed_from`` (a step, or ``None``), ``seconds``.
     """
-    from ..models.run import _check_names, prepare_run, pressure_normalisation_for
+    import dataclasses
+
+    from ..models.run import _check_names, _fit_to_particles, prepare_run, pressure_normalisation_for
+    from ..viscosity.fitted import fitted as fitted_scheme
     from ..stokes import solve_stokes
     from ..viscosity import project_viscosity, resolve_scheme
     from ..viscosity.averaging import average_viscosity
@@ -173,9 +176,6 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
     spec, _ = resolve_scheme(viscosity)
     if not spec.needs_particles:
         raise ValueError(f"evolve moves particles: choose a particle scheme, not {viscosity!r}")
-    if spec.moves_mesh:
-        raise ValueError(f"evolve does not yet run {viscosity!r}, which moves the mesh onto the interface: "
-                         "choose Direct, Node, Element or a Gauss mean")
     _check_names(viscosity, recovery, averaging)
     ctx = prepare_run(model, element=element, n=n, param=param, ppc=ppc, layout=layout, seed=seed,
                       model_options=model_options)
@@ -193,6 +193,7 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
                              f"{rho.tolist()}")
     table = problem.material_viscosity
     n_mat = len(table)
+    rho_ref = float(np.min(problem.material_density)) if problem.material_density is not None else 0.0
     cell_area = disc.qp.dV.sum(axis=1)
     area = float(cell_area.sum())
     h = min(mesh.cell_size)
@@ -239,20 +240,33 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
         ts = time.perf_counter()
         swarm = _swarm(mesh, positions, material, pvisc, table, located)
         swarm.require_every_cell("evolve")
-        eta = project_viscosity(viscosity, disc, problem, swarm)
+        # Fitted solves on the mesh moved onto this step's interface; everything else on the mesh itself
+        s_problem, s_disc, s_swarm, fit = problem, disc, swarm, None
+        if spec.moves_mesh:
+            s_problem, s_disc, s_swarm, _, fit = _fit_to_particles(ctx, problem, disc, swarm, None)
+        eta = project_viscosity(viscosity, s_disc, s_problem, s_swarm, **({"fit": fit} if spec.moves_mesh else {}))
         if averaging != "none":
-            eta = average_viscosity(eta, disc, averaging)
+            eta = average_viscosity(eta, s_disc, averaging)
         if problem.material_density is not None and problem.gravity is not None:
-            f_qp = _density_qp(disc, problem, swarm, density)[:, :, None] * problem.gravity[None, None, :]
+            if fit is not None:  # the densities follow the fitted interface as the viscosities do
+                rho_qp = fitted_scheme(s_disc, s_problem, dataclasses.replace(
+                    s_swarm, material_viscosity=problem.material_density, particle_viscosity=None), fit=fit)
+            else:
+                rho_qp = _density_qp(s_disc, s_problem, s_swarm, density)
+            # buoyancy relative to the lightest material: the same flow, without a hydrostatic load that a
+            # moved mesh's discrete pressure cannot balance exactly (the pressure is then the dynamic one)
+            f_qp = (rho_qp - rho_ref)[:, :, None] * problem.gravity[None, None, :]
         elif problem.body_force is not None:
-            f_qp = problem.body_force(disc.qp.x.reshape(-1, 2)).reshape(mesh.n_cells, disc.n_qp, 2)
+            f_qp = problem.body_force(s_disc.qp.x.reshape(-1, 2)).reshape(mesh.n_cells, s_disc.n_qp, 2)
         else:
             f_qp = None
-        sol = solve_stokes(disc, eta, problem.bcs, body_force_qp=f_qp, solver=solver, normalise_pressure=how)
+        sol = solve_stokes(s_disc, eta, problem.bcs, body_force_qp=f_qp, solver=solver, normalise_pressure=how)
         t_solve = time.perf_counter() - ts
-        v_qp = disc.qp.N[None] @ sol.cell_velocity()  # (c, q, 2)
-        vrms = math.sqrt(float((disc.qp.dV[:, :, None] * v_qp**2).sum()) / area)
+        v_qp = s_disc.qp.N[None] @ sol.cell_velocity()  # (c, q, 2)
+        vrms = math.sqrt(float((s_disc.qp.dV[:, :, None] * v_qp**2).sum()) / area)
         vmax = float(np.abs(sol.velocity).max())
+        # the particles move on the unmoved mesh (fast location): the fitted velocity at its nodes
+        u_nodes = sol.velocity if s_disc is disc else _velocity_at_nodes(mesh, sol)
         if settings.dt is not None:
             dt = settings.dt
         else:
@@ -263,9 +277,9 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
             dt = min(dt, settings.t_end - t)
         areas = material_areas(mesh, swarm.cell, swarm.material, n_mat, cell_area)
         if out_dir is not None and step % settings.every == 0:
-            _write_fields(ctx, sol, swarm, recovery, out_dir, step, t)
+            _write_fields(s_problem, sol, s_swarm, recovery, out_dir, step, t)
         tp = time.perf_counter()
-        new_xy, clamped = advect(mesh, sol.velocity, swarm.positions, dt, settings.integrator,
+        new_xy, clamped = advect(mesh, u_nodes, swarm.positions, dt, settings.integrator,
                                  located=(swarm.cell, swarm.local))
         located = locate_inside(mesh, new_xy)  # advect has kept every particle inside the box
         positions, material, pvisc, _, added, removed = control_population(
@@ -300,16 +314,30 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
             "seconds": time.perf_counter() - started, "model": problem.model}
 
 
-def _write_fields(ctx, sol, swarm, recovery, out_dir: Path, step: int, t: float) -> None:
+def _velocity_at_nodes(mesh, sol) -> np.ndarray:
+    """(n_dof_nodes, 2) the velocity solved on a moved mesh of the same topology, at ``mesh``'s own nodes."""
+    from ..mesh.locate import locate_points
+
+    moved = sol.disc.mesh
+    out = sol.velocity.copy()
+    same = np.all(moved.nodes == mesh.nodes, axis=1)  # nodes that did not move keep their value
+    idx = np.nonzero(~same)[0]
+    if len(idx):
+        dof = mesh.node_dof[idx]
+        out[dof] = VelocityField(moved, sol.velocity)(mesh.nodes[idx], locate_points(moved, mesh.nodes[idx]))
+    return out
+
+
+def _write_fields(problem, sol, swarm, recovery, out_dir: Path, step: int, t: float) -> None:
     from ..io import write_run
     from ..models.run import RunResult
     from ..recovery import recover
 
     stress = recover(sol, recovery)
-    summary = {"model": ctx.problem.model, "element": sol.disc.element_name, "n": int(ctx.problem.mesh.shape[0]),
-               "shape": list(ctx.problem.mesh.shape),
+    summary = {"model": problem.model, "element": sol.disc.element_name, "n": int(problem.mesh.shape[0]),
+               "shape": list(problem.mesh.shape),
                "viscosity": "evolve", "recovery": recovery, "time": t, "step": step}
-    result = RunResult(summary=summary, problem=ctx.problem, solution=sol, stress_nodes=stress, swarm=swarm)
+    result = RunResult(summary=summary, problem=problem, solution=sol, stress_nodes=stress, swarm=swarm)
     write_run(result, out_dir / "fields", stem=f"step_{step:06d}")
 
 
