@@ -162,3 +162,16 @@ def test_velocity_field_equals_the_shape_function_interpolant(degree):
     ref = np.einsum("na,nak->nk", mesh.element.values(xi), v[mesh.cell_dof_nodes[cell]])
     assert np.abs(VelocityField(mesh, v)(xy, (cell, xi)) - ref).max() < 1e-12
     assert np.abs(velocity_at(mesh, v, xy) - ref).max() < 1e-12
+
+
+def test_fitted_evolves_like_direct_at_the_start():
+    from picfem.evolve import EvolveSettings, evolve
+
+    runs = {v: evolve("rayleigh-taylor", n=16, viscosity=v, settings=EvolveSettings(steps=4), progress=False)
+            for v in ("Direct", "Fitted")}
+    d, f = runs["Direct"]["history"], runs["Fitted"]["history"]
+    assert len(f) == 4
+    # the same instability: vrms within 20 % of Direct's, growing, areas kept to 1e-3
+    assert abs(f[0]["vrms"] / d[0]["vrms"] - 1) < 0.2
+    assert f[-1]["vrms"] > f[0]["vrms"]
+    assert abs(f[-1]["area_0"] / f[0]["area_0"] - 1) < 1e-3
