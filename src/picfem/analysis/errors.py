@@ -16,8 +16,7 @@ from ..fem.mapping import cell_values, gradient
 from ..fem.quadrature import composite_rule
 from ..stokes.solve import StokesSolution
 
-__all__ = ["FIELDS", "ErrorRule", "ErrorEvaluator", "compute_errors", "numerical_fields", "exact_fields",
-           "aspect_norms"]
+__all__ = ["FIELDS", "ErrorRule", "ErrorEvaluator", "compute_errors", "numerical_fields", "exact_fields"]
 
 FIELDS = ("vx", "vy", "p", "sxx", "syy", "sxy")
 
@@ -142,7 +141,10 @@ class ErrorEvaluator:
             ``rms_abs`` (``sqrt(int err^2 / |Omega|)``), ``max`` (eq. 23) and
             ``max_normalised`` (``max`` over ``max |exact|``; ``None`` where the
             exact field is zero), each a dict keyed by field; and ``aspect``,
-            ASPECT's absolute norms ``u_L1, p_L1, u_L2, p_L2`` (see :func:`aspect_norms`).
+            ASPECT's absolute norms: ``u_L1`` = int |e_x| + |e_y|, ``u_L2`` =
+            sqrt(int e_x^2 + e_y^2), ``p_L1`` = int |e_p|, ``p_L2`` = sqrt(int e_p^2),
+            with the base rule (4 x 4 Gauss points, ASPECT's for Q2 and Q2-Q1) on
+            every cell, mixed or not.
         """
         mesh = self.mesh
         if sol.disc.mesh.n_cells != mesh.n_cells:
@@ -195,30 +197,6 @@ def compute_errors(sol: StokesSolution, exact, stress_nodes, *, rule: ErrorRule 
                    refine: bool = True) -> dict:
     """RMS and maximum errors of ``vx, vy, p, tau_xx, tau_yy, tau_xy`` (see :class:`ErrorEvaluator`)."""
     return ErrorEvaluator(sol.disc.mesh, exact, rule, refine=refine)(sol, stress_nodes)
-
-
-def aspect_norms(sol: StokesSolution, exact, *, points_per_axis: int | None = None) -> dict:
-    """ASPECT's error norms (its ``DuretzEtAl`` and inclusion postprocessors), absolute.
-
-    ``u_L1`` = int |e_x| + |e_y|, ``u_L2`` = sqrt(int e_x^2 + e_y^2), ``p_L1`` =
-    int |e_p|, ``p_L2`` = sqrt(int e_p^2), each with one 4 x 4 Gauss rule per
-    cell (ASPECT's, velocity degree + 2, for Q2 and Q2-Q1), no refinement at
-    interfaces. :class:`ErrorEvaluator` returns the same under ``aspect``.
-    """
-    from ..fem.quadrature import gauss_legendre
-
-    mesh = sol.disc.mesh
-    rule = gauss_legendre(points_per_axis or 4)
-    cells = np.arange(mesh.n_cells)
-    cv = cell_values(mesh.cell_coords, mesh.element, rule.points, gradients=False)
-    _, num = numerical_fields(sol, np.zeros((mesh.n_dof_nodes, 3)), cells, rule.points, cv)
-    ana = exact_fields(exact, cv.x.reshape(-1, 2))
-    d = (ana - num.reshape(-1, 6))[:, :3]
-    w = (cv.detJ * rule.weights[None, :]).reshape(-1)
-    return {"u_L1": float(w @ (np.abs(d[:, 0]) + np.abs(d[:, 1]))),
-            "p_L1": float(w @ np.abs(d[:, 2])),
-            "u_L2": float(np.sqrt(w @ (d[:, 0] ** 2 + d[:, 1] ** 2))),
-            "p_L2": float(np.sqrt(w @ d[:, 2] ** 2))}
 
 
 def _subset(cv, keep):

@@ -20,6 +20,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from importlib import resources
 
 from .. import __version__
+from ..fem.elements import ELEMENTS
 from ._files import atomic_open
 from .rates import convergence_rate, ensemble_stats
 from .store import Case, ResultStore
@@ -51,18 +52,21 @@ QUICK_ENSEMBLES = {
 }
 N_VALUES = {"Q1": (15, 33, 75, 133), "Q2": (7, 17, 37, 67), "Q2-Q1": (7, 17, 37, 67)}
 #: The element pairs a study may name, in table order.
-ELEMENT_PAIRS = ("Q1", "Q2", "Q2-Q1")
+ELEMENT_PAIRS = tuple(ELEMENTS)
 TABLE_MODELS = ("simple-shear", "simple-shear-distorted", "solcx")
 #: The benchmarks beyond the paper's: a curved interface (strong and weak) and a smooth viscosity.
 BEYOND_MODELS = ("inclusion", "inclusion-weak", "solkz")
 TABLE_METHODS = ("Direct", "Node", "Element", "Gauss-Hm0.5", "Gauss-Hm1", "Gauss-Hm2", "Gauss-Hm4",
                  "Gauss-Am0.5", "Gauss-Am1", "Gauss-Am2", "Gauss-Am4")
-TABLE_COLUMNS = [(e, norm, f) for e in ("Q1", "Q2") for norm in ("rms", "max") for f in ("vx", "sxy")]
 
 
 def table_columns(elements=("Q1", "Q2")) -> list[tuple[str, str, str]]:
     """Table A1's columns (element, norm, field) for the given element pairs, in table order."""
     return [(e, norm, f) for e in ELEMENT_PAIRS if e in elements for norm in ("rms", "max") for f in ("vx", "sxy")]
+
+
+#: The paper's columns: Q1 and Q2.
+TABLE_COLUMNS = table_columns()
 
 
 def _elements_of(rows) -> list[str]:

@@ -94,20 +94,23 @@ def _swarm(mesh, positions, material, viscosity, table, located=None) -> Swarm:
     return _sorted_swarm(mesh, positions, cell, local, material, table, viscosity)
 
 
-def _density_qp(disc, problem, swarm, scheme: str = "Direct"):
+def _density_qp(disc, problem, swarm, scheme: str = "Direct", fit=None):
     """``rho`` at the quadrature points from the particles, by a pre-processing scheme (Direct by default).
 
     The schemes run on a swarm that carries the densities in place of the viscosities, so that
-    ``Gauss-Am2`` is an inverse-distance-weighted arithmetic mean of the densities, and so on.
+    ``Gauss-Am2`` is an inverse-distance-weighted arithmetic mean of the densities, and so on. With a
+    mesh ``fit`` the densities follow the fitted cells, as ``Fitted``'s viscosities do.
     """
     import dataclasses
 
     from ..viscosity import project_viscosity
     from ..viscosity.direct import nearest_particle_in_cell
 
-    if scheme == "Direct":
+    if fit is None and scheme == "Direct":
         return problem.material_density[swarm.material[nearest_particle_in_cell(disc, swarm)]]
     dens = dataclasses.replace(swarm, material_viscosity=problem.material_density, particle_viscosity=None)
+    if fit is not None:
+        return project_viscosity("Fitted", disc, problem, dens, fit=fit)
     return project_viscosity(scheme, disc, problem, dens)
 
 
@@ -163,10 +166,7 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
     dict
         ``history`` (one dict per step), ``out``, ``resumed_from`` (a step, or ``None``), ``seconds``.
     """
-    import dataclasses
-
     from ..models.run import _check_names, _fit_to_particles, prepare_run, pressure_normalisation_for
-    from ..viscosity.fitted import fitted as fitted_scheme
     from ..stokes import solve_stokes
     from ..viscosity import project_viscosity, resolve_scheme
     from ..viscosity.averaging import average_viscosity
@@ -248,11 +248,7 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
         if averaging != "none":
             eta = average_viscosity(eta, s_disc, averaging)
         if problem.material_density is not None and problem.gravity is not None:
-            if fit is not None:  # the densities follow the fitted interface as the viscosities do
-                rho_qp = fitted_scheme(s_disc, s_problem, dataclasses.replace(
-                    s_swarm, material_viscosity=problem.material_density, particle_viscosity=None), fit=fit)
-            else:
-                rho_qp = _density_qp(s_disc, s_problem, s_swarm, density)
+            rho_qp = _density_qp(s_disc, s_problem, s_swarm, density, fit)
             # buoyancy relative to the lightest material: the same flow, without a hydrostatic load that a
             # moved mesh's discrete pressure cannot balance exactly (the pressure is then the dynamic one)
             f_qp = (rho_qp - rho_ref)[:, :, None] * problem.gravity[None, None, :]

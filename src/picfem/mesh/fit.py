@@ -237,7 +237,7 @@ def _fit(mesh: Mesh, positions: np.ndarray, material: np.ndarray, *, sigma: floa
         return FittedMesh(mesh, cm, (int(present[0]) if len(present) else 0,) * 2, 0, 0)
     mats = (int(present[0]), int(present[1]))
     phi = material_level_set(mesh, positions, material, mats, sigma=sigma, weights=weights)
-    xy = mesh.nodes.copy()
+    xy = mesh.nodes
     vid = vert.ravel()
     f = np.zeros(mesh.n_nodes)
     f[vid] = phi(xy[vid])
@@ -345,13 +345,13 @@ def _fit(mesh: Mesh, positions: np.ndarray, material: np.ndarray, *, sigma: floa
     if p == 2:
         q2 = _place_q2_nodes(mesh, xy, new, moved | (np.abs(f) == 0) & np.isin(np.arange(mesh.n_nodes), vid),
                               lat, phi)
-        if _valid(mesh.with_nodes(q2)):
-            new = q2
-        else:  # the mid-side nodes on the curve would fold a cell: they follow their vertices instead
-            new = _place_q2_nodes(mesh, xy, new, np.zeros(mesh.n_nodes, bool), lat, phi)
-    fitted = mesh.with_nodes(new)
-    if not _valid(fitted):
-        log.warning("the fitted mesh would fold a cell; the mesh is left as it is (Fitted runs as Direct)")
+        fitted = mesh.with_nodes(q2)
+        if not _valid(fitted):  # the mid-side nodes on the curve would fold a cell: they follow their vertices
+            fitted = mesh.with_nodes(_place_q2_nodes(mesh, xy, new, np.zeros(mesh.n_nodes, bool), lat, phi))
+    else:
+        fitted = mesh.with_nodes(new)
+    if not _valid(fitted):  # nothing moves (n_moved 0): the caller decides, and the run says so
+        log.debug("the fitted mesh would fold a cell; the mesh is left as it is")
         return FittedMesh(mesh, np.full(mesh.n_cells, -1), mats, 0, int(moved.sum()), phi)
     log.debug("fitted mesh: %d vertices moved, %d moves undone, %d cells still cut", int(moved.sum()), undone,
               int((cell_material < 0).sum()))
@@ -381,8 +381,8 @@ def _fit_graph(mesh, lat, fv, phi, mats):
     """The fit where the interface crosses every lattice column once (or every row): None where it does not.
 
     One lattice row (column) is moved onto the interface, whose crossings of the
-    columns (rows) are smoothed by a local quadratic regression over ``N^(2/3)``
-    cells; :data:`RESPACED` rows on either side are re-spaced between it and the
+    columns (rows) are smoothed by a local quadratic regression over
+    ``WIDTH_FACTOR N^WIDTH_POWER`` cells; :data:`RESPACED` rows on either side are re-spaced between it and the
     unmoved rows beyond, keeping their order. No cell is then cut.
     """
     nx, ny = mesh.shape
@@ -412,7 +412,7 @@ def _fit_graph(mesh, lat, fv, phi, mats):
         full_along = xy[L[R], axis]
         target = _local_quadratic(along, cross[:, comp], full_along, width, span)
         lo_fixed, hi_fixed = p * (row - RESPACED - 1), p * (row + RESPACED + 1)
-        col = xy[L[:, :], comp]  # (n_full_along, n_full_lines) the moving coordinate
+        col = xy[L, comp]  # (n_full_along, n_full_lines) the moving coordinate
         old_r = col[R]
         if np.any(target <= col[lo_fixed]) or np.any(target >= col[hi_fixed]):
             continue
@@ -448,7 +448,6 @@ def _place_q2_nodes(mesh, old, new, on_interface, lat, phi):
     """Mid-side nodes between two interface vertices onto the interface; the rest follow their vertices."""
     out = new.copy()
     disp = new - old
-    my, mx = lat.shape
     # mid-side nodes: odd i, even j (horizontal edges) and even i, odd j (vertical edges)
     for mids, a, b in ((lat[::2, 1::2], lat[::2, :-1:2], lat[::2, 2::2]),
                        (lat[1::2, ::2], lat[:-1:2, ::2], lat[2::2, ::2])):

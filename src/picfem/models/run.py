@@ -289,8 +289,7 @@ def _fit_to_particles(ctx, problem, disc, swarm, evaluator, *, sigma=None):
     import logging
 
     from ..mesh.fit import InterfaceFitError, fit_mesh_to_particles
-    from ..mesh.locate import inverse_map, locate_points
-    from ..particles.swarm import _sorted_swarm
+    from ..particles.swarm import relocate_swarm
 
     if sigma is not None:
         try:
@@ -317,22 +316,9 @@ def _fit_to_particles(ctx, problem, disc, swarm, evaluator, *, sigma=None):
         return problem, disc, swarm, evaluator, None
     mesh = fit.mesh
     disc = discretise(mesh, quadrature=int(round(np.sqrt(disc.n_qp))), element=disc.element_name)
-    # particles of cells that did not change keep cell and local coordinates; the others are found
-    # again, first in their old cell, then anywhere
-    touched = np.any(mesh.nodes != problem.mesh.nodes, axis=1)[problem.mesh.cells].any(axis=1)
-    idx = np.nonzero(touched[swarm.cell])[0]
-    cell, local = swarm.cell.copy(), swarm.local.copy()
-    if len(idx):
-        xi, conv = inverse_map(mesh.cell_coords[cell[idx]], mesh.element, swarm.positions[idx])
-        inside = conv & np.all(np.abs(xi) <= 1 + 1e-10, axis=1)
-        local[idx[inside]] = np.clip(xi[inside], -1.0, 1.0)
-        rest = idx[~inside]
-        if len(rest):
-            cell[rest], local[rest] = locate_points(mesh, swarm.positions[rest])
-    swarm = _sorted_swarm(mesh, swarm.positions, cell, local, swarm.material, swarm.material_viscosity,
-                          swarm.particle_viscosity)
+    swarm = relocate_swarm(swarm, mesh)
     problem = dataclasses.replace(problem, mesh=mesh)
-    if problem.exact is not None:
+    if evaluator is not None:  # the error rule on the moved mesh (a time step has none to rebuild)
         evaluator = ErrorEvaluator(mesh, problem.exact, ctx.error_rule, refine=problem.viscosity_at is None)
     return problem, disc, swarm, evaluator, fit
 

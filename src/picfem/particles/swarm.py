@@ -8,11 +8,11 @@ from functools import cached_property
 import numpy as np
 
 from ..fem.mapping import map_cell_points
-from ..mesh.locate import locate_points
+from ..mesh.locate import inverse_map, locate_points
 from ..mesh.structured import Mesh
 from .layouts import layout_points
 
-__all__ = ["Swarm", "make_swarm", "swarm_from_positions", "check_material_viscosity"]
+__all__ = ["Swarm", "make_swarm", "swarm_from_positions", "relocate_swarm", "check_material_viscosity"]
 
 
 def check_material_viscosity(table) -> np.ndarray:
@@ -112,6 +112,26 @@ def _sorted_swarm(mesh, positions, cell, local, material, table, particle_viscos
     order = np.argsort(cell, kind="stable")
     return Swarm(mesh, positions[order], cell[order], local[order], material[order], table,
                  None if particle_viscosity is None else particle_viscosity[order])
+
+
+def relocate_swarm(swarm: Swarm, mesh: Mesh) -> Swarm:
+    """The same particles on ``mesh``, a moved copy of ``swarm.mesh`` (same topology).
+
+    Particles of cells whose nodes did not move keep their cell and reference
+    coordinates; the others are found again, first in their old cell, then anywhere.
+    """
+    touched = np.any(mesh.nodes != swarm.mesh.nodes, axis=1)[swarm.mesh.cells].any(axis=1)
+    idx = np.nonzero(touched[swarm.cell])[0]
+    cell, local = swarm.cell.copy(), swarm.local.copy()
+    if len(idx):
+        xi, conv = inverse_map(mesh.cell_coords[cell[idx]], mesh.element, swarm.positions[idx])
+        inside = conv & np.all(np.abs(xi) <= 1 + 1e-10, axis=1)
+        local[idx[inside]] = np.clip(xi[inside], -1.0, 1.0)
+        rest = idx[~inside]
+        if len(rest):
+            cell[rest], local[rest] = locate_points(mesh, swarm.positions[rest])
+    return _sorted_swarm(mesh, swarm.positions, cell, local, swarm.material, swarm.material_viscosity,
+                         swarm.particle_viscosity)
 
 
 def swarm_from_positions(mesh: Mesh, positions, material, material_viscosity) -> Swarm:

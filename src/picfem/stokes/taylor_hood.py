@@ -24,7 +24,9 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from .assembly import assemble_vector, divergence_local, load_local, viscous_local
+from ..fem.mapping import gradient
+from .assembly import (assemble_matrix, assemble_vector, divergence_local, load_local, pressure_mass_local,
+                       viscous_local)
 from .bc import constrained_dofs
 from .discretisation import Discretisation
 from .linsolve import SingularSystemError, factorize, symmetric_matvec
@@ -35,13 +37,7 @@ log = logging.getLogger(__name__)
 
 
 def _pressure_mass(disc: Discretisation) -> sp.csr_matrix:
-    psi = disc.psi_qp
-    local = np.swapaxes(disc.qp.dV[:, :, None] * psi, 1, 2) @ psi  # (c, 4, 4)
-    pd = disc.pressure_dofs
-    rows = np.broadcast_to(pd[:, :, None], local.shape).ravel()
-    cols = np.broadcast_to(pd[:, None, :], local.shape).ravel()
-    n = disc.n_pressure_dofs
-    return sp.csr_matrix((local.ravel(), (rows, cols)), shape=(n, n))
+    return assemble_matrix(disc.pressure_dofs, pressure_mass_local(disc), disc.n_pressure_dofs)
 
 
 def solve_taylor_hood(disc: Discretisation, eta: np.ndarray, bcs, f_qp, *, solver: str, tol: float,
@@ -113,8 +109,6 @@ def solve_taylor_hood(disc: Discretisation, eta: np.ndarray, bcs, f_qp, *, solve
     p_vec[keep_p] = x[n_f:]
 
     # ||P div u|| / ||grad u||, P the L2 projection onto the continuous pressure space
-    from ..fem.mapping import gradient
-
     r_div = B @ u
     Mp = _pressure_mass(disc)
     from scipy.sparse.linalg import splu

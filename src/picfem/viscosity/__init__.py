@@ -13,10 +13,10 @@ def project_viscosity(name: str, disc, problem, swarm=None, **options):
     spec, implied = resolve_scheme(name)
     if spec.needs_particles and swarm is None:
         raise ValueError(f"viscosity scheme {name!r} needs particles")
-    accepted = [p.name for p in inspect.signature(spec.fn).parameters.values() if p.kind is p.KEYWORD_ONLY]
-    if spec.moves_mesh:  # the fit is the run's to pass, not an option
-        accepted = [a for a in accepted if a != "fit"]
-    unknown = sorted(set(options) - set(accepted) - set(implied) - ({"fit"} if spec.moves_mesh else set()))
+    internal = {"fit"} if spec.moves_mesh else set()  # the run passes the mesh's fit; it is no option
+    accepted = [p.name for p in inspect.signature(spec.fn).parameters.values()
+                if p.kind is p.KEYWORD_ONLY and p.name not in internal]
+    unknown = sorted(set(options) - set(accepted) - set(implied) - internal)
     if unknown:
         raise ValueError(f"viscosity scheme {name!r} has no option {unknown[0]!r}; "
                          f"its options: {[a for a in accepted if a not in implied] or 'none'}")
