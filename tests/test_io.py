@@ -38,3 +38,15 @@ def test_fields_read_back_with_meshio(tmp_path, element):
 
 def test_second_invariant():
     assert second_invariant(np.array([[3.0, -3.0, 4.0]])) == pytest.approx(5.0)
+
+
+def test_a_two_valued_stress_goes_out_as_point_and_cell_data(tmp_path):
+    r = run_model("inclusion", n=15, param=0.35, viscosity="Fitted", recovery="sides")
+    m = meshio.read(write_run(r, tmp_path)[0])
+    mesh = r.problem.mesh
+    assert np.allclose(m.points[:, :2], mesh.nodes)  # the moved mesh
+    side = m.cell_data["stress_side"][0]
+    assert side.shape == (mesh.n_cells, 9)
+    assert np.allclose(side[:, 1], r.stress_nodes[..., 2].mean(axis=1))
+    assert np.allclose(m.cell_data["stress_II_side"][0], second_invariant(r.stress_nodes.mean(axis=1)))
+    assert m.point_data["stress"].shape == (mesh.n_nodes, 9)

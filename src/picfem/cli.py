@@ -125,7 +125,9 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pressure-normalisation", dest="pressure_normalisation", default=None,
                    help="where the model fixes the pressure up to a constant only: volume (zero mean, the default) "
                         "or surface (zero mean on the top boundary, ASPECT's default)")
-    p.add_argument("--recovery", default="nodal", help="stress recovery: nodal, l2, spr, none; default nodal")
+    p.add_argument("--recovery", default="nodal",
+                   help="stress recovery: nodal, l2, spr, sides (nodal averaging per material side: two-valued on "
+                        "the interface), none; default nodal")
     p.add_argument("--scheme-option", action="append", default=[], metavar="KEY=VALUE",
                    help="an option of the viscosity scheme, repeatable: integral=particles (Node: eq. 18 as a sum "
                         "over particles), weighting=particles (Element: weight by particle counts)")

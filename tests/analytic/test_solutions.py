@@ -219,3 +219,49 @@ def test_solkz_bad_parameters():
         SolKz(B=np.inf)
     with pytest.raises(ValueError, match="n_x"):
         SolKz(n_x=0)
+
+
+@pytest.mark.parametrize("model, at_interface", [
+    ("inclusion", lambda ex, t: ex.centre + ex.r_c * np.column_stack([np.cos(t), np.sin(t)])),
+    ("solcx", lambda ex, t: np.column_stack([np.full_like(t, ex.x_c), t / (2 * np.pi)])),
+    ("simple-shear", lambda ex, t: np.column_stack([t / np.pi - 1, np.full_like(t, ex.y_i)])),
+])
+def test_each_regions_formula_extends_across_the_interface(model, at_interface):
+    from picfem.models import build_problem
+
+    problem = build_problem(model, n=16, param=0.35)
+    ex = problem.exact
+    # the model's materials are the exact solution's regions
+    pts = np.column_stack([rng.uniform(*ex.bounds[:2], 500), rng.uniform(*ex.bounds[2:], 500)])
+    assert np.array_equal(problem.material_at(pts), ex.region(pts))
+    # each region's own formula, forced everywhere, is the solution where the region holds
+    for r in (0, 1):
+        mine = ex.region(pts) == r
+        forced = ex.fields(pts, region=np.full(len(pts), r))
+        assert np.allclose(forced[mine], ex.fields(pts[mine]))
+    # on the interface both formulas give the same velocity and traction; tau_xy jumps where it should
+    t = np.linspace(0.1, 6.2, 40)
+    on = at_interface(ex, t)
+    f0, f1 = (ex.fields(on, region=np.full(len(on), r)) for r in (0, 1))
+    scale = np.abs(f1[:, :2]).max()
+    assert np.allclose(f0[:, :2], f1[:, :2], atol=1e-10 * scale)
+    if model == "inclusion":
+        normal = (on - ex.centre) / ex.r_c
+    elif model == "solcx":
+        normal = np.tile([1.0, 0.0], (len(on), 1))
+    else:
+        normal = np.tile([0.0, 1.0], (len(on), 1))
+
+    def traction(f):
+        sxx, syy, sxy, p = f[:, 3], f[:, 4], f[:, 5], f[:, 2]
+        return np.column_stack([(sxx - p) * normal[:, 0] + sxy * normal[:, 1],
+                                sxy * normal[:, 0] + (syy - p) * normal[:, 1]])
+
+    assert np.allclose(traction(f0), traction(f1), atol=1e-8 * np.abs(traction(f1)).max())
+    if model == "inclusion":
+        assert np.abs(f0[:, 5] - f1[:, 5]).max() > 0.1 * np.abs(f0[:, 5]).max()
+
+
+def test_a_solution_without_regions_says_so():
+    with pytest.raises(ValueError, match="no material regions"):
+        SolKz().fields(np.zeros((3, 2)), region=np.zeros(3, dtype=int))

@@ -81,3 +81,34 @@ def test_unknown_recovery():
     with pytest.raises(ValueError, match="spr"):
         recover(sol, "patchy")
     assert recover(sol, "none") is None
+
+
+def test_sides_recovery_keeps_each_materials_stress_apart():
+    # SolCx with the jump on a cell edge and the exact viscosity: each side's cells are of one viscosity.
+    # tau_xx jumps there (a factor of the contrast); averaged per side, the interface nodes carry each side's
+    # value, and the maximum error (measured per side) converges, where plain nodal averaging's does not
+    from picfem.analysis.errors import ErrorEvaluator
+    from picfem.models import run_model
+    from picfem.recovery.sides import cell_sides, node_mean
+
+    errs = {"nodal": [], "sides": []}
+    ns = (16, 32, 64)
+    for n in ns:
+        r = run_model("solcx", n=n, interface=0.5, viscosity="exact", recovery="none")
+        mesh, ex, sol = r.problem.mesh, r.problem.exact, r.solution
+        regions = ex.region(mesh.cell_centres)
+        ev = ErrorEvaluator(mesh, ex, cell_region=regions)
+        for rec in errs:
+            errs[rec].append(ev(sol, recover(sol, rec))["max_normalised"]["sxx"])
+        side = cell_sides(sol.eta_qp)
+        assert len(np.unique(side)) == 2 and np.array_equal(side, regions)
+        two = recover(sol, "sides")
+        assert two.shape == (mesh.n_cells, mesh.cell_dof_nodes.shape[1], 3)
+        # away from the interface the two recoveries agree; at it, nodal is the mean of the two sides (weighted)
+        far = np.abs(mesh.cell_centres[:, 0] - 0.5) > 2.0 / n
+        one = recover(sol, "nodal")
+        assert np.allclose(two[far], one[mesh.cell_dof_nodes[far]])
+        assert node_mean(two, mesh).shape == one.shape
+    rate = lambda e: np.polyfit(np.log(1.0 / np.array(ns)), np.log(e), 1)[0]  # noqa: E731
+    assert rate(errs["sides"]) > 0.8
+    assert rate(errs["nodal"]) < 0.3 and errs["nodal"][-1] > 5 * errs["sides"][-1]

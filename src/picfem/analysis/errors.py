@@ -48,9 +48,10 @@ def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_p
     Parameters
     ----------
     sol : StokesSolution
-    stress_nodes : (n_dof_nodes, 3) ndarray or None
-        Recovered nodal stress; ``None`` for the raw stress ``2 eta edot``
-        with ``eta`` from the nearest quadrature point of the cell.
+    stress_nodes : (n_dof_nodes, 3) or (n_cells, n_cell_nodes, 3) ndarray, or None
+        Recovered nodal stress (per cell where it is two-valued on an
+        interface, as the ``sides`` recovery's); ``None`` for the raw stress
+        ``2 eta edot`` with ``eta`` from the nearest quadrature point of the cell.
     cells : (n,) ndarray of int
     ref_points : (n_pts, 2) ndarray
     cv : CellValues, optional
@@ -77,7 +78,7 @@ def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_p
         eta = sol.eta_qp[cells][:, nearest]
         s = np.stack([2 * eta * L[..., 0, 0], 2 * eta * L[..., 1, 1], eta * (L[..., 0, 1] + L[..., 1, 0])], -1)
     else:
-        s = cv.N[None] @ np.take(stress_nodes, dofn, axis=0)
+        s = cv.N[None] @ (stress_nodes[cells] if stress_nodes.ndim == 3 else np.take(stress_nodes, dofn, axis=0))
     return cv, np.concatenate([vel, p[..., None], s], axis=-1)
 
 
@@ -105,10 +106,34 @@ class ErrorEvaluator:
         Use the fine rule where the exact viscosity is not uniform in a cell
         (a material interface). Off for a smooth viscosity field, whose every
         cell would otherwise count.
+    cell_region : (n_cells,) ndarray of int, optional
+        Measure per material side: the material region each cell holds in the
+        run (-1 where the run's own interface still cuts the cell). Every point
+        of such a cell, and each of its nodes, is measured against that
+        region's exact solution, extended across the true interface where the
+        run's interface lies a little off it; the nodes are measured cell by
+        cell, so that a stress two-valued on the interface is measured on each
+        side. For an exact solution with regions (``exact.has_regions``).
     """
 
-    def __init__(self, mesh, exact, rule: ErrorRule = ErrorRule(), *, refine: bool = True):
+    def __init__(self, mesh, exact, rule: ErrorRule = ErrorRule(), *, refine: bool = True, cell_region=None):
         self.mesh = mesh
+        self.exact = exact
+        if cell_region is not None:
+            if not getattr(exact, "has_regions", False):
+                raise ValueError(f"{type(exact).__name__} has no material regions to measure per side")
+            cell_region = np.asarray(cell_region, dtype=np.int64)
+            if cell_region.shape != (mesh.n_cells,):
+                raise ValueError(f"cell_region must have shape ({mesh.n_cells},), got {cell_region.shape}")
+        self.cell_region = cell_region
+
+        def exact_at(cells, x):  # x (len(cells), n_pts, 2): the exact fields, by each cell's region where given
+            pts = x.reshape(-1, 2)
+            if cell_region is None:
+                return exact_fields(exact, pts)
+            given = np.repeat(cell_region[cells], x.shape[1])
+            return exact.fields(pts, region=np.where(given >= 0, given, exact.region(pts)))
+
         base = composite_rule(*rule.base)
         fine = composite_rule(*rule.fine)
         cv = cell_values(mesh.cell_coords, mesh.element, base.points, gradients=False, uniform=mesh.uniform_cells)
@@ -120,16 +145,19 @@ class ErrorEvaluator:
         kept = _subset(cv, keep)
         # (cells, reference points, mapped rule, weights, exact fields, role) per part; the base rule
         # (4 x 4 Gauss) also gives ASPECT's norms, which use it on every cell, mixed or not
-        self._parts = [(np.nonzero(keep)[0], base.points, kept, (kept.detJ * base.weights[None, :]).reshape(-1),
-                        exact_fields(exact, kept.x.reshape(-1, 2)), "both")]
+        kept_cells = np.nonzero(keep)[0]
+        self._parts = [(kept_cells, base.points, kept, (kept.detJ * base.weights[None, :]).reshape(-1),
+                        exact_at(kept_cells, kept.x), "both")]
         if len(mixed):
             cvf = cell_values(mesh.cell_coords[mixed], mesh.element, fine.points, gradients=False)
             self._parts.append((mixed, fine.points, cvf, (cvf.detJ * fine.weights[None, :]).reshape(-1),
-                                exact_fields(exact, cvf.x.reshape(-1, 2)), "paper"))
+                                exact_at(mixed, cvf.x), "paper"))
             cvm = _subset(cv, ~keep)
             self._parts.append((mixed, base.points, cvm, (cvm.detJ * base.weights[None, :]).reshape(-1),
-                                exact_fields(exact, cvm.x.reshape(-1, 2)), "aspect"))
+                                exact_at(mixed, cvm.x), "aspect"))
         self._ana_nodes = exact_fields(exact, mesh.nodes)
+        self._exact_at = exact_at
+        self._ana_cell_nodes = None  # each cell's nodes, by its region: built when first needed
 
     def __call__(self, sol: StokesSolution, stress_nodes) -> dict:
         """RMS and maximum errors of ``vx, vy, p, tau_xx, tau_yy, tau_xy``.
@@ -169,12 +197,23 @@ class ErrorEvaluator:
             np.maximum(emax, np.abs(d).max(axis=0), out=emax)
             np.maximum(amax, np.abs(ana).max(axis=0), out=amax)
 
-        # nodes: velocity and recovered stress (pressure lives in cells)
-        ana_n = self._ana_nodes
-        num_n = np.full_like(ana_n, np.nan)
-        num_n[:, :2] = sol.velocity[mesh.node_dof]
-        if stress_nodes is not None:
-            num_n[:, 3:] = stress_nodes[mesh.node_dof]
+        # nodes: velocity and recovered stress (pressure lives in cells); cell by cell where measured per side
+        # or where the stress is two-valued
+        if self.cell_region is not None or (stress_nodes is not None and stress_nodes.ndim == 3):
+            if self._ana_cell_nodes is None:
+                self._ana_cell_nodes = self._exact_at(np.arange(mesh.n_cells), mesh.cell_coords)
+            ana_n = self._ana_cell_nodes
+            dofn = mesh.cell_dof_nodes.ravel()
+            num_n = np.full_like(ana_n, np.nan)
+            num_n[:, :2] = sol.velocity[dofn]
+            if stress_nodes is not None:
+                num_n[:, 3:] = stress_nodes.reshape(-1, 3) if stress_nodes.ndim == 3 else stress_nodes[dofn]
+        else:
+            ana_n = self._ana_nodes
+            num_n = np.full_like(ana_n, np.nan)
+            num_n[:, :2] = sol.velocity[mesh.node_dof]
+            if stress_nodes is not None:
+                num_n[:, 3:] = stress_nodes[mesh.node_dof]
         dn = np.abs(ana_n - num_n)
         has = ~np.isnan(dn[0])
         emax[has] = np.maximum(emax[has], dn[:, has].max(axis=0))
@@ -194,9 +233,9 @@ class ErrorEvaluator:
 
 
 def compute_errors(sol: StokesSolution, exact, stress_nodes, *, rule: ErrorRule = ErrorRule(),
-                   refine: bool = True) -> dict:
+                   refine: bool = True, cell_region=None) -> dict:
     """RMS and maximum errors of ``vx, vy, p, tau_xx, tau_yy, tau_xy`` (see :class:`ErrorEvaluator`)."""
-    return ErrorEvaluator(sol.disc.mesh, exact, rule, refine=refine)(sol, stress_nodes)
+    return ErrorEvaluator(sol.disc.mesh, exact, rule, refine=refine, cell_region=cell_region)(sol, stress_nodes)
 
 
 def _subset(cv, keep):

@@ -76,7 +76,8 @@ def _elements_of(rows) -> list[str]:
 
 def _methods_of(rows) -> list[str]:
     """Table A1's methods, then any other method present (``Fitted``), in that order."""
-    present = {r.get("method", r.get("viscosity")) for r in rows}
+    present = {r.get("method", r.get("viscosity")) for r in _table_summaries(rows)} if rows and "recovery" in rows[0] \
+        else {r.get("method", r.get("viscosity")) for r in rows}
     return list(TABLE_METHODS) + sorted(m for m in present if m not in TABLE_METHODS and m is not None)
 
 
@@ -121,7 +122,9 @@ def table_a1_cases(*, quick=False, models=None, elements=None, methods=None, rec
     ``quick`` keeps every model, element and method but uses
     :data:`QUICK_ENSEMBLES` and the three smallest N. ``elements`` may add
     ``Q2-Q1`` to the paper's Q1 and Q2; ``averaging`` applies one cell-wise
-    averaging (:mod:`picfem.viscosity.averaging`) to every method.
+    averaging (:mod:`picfem.viscosity.averaging`) to every method. A method
+    that moves the mesh onto the interface (``Fitted``) runs with nodal
+    averaging per material side (``sides``) too, its row "Fitted + sides".
     """
     models = list(models or TABLE_MODELS)
     elements = list(elements or ("Q1", "Q2"))
@@ -133,11 +136,32 @@ def table_a1_cases(*, quick=False, models=None, elements=None, methods=None, rec
         for element in elements:
             ns = n_values if n_values is not None else N_VALUES[element][: 3 if quick else 4]
             for method in methods:
+                recoveries = [recovery] + (["sides"] if recovery == "nodal" and _moves_mesh(method) else [])
                 for n in ns:
                     for p in members:
-                        cases.append(Case(model, element, int(n), None if p is None else float(p), method, recovery,
-                                          ppc, layout, 0, averaging))
+                        for r in recoveries:
+                            cases.append(Case(model, element, int(n), None if p is None else float(p), method, r,
+                                              ppc, layout, 0, averaging))
     return cases
+
+
+def _moves_mesh(method: str) -> bool:
+    from ..viscosity import resolve_scheme
+
+    return bool(resolve_scheme(method)[0].moves_mesh)
+
+
+def _table_summaries(summaries) -> list[dict]:
+    """The runs a rates table shows: nodal averaging at 32 ppc, and per-side averaging as a method of its own."""
+    out = []
+    for s in summaries:
+        if s.get("ppc") != 32:
+            continue
+        if s["recovery"] == "nodal":
+            out.append(s)
+        elif s["recovery"] == "sides":
+            out.append({**s, "viscosity": f"{s['viscosity']} + sides"})
+    return out
 
 
 def beyond_cases(*, quick=False, elements=None, methods=None, recovery="nodal", ppc=32, layout="spacefiller",
@@ -381,7 +405,7 @@ def table_a1_rows(summaries) -> list[dict]:
     """Long-form Table A1 rows with our rate beside the paper's (nodal averaging, 32 ppc)."""
     paper = paper_table_a1()
     ours = {(r["model"], r["method"], r["element"], r["norm"], r["field"]): r["rate"]
-            for r in rates_table([s for s in summaries if s["recovery"] == "nodal" and s.get("ppc") == 32])}
+            for r in rates_table(_table_summaries(summaries))}
     rows = []
     columns = table_columns(_elements_of(summaries))
     for model in TABLE_MODELS:
@@ -403,7 +427,7 @@ def _f(v):
 def beyond_rows(summaries) -> list[dict]:
     """Rows of the beyond-the-paper table, in Table A1's layout (no paper values)."""
     ours = {(r["model"], r["method"], r["element"], r["norm"], r["field"]): r["rate"]
-            for r in rates_table([s for s in summaries if s["recovery"] == "nodal" and s.get("ppc") == 32])}
+            for r in rates_table(_table_summaries(summaries))}
     return [{"model": model, "method": method, "element": e, "norm": n, "field": f, "rate": ours.get((model, method, e, n, f)),
              "paper_rate": None, "difference": None}
             for model in BEYOND_MODELS for method in _methods_of(summaries)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 __all__ = ["ExactSolution", "as_points"]
@@ -25,6 +27,9 @@ class ExactSolution:
     """
 
     bounds: tuple[float, float, float, float]
+    #: Whether the solution is piecewise, by material region (:meth:`region`), so that each region's formula can
+    #: be evaluated on the other side of the interface too (``fields(xy, region=...)``).
+    has_regions: bool = False
 
     def velocity(self, xy) -> np.ndarray:  # (n, 2)
         raise NotImplementedError
@@ -41,12 +46,31 @@ class ExactSolution:
     def body_force(self, xy) -> np.ndarray:  # (n, 2)
         return np.zeros((len(as_points(xy)), 2))
 
-    def fields(self, xy) -> np.ndarray:
-        """(n, 6) ``vx, vy, p, tau_xx, tau_yy, tau_xy`` at points."""
+    def region(self, xy) -> np.ndarray:  # (n,) int: the material region (the model's material index) of each point
+        raise NotImplementedError(f"{type(self).__name__} has no material regions")
+
+    def fields(self, xy, region=None) -> np.ndarray:
+        """(n, 6) ``vx, vy, p, tau_xx, tau_yy, tau_xy`` at points.
+
+        ``region`` (n,) int, optional: evaluate each point with the formula of that
+        material region instead of its own (the region's solution extended
+        across the interface); for solutions with :attr:`has_regions`.
+        """
+        if region is not None:
+            return self._in_regions(region).fields(xy)
         xy = as_points(xy)
         v = self.velocity(xy)
         s = self.stress(xy)
         return np.column_stack([v[:, 0], v[:, 1], self.pressure(xy), s[:, 0, 0], s[:, 1, 1], s[:, 0, 1]])
+
+    def _in_regions(self, region) -> "ExactSolution":
+        """A copy whose :meth:`region` answers ``region`` (n,) for the next points it is asked about."""
+        if not self.has_regions:
+            raise ValueError(f"{type(self).__name__} has no material regions to evaluate fields in")
+        forced = copy.copy(self)
+        given = np.asarray(region, dtype=np.int64)
+        forced.region = lambda _xy: given  # every method asks region() of the same points
+        return forced
 
     def stress(self, xy) -> np.ndarray:
         """(n, 2, 2) deviatoric stress ``tau = 2 eta edot``."""

@@ -84,8 +84,11 @@ class Inclusion(ExactSolution):
         xy = as_points(xy)
         return (xy[:, 0] - self.centre[0]) + 1j * (xy[:, 1] - self.centre[1])
 
-    def _inside(self, z):
-        return np.abs(z) < self.r_c
+    has_regions = True
+
+    def region(self, xy):
+        """1 inside the disc (the model's material 1), 0 outside."""
+        return (np.abs(self._z(xy)) < self.r_c).astype(np.int64)
 
     def _inner_rate(self):
         return 2.0 * self.eta_m / (self.eta_m + self.eta_c) * self.eps
@@ -93,7 +96,7 @@ class Inclusion(ExactSolution):
     def velocity(self, xy):
         z = self._z(xy)
         out = np.empty((len(z), 2))
-        ins = self._inside(z)
+        ins = self.region(xy) == 1
         zi = z[ins]
         e_in = self._inner_rate()
         out[ins, 0], out[ins, 1] = e_in * zi.real, -e_in * zi.imag
@@ -109,7 +112,7 @@ class Inclusion(ExactSolution):
     def pressure(self, xy):
         z = self._z(xy)
         p = np.zeros(len(z))
-        out = ~self._inside(z)
+        out = self.region(xy) != 1
         p[out] = -2.0 * (2 * self.eps * self.A * self.r_c**2 / z[out] ** 2).real
         return p - self.p_mean
 
@@ -123,7 +126,7 @@ class Inclusion(ExactSolution):
     def strain_rate(self, xy):
         z = self._z(xy)
         out = np.zeros((len(z), 2, 2))
-        ins = self._inside(z)
+        ins = self.region(xy) == 1
         e_in = self._inner_rate()
         out[ins, 0, 0], out[ins, 1, 1] = e_in, -e_in
         t = self._stress_complex(z[~ins]) / (2 * self.eta_m)
@@ -132,7 +135,7 @@ class Inclusion(ExactSolution):
         return out
 
     def viscosity(self, xy):
-        return np.where(self._inside(self._z(xy)), self.eta_c, self.eta_m)
+        return np.where(self.region(xy) == 1, self.eta_c, self.eta_m)
 
     def _box_mean_pressure(self, box, n_gauss: int = 64) -> float:
         xmin, xmax, ymin, ymax = map(float, box)

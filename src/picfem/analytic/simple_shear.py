@@ -50,14 +50,19 @@ class SimpleShear(ExactSolution):
         h1, h2 = 1.0 - y_i, 1.0 + y_i
         self.tau = 2.0 * self.v0 / (h1 / self.eta_top + h2 / self.eta_bottom)
 
+    has_regions = True
+
+    def region(self, xy):
+        """1 above the interface (the model's material 1), 0 below."""
+        return (as_points(xy)[:, 1] > self.y_i).astype(np.int64)
+
     def viscosity(self, xy):
-        y = as_points(xy)[:, 1]
-        return np.where(y > self.y_i, self.eta_top, self.eta_bottom)
+        return np.where(self.region(xy) == 1, self.eta_top, self.eta_bottom)
 
     def velocity(self, xy):
         y = as_points(xy)[:, 1]
         vx = np.where(
-            y > self.y_i,
+            self.region(xy) == 1,
             self.v0 - self.tau / self.eta_top * (1.0 - y),
             -self.v0 + self.tau / self.eta_bottom * (1.0 + y),
         )

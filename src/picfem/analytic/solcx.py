@@ -95,13 +95,20 @@ class SolCx(ExactSolution):
         r[7] = eb * (pb[xc, 3] - 3 * PI**2 * pb[xc, 1]) - ea * (pa[xc, 3] - 3 * PI**2 * pa[xc, 1])
         return np.linalg.solve(M, r).reshape(2, 4)
 
-    def _Psi(self, x: np.ndarray, k: int) -> np.ndarray:
-        """k-th derivative of Psi at ``x`` (n,)."""
-        return self._Psi_all(x, k + 1)[k]
+    has_regions = True
 
-    def _Psi_all(self, x: np.ndarray, kmax: int = 4) -> list[np.ndarray]:
-        """Psi and its derivatives up to order ``kmax - 1`` at ``x`` (n,)."""
-        right = x >= self.x_c
+    def region(self, xy):
+        """1 right of the interface (``x >= x_c``, the model's material 1), 0 left."""
+        return (as_points(xy)[:, 0] >= self.x_c).astype(np.int64)
+
+    def _Psi(self, xy: np.ndarray, k: int) -> np.ndarray:
+        """k-th derivative of Psi at the points ``xy`` (n, 2)."""
+        return self._Psi_all(xy, k + 1)[k]
+
+    def _Psi_all(self, xy: np.ndarray, kmax: int = 4) -> list[np.ndarray]:
+        """Psi and its derivatives up to order ``kmax - 1`` at the points ``xy`` (n, 2), each by its region."""
+        x = xy[:, 0]
+        right = self.region(xy) == 1
         a, b, c, d = self._coef[right.astype(np.intp)].T
         eta = np.where(right, self.eta_b, self.eta_a)
         s = x - self.x_c
@@ -118,10 +125,12 @@ class SolCx(ExactSolution):
             out.append(hom - PI**k * trig[k] / (4 * PI**3 * eta))
         return out
 
-    def fields(self, xy):
+    def fields(self, xy, region=None):
+        if region is not None:
+            return self._in_regions(region).fields(xy)
         xy = as_points(xy)
         x, y = xy[:, 0], xy[:, 1]
-        P0, P1, P2, P3 = self._Psi_all(x)
+        P0, P1, P2, P3 = self._Psi_all(xy)
         eta = self.viscosity(xy)
         cy, sy = np.cos(PI * y), np.sin(PI * y)
         out = np.empty((len(x), 6))
@@ -134,8 +143,7 @@ class SolCx(ExactSolution):
         return out
 
     def viscosity(self, xy):
-        x = as_points(xy)[:, 0]
-        return np.where(x >= self.x_c, self.eta_b, self.eta_a)
+        return np.where(self.region(xy) == 1, self.eta_b, self.eta_a)
 
     def body_force(self, xy):
         xy = as_points(xy)
@@ -146,20 +154,20 @@ class SolCx(ExactSolution):
     def velocity(self, xy):
         xy = as_points(xy)
         x, y = xy[:, 0], xy[:, 1]
-        return np.column_stack([PI * np.cos(PI * y) * self._Psi(x, 0), -np.sin(PI * y) * self._Psi(x, 1)])
+        return np.column_stack([PI * np.cos(PI * y) * self._Psi(xy, 0), -np.sin(PI * y) * self._Psi(xy, 1)])
 
     def pressure(self, xy):
         xy = as_points(xy)
         x, y = xy[:, 0], xy[:, 1]
         eta = self.viscosity(xy)
-        return np.cos(PI * y) * (eta * (self._Psi(x, 3) - PI**2 * self._Psi(x, 1)) - np.cos(PI * x)) / PI
+        return np.cos(PI * y) * (eta * (self._Psi(xy, 3) - PI**2 * self._Psi(xy, 1)) - np.cos(PI * x)) / PI
 
     def strain_rate(self, xy):
         xy = as_points(xy)
         x, y = xy[:, 0], xy[:, 1]
         e = np.empty((len(xy), 2, 2))
-        exx = PI * np.cos(PI * y) * self._Psi(x, 1)
-        exy = -0.5 * np.sin(PI * y) * (self._Psi(x, 2) + PI**2 * self._Psi(x, 0))
+        exx = PI * np.cos(PI * y) * self._Psi(xy, 1)
+        exy = -0.5 * np.sin(PI * y) * (self._Psi(xy, 2) + PI**2 * self._Psi(xy, 0))
         e[:, 0, 0] = exx
         e[:, 1, 1] = -exx
         e[:, 0, 1] = exy

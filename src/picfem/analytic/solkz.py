@@ -147,8 +147,10 @@ class SolKz(ExactSolution):
         eta = np.exp(2 * self.B * y)
         return (2 * self.k * eta * self.psi(y, 1) - self._T(y, 1) / self.k) * np.cos(self.k * x)
 
-    def fields(self, xy):
+    def fields(self, xy, region=None):
         """(n, 6) ``vx, vy, p, tau_xx, tau_yy, tau_xy``, with the exponentials of Psi computed once."""
+        if region is not None:
+            return self._in_regions(region).fields(xy)  # a smooth field has no regions: a clear error
         xy = as_points(xy)
         x, y = xy[:, 0], xy[:, 1]
         E = np.exp(np.outer(y, self.roots))

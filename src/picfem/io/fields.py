@@ -59,13 +59,19 @@ def write_run(result, out_dir, *, stem: str | None = None, particles: bool = Tru
     points = np.column_stack([mesh.nodes, np.zeros(mesh.n_nodes)])
     v = sol.node_velocity * vel_factor
     point_data = {"velocity": np.column_stack([v, np.zeros(mesh.n_nodes)])}
-    if result.stress_nodes is not None:
-        sn = result.stress_nodes[mesh.node_dof] * factor
-        point_data["stress"] = _tensor9(sn)
-        point_data["stress_II"] = second_invariant(sn)
     cell_type = "quad" if mesh.degree == 1 else "quad9"
     eta_cell = (sol.eta_qp * sol.disc.qp.dV).sum(1) / sol.disc.qp.dV.sum(1)
     cell_data = {"viscosity": [eta_cell], "pressure": [sol.cell_pressure() * factor]}
+    if result.stress_nodes is not None:
+        from ..recovery.sides import node_mean
+
+        sn = node_mean(result.stress_nodes, mesh)[mesh.node_dof] * factor
+        point_data["stress"] = _tensor9(sn)
+        point_data["stress_II"] = second_invariant(sn)
+        if result.stress_nodes.ndim == 3:  # two-valued on the interface: each cell's own side, as cell data
+            sc = result.stress_nodes.mean(axis=1) * factor
+            cell_data["stress_side"] = [_tensor9(sc)]
+            cell_data["stress_II_side"] = [second_invariant(sc)]
     p_nodes = sol.nodal_pressure()
     if p_nodes is not None:  # Q2-Q1: the continuous pressure, at the nodes too
         point_data["pressure"] = p_nodes * factor

@@ -207,8 +207,14 @@ def fit_mesh_to_particles(mesh: Mesh, positions: np.ndarray, material: np.ndarra
         same = ~np.any(fit.mesh.nodes != mesh.nodes, axis=1)[mesh.cells].any(axis=1)
         wrong = int(np.count_nonzero(same & ((pure_low & (fit.cell_material == hi))
                                              | (pure_high & (fit.cell_material == lo)))))
-        if wrong == 0 or lo == hi:
+        # a material the particles carry must keep cells of its own (a region a few cells across can vanish)
+        cm = fit.cell_material
+        vanished = lo != hi and not (np.any((cm == lo) | (cm < 0)) and np.any((cm == hi) | (cm < 0)))
+        if (wrong == 0 and not vanished) or lo == hi:
             return fit
+        if s <= 0.5 and vanished:
+            raise InterfaceFitError("the fitted mesh leaves one material no cell at any smoothing: its region is "
+                                    "thinner than the reconstruction can follow")
         if s <= 0.5:
             raise InterfaceFitError(f"the reconstructed interface misses the particles in {wrong} cell(s) even "
                                     "with half a cell of smoothing: a feature of the geometry is thinner than "
@@ -244,6 +250,9 @@ def _fit(mesh: Mesh, positions: np.ndarray, material: np.ndarray, *, sigma: floa
     graph = _fit_graph(mesh, lat, f.reshape(lat.shape)[::p, ::p], phi, mats)
     if graph is not None:
         return graph
+    closed = _fit_closed(mesh, lat, positions, material, mats, sigma=sigma, weights=weights)
+    if closed is not None:
+        return closed
 
     # the lattice's edges (a, b) and whether each runs along x
     h_edges = np.stack([vert[:, :-1].ravel(), vert[:, 1:].ravel()], axis=1)
@@ -441,6 +450,120 @@ def _fit_graph(mesh, lat, fv, phi, mats):
         log.debug("fitted mesh: interface along lattice %s %d, %d nodes moved", "row" if axis == 0 else "column",
                   row, int(np.count_nonzero(np.any(nodes != xy, axis=1))))
         return FittedMesh(fitted, cell_material, mats, int(n_lines), 0, phi)
+    return None
+
+
+#: The closed fit's level set is smoothed over at most this many cells: the regression along the loop does the
+#: rest, without the inward shift that a wide smoothing gives a curved interface (about sigma^2 / 2 R).
+CLOSED_SIGMA = 0.75
+#: The lattice loop's half-width, as a fraction of the region's equivalent radius (area / pi)^(1/2) in cells.
+CLOSED_HALF_FRACTION = 0.85
+
+
+def _fit_closed(mesh, lat, positions, material, mats, *, sigma=None, weights=None):
+    """The fit where one material is a single region away from the box's sides: None where it is not.
+
+    A square loop of lattice vertices, centred on the vertex nearest the
+    region's centroid and of half-width ``CLOSED_HALF_FRACTION`` times the
+    region's equivalent radius, is mapped onto the interface along rays from
+    that vertex: the loop's crossings of the rays (of a level set smoothed over
+    at most ``CLOSED_SIGMA`` cells) are smoothed by a local quadratic regression
+    in the ray's angle, over the window of :func:`_fit_graph` along the loop, and
+    corrected for the smoothing's inward shift of a curved level (curvature times
+    half the smoothing's variance), and every node within :data:`RESPACED` rings of the loop moves along its ray by
+    a map linear between rings that keeps the rings beyond in place. The loop's
+    inside is then one material and the outside the other; no cell is cut. The
+    four cells at the loop's corners get an angle near 180 degrees (two of their
+    edges lie on the smooth curve), positive but shrinking with the cell.
+    Where the region is not star-shaped about the vertex (a ray crosses twice),
+    too near the box or too small (less than two cells across), None.
+    """
+    nx, ny = mesh.shape
+    p = mesh.degree
+    w = np.ones(len(material)) if weights is None else np.asarray(weights, dtype=float)
+    cell_size = float(np.mean(mesh.cell_size))
+    for inside in mats:
+        m = material == inside
+        if not m.any():
+            continue
+        centroid = (positions[m] * w[m, None]).sum(axis=0) / w[m].sum()
+        radius = np.sqrt(w[m].sum() / np.pi)
+        half = int(round(CLOSED_HALF_FRACTION * radius / cell_size))
+        band = min(RESPACED, half - 1)
+        if half < 2:
+            continue
+        vert = lat[::p, ::p]
+        d2 = ((mesh.nodes[vert.ravel()] - centroid) ** 2).sum(axis=1)
+        jc, ic = np.unravel_index(int(np.argmin(d2)), vert.shape)
+        reach = half + band + 1
+        if ic - reach < 0 or ic + reach > nx or jc - reach < 0 or jc + reach > ny:
+            continue  # the loop's band would reach the box's side
+        if np.any(m & ((positions[:, 0] < mesh.nodes[vert[jc, ic - reach], 0])
+                       | (positions[:, 0] > mesh.nodes[vert[jc, ic + reach], 0])
+                       | (positions[:, 1] < mesh.nodes[vert[jc - reach, ic], 1])
+                       | (positions[:, 1] > mesh.nodes[vert[jc + reach, ic], 1]))):
+            continue  # the region reaches beyond the band: not a compact region about the loop
+        s = CLOSED_SIGMA if sigma is None else min(float(sigma), CLOSED_SIGMA)
+        phi = material_level_set(mesh, positions, material, mats, sigma=s, weights=weights)
+        c = mesh.nodes[vert[jc, ic]]
+        sign_in = 1.0 if inside == mats[1] else -1.0
+        if sign_in * phi(c[None])[0] <= 0:
+            continue
+        # every node's ring coordinate rho (1 on the loop) in lattice units about the centre vertex
+        jj, ii = np.unravel_index(np.arange(lat.size), lat.shape)
+        node = lat.ravel()
+        rho = np.maximum(np.abs(ii / p - ic), np.abs(jj / p - jc)) / half
+        lo, hi = (half - band) / half, (half + band) / half
+        sel = (rho > lo) & (rho < hi)
+        nodes = node[sel]
+        r = rho[sel]
+        d = mesh.nodes[nodes] - c
+        dist = np.hypot(d[:, 0], d[:, 1])
+        u = d / dist[:, None]
+        theta = np.arctan2(u[:, 1], u[:, 0])
+        loop_pt = dist / r  # distance of the loop's point on each node's ray
+        # the crossings along the loop vertices' rays, checked for a single crossing out to the outer ring
+        on_loop = np.isclose(r, 1.0) & (jj[sel] % p == 0) & (ii[sel] % p == 0)
+        a = np.repeat(c[None], int(on_loop.sum()), axis=0)
+        b = c + u[on_loop] * (hi * loop_pt[on_loop])[:, None]
+        samples = np.linspace(0.0, 1.0, 4 * (half + band) + 1)
+        along = phi((a[:, None, :] + samples[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2))
+        along = along.reshape(len(a), len(samples)) * sign_in
+        if np.any(along[:, -1] >= 0) or np.any(np.count_nonzero(np.diff(np.sign(along), axis=1), axis=1) != 1):
+            continue  # not star-shaped about the centre, or the region reaches the outer ring
+        cross, _ = _bisect(phi, a, b, phi(a))
+        rc = np.hypot(*(cross - c).T)
+        width = min(max(3.0, WIDTH_FACTOR * max(nx, ny) ** WIDTH_POWER) * cell_size / rc.mean(), 0.5 * np.pi)
+        target = _local_quadratic(theta[on_loop], rc, theta, width, 2 * np.pi)
+        # the 0.5 level of a smoothed indicator lies inside a convex curve by kappa var / 2, var the smoothing's
+        # variance: sigma^2 cells^2, plus 1/12 for the binning and 1/6 for the bilinear interpolation between bins
+        dt = 0.02
+        r_m = _local_quadratic(theta[on_loop], rc, theta - dt, width, 2 * np.pi)
+        r_p = _local_quadratic(theta[on_loop], rc, theta + dt, width, 2 * np.pi)
+        d1, d2 = (r_p - r_m) / (2 * dt), (r_p - 2 * target + r_m) / dt**2
+        kappa = (target**2 + 2 * d1**2 - target * d2) / (target**2 + d1**2) ** 1.5
+        target = target + 0.5 * kappa * (s**2 + 0.25) * cell_size**2
+        if np.any(target <= lo * loop_pt) or np.any(target >= hi * loop_pt):
+            continue  # the interface leaves the band
+        new_r = np.where(r <= 1, lo * loop_pt + (r - lo) / (1 - lo) * (target - lo * loop_pt),
+                         target + (r - 1) / (hi - 1) * (hi * loop_pt - target))
+        xy = mesh.nodes.copy()
+        xy[nodes] = c + u * new_r[:, None]
+        fitted = mesh.with_nodes(xy)
+        if p == 2 and not _valid(fitted):  # curved edges fold a corner cell: straight edges between the vertices
+            vmask = np.zeros(mesh.n_nodes, bool)
+            vmask[lat[::p, ::p].ravel()] = True
+            fitted = mesh.with_nodes(_place_q2_nodes(mesh, mesh.nodes, np.where(vmask[:, None], xy, mesh.nodes),
+                                                     np.zeros(mesh.n_nodes, bool), lat, phi))
+        if not _valid(fitted):
+            log.debug("fitted mesh: the closed loop would fold a cell")
+            continue
+        ci, cj = np.arange(mesh.n_cells) % nx, np.arange(mesh.n_cells) // nx
+        inner = np.maximum(np.abs(ci + 0.5 - ic), np.abs(cj + 0.5 - jc)) < half
+        outside = mats[0] if inside == mats[1] else mats[1]
+        cell_material = np.where(inner, inside, outside)
+        log.debug("fitted mesh: closed interface on a loop of half-width %d about vertex (%d, %d)", half, ic, jc)
+        return FittedMesh(fitted, cell_material, mats, int(np.count_nonzero(on_loop)), 0, phi)
     return None
 
 

@@ -10,24 +10,35 @@ __all__ = ["locate_points", "locate_inside", "inverse_map"]
 
 
 def _newton(coords, element, x, xi, iterations, tol):
+    """Newton on the isoparametric map; points leave the iteration as they converge."""
     scale = np.ptp(coords, axis=1).max(axis=1) + 1e-300
+    # relative to the cell size, plus the rounding of coordinates far from the origin
+    tol_abs = tol * scale + 8 * np.finfo(float).eps * np.abs(x).max(axis=1)
     converged = np.zeros(len(x), dtype=bool)
+    xi = np.array(xi, dtype=float)
+    active = np.arange(len(x))
+    clipped = np.zeros(len(x), dtype=np.int64)  # consecutive iterations held at the clip: a point outside the cell
     for _ in range(iterations):
-        N = element.values(xi)
-        dN = element.gradients(xi)
-        r = np.einsum("na,nai->ni", N, coords) - x
-        # relative to the cell size, plus the rounding of coordinates far from the origin
-        converged = np.linalg.norm(r, axis=1) <= tol * scale + 8 * np.finfo(float).eps * np.abs(x).max(axis=1)
-        if converged.all():
+        c, xa, za = coords[active], x[active], xi[active]
+        N = element.values(za)
+        r = np.einsum("na,nai->ni", N, c) - xa
+        done = np.linalg.norm(r, axis=1) <= tol_abs[active]
+        converged[active[done]] = True
+        keep = ~done & (clipped[active] < 3)
+        if not keep.any():
             break
-        J = np.einsum("nai,naj->nij", coords, dN)
+        active, c, r, za = active[keep], c[keep], r[keep], za[keep]
+        dN = element.gradients(za)
+        J = np.einsum("nai,naj->nij", c, dN)
         det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
         det = np.where(np.abs(det) < 1e-300, 1e-300, det)
         d0 = (J[:, 1, 1] * r[:, 0] - J[:, 0, 1] * r[:, 1]) / det
         d1 = (-J[:, 1, 0] * r[:, 0] + J[:, 0, 0] * r[:, 1]) / det
-        xi = xi - np.column_stack([d0, d1])
         # stay near the cell, so that far-away candidates do not run off
-        np.clip(xi, -1.5, 1.5, out=xi)
+        step = za - np.column_stack([d0, d1])
+        out = np.any(np.abs(step) > 1.5, axis=1)
+        clipped[active] = np.where(out, clipped[active] + 1, 0)
+        xi[active] = np.clip(step, -1.5, 1.5)
     return xi, converged
 
 
@@ -35,7 +46,7 @@ _STARTS = np.array([[0.0, 0.0], [-0.6, -0.6], [0.6, -0.6], [0.6, 0.6], [-0.6, 0.
 
 
 def inverse_map(coords: np.ndarray, element, x: np.ndarray, *, iterations: int = 30, tol: float = 1e-13,
-                inside_tol: float = 1e-10):
+                inside_tol: float = 1e-10, start: np.ndarray | None = None, restarts: bool = True):
     """Reference coordinates of points ``x`` in the cells with node coordinates ``coords``.
 
     Newton's method on the isoparametric map, vectorised over points. A
@@ -47,6 +58,12 @@ def inverse_map(coords: np.ndarray, element, x: np.ndarray, *, iterations: int =
     ----------
     coords : (n, n_basis, 2) ndarray
     x : (n, 2) ndarray
+    start : (n, 2) ndarray, optional
+        First guesses (the cell centre by default), such as the points' reference coordinates in the cell
+        before it moved.
+    restarts : bool
+        Restart from further points where the first start finds no root in the square (Q2); off where most
+        such points simply lie outside the cell.
 
     Returns
     -------
@@ -55,8 +72,8 @@ def inverse_map(coords: np.ndarray, element, x: np.ndarray, *, iterations: int =
         Newton converged (the root may lie outside the reference square).
     """
     x = np.asarray(x, dtype=float)
-    xi, conv = _newton(coords, element, x, np.zeros_like(x), iterations, tol)
-    if element.degree == 1:
+    xi, conv = _newton(coords, element, x, np.zeros_like(x) if start is None else start, iterations, tol)
+    if element.degree == 1 or not restarts:
         return xi, conv
     for start in _STARTS[1:]:
         again = ~(conv & np.all(np.abs(xi) <= 1 + inside_tol, axis=1))
@@ -111,25 +128,33 @@ def locate_points(mesh: Mesh, xy, *, tol: float = 1e-10, n_candidates: int | Non
     tree = cKDTree(mesh.cell_centres)
     todo = np.arange(n)
     element = mesh.element
-    tried = 0
     # nearest cell centres first; anisotropic cells (a long thin cell's centre can
-    # be farther than many of its neighbours') need more candidates, so widen
-    for k in (n_candidates or 9, 64, 512):
+    # be farther than many of its neighbours') need more candidates, so widen. On a
+    # curved (Q2) mesh the first candidates are tried once without Newton's restarts
+    # (most misses are points outside the candidate) and again with them
+    first = n_candidates or 9
+    tiers = ((first, True), (64, True), (512, True))
+    if element.degree > 1:
+        tiers = ((first, False),) + tiers
+    tried = {False: 0, True: 0}
+    for k, restarts in tiers:
         k = min(k, mesh.n_cells)
-        if len(todo) == 0 or k <= tried:
+        if len(todo) == 0:
             break
+        if k <= tried[restarts]:
+            continue
         _, cand = tree.query(xy[todo], k=k)
         cand = cand.reshape(len(todo), k)
-        for r in range(tried, k):
+        for r in range(tried[restarts], k):
             if len(todo) == 0:
                 break
             c = cand[:, r]
-            xi, conv = inverse_map(mesh.cell_coords[c], element, xy[todo])
+            xi, conv = inverse_map(mesh.cell_coords[c], element, xy[todo], restarts=restarts)
             inside = conv & np.all(np.abs(xi) <= 1 + tol, axis=1)
             cell[todo[inside]] = c[inside]
             xi_out[todo[inside]] = np.clip(xi[inside], -1.0, 1.0)
             todo, cand = todo[~inside], cand[~inside]
-        tried = k
+        tried[restarts] = k
     if len(todo):
         p = xy[todo[0]]
         raise ValueError(

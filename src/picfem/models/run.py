@@ -29,8 +29,9 @@ class RunResult:
         The JSON-ready report (``picfem run ... --json`` prints it).
     problem : Problem
     solution : StokesSolution
-    stress_nodes : (n_dof_nodes, 3) ndarray or None
-        Recovered ``[tau_xx, tau_yy, tau_xy]``; ``None`` for ``recovery="none"``.
+    stress_nodes : (n_dof_nodes, 3) ndarray, (n_cells, n_cell_nodes, 3) ndarray or None
+        Recovered ``[tau_xx, tau_yy, tau_xy]``: per cell for ``recovery="sides"`` (two-valued on
+        an interface); ``None`` for ``recovery="none"``.
     swarm : Swarm or None
     """
 
@@ -315,11 +316,13 @@ def _fit_to_particles(ctx, problem, disc, swarm, evaluator, *, sigma=None):
             int(swarm.mixed_cells().sum()))
         return problem, disc, swarm, evaluator, None
     mesh = fit.mesh
-    disc = discretise(mesh, quadrature=int(round(np.sqrt(disc.n_qp))), element=disc.element_name)
+    disc = disc.on_moved_mesh(mesh)
     swarm = relocate_swarm(swarm, mesh)
     problem = dataclasses.replace(problem, mesh=mesh)
-    if evaluator is not None:  # the error rule on the moved mesh (a time step has none to rebuild)
-        evaluator = ErrorEvaluator(mesh, problem.exact, ctx.error_rule, refine=problem.viscosity_at is None)
+    if evaluator is not None:  # the error rule on the moved mesh (a time step has none to rebuild), per side
+        regions = fit.cell_material if getattr(problem.exact, "has_regions", False) else None
+        evaluator = ErrorEvaluator(mesh, problem.exact, ctx.error_rule, refine=problem.viscosity_at is None,
+                                   cell_region=regions)
     return problem, disc, swarm, evaluator, fit
 
 
@@ -390,6 +393,7 @@ def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "
         **({"fit": {"vertices_moved": fit.n_moved, "moves_undone": fit.n_undone, "cut_cells": int(len(fit.cut_cells))}}
            if fit is not None else {}),
         "errors": errors,
+        **({"error_measure": "per-side"} if getattr(evaluator, "cell_region", None) is not None else {}),
         "units": {k: v for k, v in problem.units.items() if isinstance(v, str)} or None,
         "tips": None if problem.tips is None else problem.tips.tolist(),
         "timings": {

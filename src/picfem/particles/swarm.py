@@ -124,7 +124,8 @@ def relocate_swarm(swarm: Swarm, mesh: Mesh) -> Swarm:
     idx = np.nonzero(touched[swarm.cell])[0]
     cell, local = swarm.cell.copy(), swarm.local.copy()
     if len(idx):
-        xi, conv = inverse_map(mesh.cell_coords[cell[idx]], mesh.element, swarm.positions[idx])
+        xi, conv = inverse_map(mesh.cell_coords[cell[idx]], mesh.element, swarm.positions[idx], start=local[idx],
+                               restarts=False)
         inside = conv & np.all(np.abs(xi) <= 1 + 1e-10, axis=1)
         local[idx[inside]] = np.clip(xi[inside], -1.0, 1.0)
         rest = idx[~inside]

@@ -45,8 +45,10 @@ def error_fields(result, field):
         return np.abs(num - ex) / max(ex.max(), 1e-300), "nodes"
     k = {"sxx": 0, "syy": 1, "sxy": 2}[field]
     if result.stress_nodes is None:
-        raise ValueError("the error map of a stress needs a recovered nodal stress; use --recovery nodal, l2 or spr")
-    num = result.stress_nodes[mesh.node_dof, k]
+        raise ValueError("the error map of a stress needs a recovered nodal stress; use --recovery nodal, l2, spr or sides")
+    from ..recovery.sides import node_mean
+
+    num = node_mean(result.stress_nodes, mesh)[mesh.node_dof, k]
     s = exact.stress(mesh.nodes)
     ex = s[:, [0, 1, 0][k], [0, 1, 1][k]]
     scale = np.abs(ex).max()

@@ -1,6 +1,6 @@
 """Post-processing: continuous nodal stress from the quadrature-point stress."""
 
-from . import l2, nodal, spr  # noqa: F401  (register the schemes)
+from . import l2, nodal, sides, spr  # noqa: F401  (register the schemes)
 from .base import RECOVERY, recover, recovery_names, stress_components_qp
 
 __all__ = ["RECOVERY", "recover", "recovery_names", "stress_components_qp"]

@@ -39,16 +39,18 @@ def recover(sol: StokesSolution, method: str = "nodal", **options) -> np.ndarray
     Parameters
     ----------
     sol : StokesSolution
-    method : {"nodal", "l2", "spr", "none"}
+    method : {"nodal", "l2", "spr", "sides", "none"}
         ``nodal``: averaging with the shape functions (paper eq. 5, "Direct0");
         ``l2``: global L2 projection with the consistent mass matrix (eq. 9-10,
         "Direct1"); ``spr``: superconvergent patch recovery (eq. 11-16);
+        ``sides``: nodal averaging per material side (beyond the paper; a
+        field per cell, two-valued on an interface);
         ``none``: keep the raw quadrature-point stress (returns ``None``).
 
     Returns
     -------
-    (n_dof_nodes, 3) ndarray or None
-        ``[tau_xx, tau_yy, tau_xy]`` per degree-of-freedom node.
+    (n_dof_nodes, 3) ndarray, (n_cells, n_cell_nodes, 3) ndarray (``sides``) or None
+        ``[tau_xx, tau_yy, tau_xy]`` per degree-of-freedom node (per cell and node).
     """
     try:
         fn = RECOVERY[method]

@@ -172,6 +172,22 @@ class Discretisation:
             self._patterns.pop(next(iter(self._patterns)))
         return pattern
 
+    def on_moved_mesh(self, mesh: Mesh) -> "Discretisation":
+        """The same pair and rule on ``mesh``, a moved copy of this one (same topology, nodes elsewhere).
+
+        The degree-of-freedom maps and the matrix patterns (and with them the
+        solver's analysis of each pattern) depend on the topology only: the
+        new discretisation shares them.
+        """
+        if mesh.cells.shape != self.mesh.cells.shape or not np.array_equal(mesh.cells, self.mesh.cells):
+            raise ValueError("on_moved_mesh needs a mesh with the same cells (a moved copy)")
+        new = Discretisation(mesh, self.quadrature, self.element_name)
+        for name in ("_patterns", "velocity_dofs", "_pressure_numbering"):
+            if name in self.__dict__:
+                new.__dict__[name] = self.__dict__[name]
+        new.__dict__.setdefault("_patterns", self._patterns)
+        return new
+
     @property
     def n_velocity_dofs(self) -> int:
         return 2 * self.mesh.n_dof_nodes

@@ -1,0 +1,123 @@
+"""``Fitted`` against the converging-method issue's targets, from the recorded studies' runs.
+
+Reads docs/table_a1/ and docs/beyond/ (``runs.csv``, ``rates.csv``, written by ``picfem study table-a1 --methods
+...,Fitted`` and ``picfem study beyond --methods ...,Fitted``) and writes, per benchmark and element, the rate of the
+ensemble-mean maximum tau_xy error of ``Fitted`` (nodal averaging, and per material side: ``sides``), and the
+ensemble-mean errors at the finest N against the best of Table A1's 11 methods there (nodal averaging, as in
+the paper), and the cost of a run at the finest N (in process, medians of 3, member 0.35; distorted: 0.8).
+Writes benchmarks/results/fitted_targets.{json,md}. Run: python benchmarks/fitted_targets.py
+"""
+
+from __future__ import annotations
+
+import csv
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from _util import machine, write
+
+from picfem.analysis.study import TABLE_METHODS
+
+ROOT = Path(__file__).resolve().parent.parent / "docs"
+BENCHMARKS = (("simple-shear", "simple shear"), ("simple-shear-distorted", "distorted mesh"), ("solcx", "SolCx"),
+              ("inclusion", "strong inclusion"), ("inclusion-weak", "weak inclusion"))
+MEASURES = (("max_normalised_sxy", "max τxy"), ("rms_vx", "RMS Vx"), ("rms_sxy", "RMS τxy"))
+
+
+def load():
+    runs, rates = [], {}
+    for d in ("table_a1", "beyond"):
+        with open(ROOT / d / "runs.csv") as f:
+            runs += list(csv.DictReader(f))
+        with open(ROOT / d / "rates.csv") as f:
+            for r in csv.DictReader(f):
+                rates[(r["model"], r["element"], r["method"], r["recovery"], r["norm"], r["field"])] = \
+                    float(r["rate"]) if r["rate"] not in ("", "None") else None
+    return runs, rates
+
+
+def finest_means(runs, model, element):
+    """(method, recovery) -> {measure: ensemble mean at the finest N}."""
+    rows = [r for r in runs if r["model"] == model and r["element"] == element and r["ppc"] == "32"]
+    n_max = max(int(r["n"]) for r in rows)
+    acc = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        if int(r["n"]) == n_max:
+            for key, _ in MEASURES:
+                acc[(r["viscosity"], r["recovery"])][key].append(float(r[key]))
+    return n_max, {k: {m: float(np.mean(v)) for m, v in d.items()} for k, d in acc.items()}
+
+
+def rate_without_coarsest(runs, model, element, method, recovery):
+    """The max tau_xy rate over the three finest N (the coarsest is where a fit may fall back)."""
+    by_n = defaultdict(list)
+    for r in runs:
+        if (r["model"], r["element"], r["viscosity"], r["recovery"], r["ppc"]) == (model, element, method, recovery,
+                                                                                 "32"):
+            by_n[int(r["n"])].append(float(r["max_normalised_sxy"]))
+    ns = sorted(by_n)[1:]
+    width = 1.0 if model == "solcx" else 2.0
+    return float(np.polyfit(np.log([width / n for n in ns]), np.log([np.mean(by_n[n]) for n in ns]), 1)[0])
+
+
+def cost(model, element, n, repeats=3):
+    """Median wall seconds of a Fitted + sides run and of a Gauss-Hm2 run, in process."""
+    import time
+
+    from picfem.models import run_model
+
+    out = {}
+    for method, recovery in (("Fitted", "sides"), ("Gauss-Hm2", "nodal")):
+        t = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            run_model(model, element=element, n=n, param=0.35 if model != "simple-shear-distorted" else 0.8,
+                      viscosity=method, recovery=recovery)
+            t.append(time.perf_counter() - t0)
+        out[method] = float(np.median(t))
+    return out
+
+
+def main():
+    runs, rates = load()
+    out = {"machine": machine(), "rows": []}
+    md = ["# Fitted against the converging-method targets", "",
+          "From docs/table_a1/ and docs/beyond/ (full ensembles, the paper's N, 32 ppc). Rates: slope of the "
+          "ensemble-mean error against h. Errors: ensemble means at the finest N; *best* is the lowest of Table "
+          "A1's 11 methods with nodal averaging. `Fitted + sides`: per-side recovery, errors measured per side.", "",
+          "| benchmark | element | N | max τxy rate: Fitted / + sides (+ sides, 3 finest N) | "
+          "max τxy: Fitted / + sides / best | RMS Vx: + sides / best | RMS τxy: Fitted / + sides / best | "
+          "cost: + sides / Gauss-Hm2 [s] |", "|---|---|---|---|---|---|---|---|"]
+    for model, label in BENCHMARKS:
+        for element in ("Q1", "Q2"):
+            n, means = finest_means(runs, model, element)
+            best = {}
+            for key, _ in MEASURES:
+                cands = [(means[(m, "nodal")][key], m) for m in TABLE_METHODS if (m, "nodal") in means]
+                best[key] = min(cands)
+            fn, fs = means.get(("Fitted", "nodal"), {}), means.get(("Fitted", "sides"), {})
+            rn = rates.get((model, element, "Fitted", "nodal", "max", "sxy"))
+            rs = rates.get((model, element, "Fitted", "sides", "max", "sxy"))
+            r3 = rate_without_coarsest(runs, model, element, "Fitted", "sides")
+            c = cost(model, element, n)
+            row = {"model": model, "element": element, "n": n, "rate_nodal": rn, "rate_sides": rs,
+                   "rate_sides_3_finest": r3, "cost_seconds": c,
+                   "fitted_nodal": fn, "fitted_sides": fs, "best": {k: {"value": v, "method": m}
+                                                                    for k, (v, m) in best.items()}}
+            out["rows"].append(row)
+
+            def g(d, k):
+                return f"{d[k]:.2g}" if k in d else "-"
+            md.append(f"| {label} | {element} | {n} | {rn:.2f} / {rs:.2f} ({r3:.2f}) | {g(fn, 'max_normalised_sxy')} / "
+                      f"{g(fs, 'max_normalised_sxy')} / {best['max_normalised_sxy'][0]:.2g} "
+                      f"({best['max_normalised_sxy'][1]}) | {g(fs, 'rms_vx')} / {best['rms_vx'][0]:.2g} "
+                      f"({best['rms_vx'][1]}) | {g(fn, 'rms_sxy')} / {g(fs, 'rms_sxy')} / "
+                      f"{best['rms_sxy'][0]:.2g} ({best['rms_sxy'][1]}) | {c['Fitted']:.2f} / {c['Gauss-Hm2']:.2f} "
+                      f"({c['Fitted'] / c['Gauss-Hm2']:.1f}x) |")
+    write("fitted_targets", out, "\n".join(md) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,66 @@
+"""Nodal averaging per material side: a stress two-valued on the interface.
+
+Nodal averaging (paper eq. 5) over all the cells around a node smears every
+stress component that jumps at a material interface through the node. Here a
+node takes one value per side: the average over the cells around it that hold
+the same material (cells of one viscosity; a cell whose quadrature points see
+several, one the interface still cuts, is a side of its own). The result is a
+field per cell, ``(n_cells, n_cell_nodes, 3)``, continuous inside each material
+and two-valued where materials meet. Beyond the paper; the companion of
+``Fitted``, whose cells are each of one material.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .base import register, stress_components_qp
+
+if TYPE_CHECKING:
+    from ..stokes.solve import StokesSolution
+
+__all__ = ["cell_sides", "nodal_average_sides", "node_mean"]
+
+
+def cell_sides(eta_qp: np.ndarray) -> np.ndarray:
+    """(n_cells,) int: one label per viscosity of the cells of one viscosity; a label of its own for every other cell."""
+    eta = np.asarray(eta_qp)
+    uniform = eta.min(axis=1) == eta.max(axis=1)
+    _, label = np.unique(eta[:, 0], return_inverse=True)
+    label = label.ravel().astype(np.int64)
+    mixed = np.nonzero(~uniform)[0]
+    label[mixed] = label.max(initial=-1) + 1 + np.arange(len(mixed))
+    return label
+
+
+@register("sides")
+def nodal_average_sides(sol: StokesSolution) -> np.ndarray:
+    """Stress averaged to each node per material side, ``(n_cells, n_cell_nodes, 3)`` (see the module)."""
+    disc = sol.disc
+    nodes = disc.mesh.cell_dof_nodes  # (c, a)
+    side = cell_sides(sol.eta_qp)
+    key = (nodes.astype(np.int64) * (side.max() + 1) + side[:, None]).ravel()
+    _, slot = np.unique(key, return_inverse=True)  # one slot per (node, side)
+    slot = slot.ravel()
+    wN = disc.qp.dV[:, :, None] * disc.qp.N[None]  # (c, q, a)
+    denom = np.bincount(slot, weights=wN.sum(axis=1).ravel())
+    num = np.swapaxes(wN, 1, 2) @ stress_components_qp(sol)  # (c, a, 3)
+    out = np.stack([np.bincount(slot, weights=num[..., k].ravel(), minlength=len(denom)) for k in range(3)], axis=-1)
+    return (out / denom[:, None])[slot].reshape(nodes.shape + (3,))
+
+
+def node_mean(stress: np.ndarray, mesh) -> np.ndarray:
+    """A nodal stress ``(n_dof_nodes, 3)`` from either form: a per-cell one is averaged over each node's cells.
+
+    For output that holds one value per node (ParaView's point data, the error maps); a two-valued field loses
+    its jump there, and its per-side values go out as cell data beside it.
+    """
+    if stress.ndim == 2:
+        return stress
+    nodes = mesh.cell_dof_nodes.ravel()
+    count = np.bincount(nodes, minlength=mesh.n_dof_nodes)
+    flat = stress.reshape(-1, 3)
+    return np.stack([np.bincount(nodes, weights=flat[:, k], minlength=mesh.n_dof_nodes) for k in range(3)],
+                    axis=-1) / np.maximum(count, 1)[:, None]

@@ -1,0 +1,62 @@
+"""The closed-interface fit (a material region away from the box's sides), and Fitted with per-side recovery."""
+
+import numpy as np
+import pytest
+
+from picfem.analysis.rates import convergence_rate
+from picfem.mesh.fit import fit_mesh_to_particles
+from picfem.models import run_model
+from picfem.models.run import prepare_run
+
+from test_fit import _min_det
+
+
+@pytest.mark.parametrize("element, n", [("Q1", 33), ("Q1", 75), ("Q2", 37)])
+@pytest.mark.parametrize("delta", [0.1, 0.35, 0.9])
+def test_a_disc_is_fitted_without_cut_cells_and_close_to_the_circle(element, n, delta):
+    ctx = prepare_run("inclusion", element=element, n=n, param=delta)
+    sw, mesh, ex = ctx.swarm(), ctx.problem.mesh, ctx.problem.exact
+    area = ctx.disc.qp.dV.sum(axis=1)
+    fit = fit_mesh_to_particles(mesh, sw.positions, sw.material, cell=sw.cell,
+                                weights=(area / np.maximum(sw.counts, 1))[sw.cell])
+    assert len(fit.cut_cells) == 0
+    assert _min_det(fit.mesh) > 0
+    # the cells inside the moved loop: the disc, from the particles alone; its vertices on the circle within a
+    # tenth of a cell, its area within 3 %
+    h = 2.0 / n
+    inner = fit.cell_material == 1
+    corners = np.unique(fit.mesh.cells[inner][:, :4])
+    outer = np.unique(fit.mesh.cells[~inner][:, :4])
+    on_loop = np.intersect1d(corners, outer)
+    r = np.hypot(*(fit.mesh.nodes[on_loop] - ex.centre).T)
+    assert np.abs(r - ex.r_c).max() < 0.1 * h
+    disc_area = float(_areas(fit.mesh)[inner].sum())
+    assert abs(disc_area / (np.pi * ex.r_c**2) - 1) < 0.03
+
+
+def _areas(mesh):
+    from picfem.fem.mapping import cell_values
+    from picfem.fem.quadrature import gauss_legendre
+
+    rule = gauss_legendre(3)
+    return (cell_values(mesh.cell_coords, mesh.element, rule.points, gradients=False).detJ * rule.weights).sum(1)
+
+
+@pytest.mark.parametrize("model", ["inclusion", "inclusion-weak"])
+def test_fitted_with_sides_makes_the_inclusions_worst_stress_converge(model):
+    # the issue's target: max tau_xy (normalised, rule points and each side's nodes) at rate >= 0.5
+    ns = (33, 75, 133)
+    err = [run_model(model, n=n, param=0.35, viscosity="Fitted", recovery="sides").summary for n in ns]
+    assert all(s["error_measure"] == "per-side" and s["fit"]["cut_cells"] == 0 for s in err)
+    rate = convergence_rate([2.0 / n for n in ns], [s["errors"]["max_normalised"]["sxy"] for s in err])
+    assert rate > 0.7
+    # nodal averaging across the interface smears the jump of tau_xy: its maximum converges more slowly
+    nodal = run_model(model, n=133, param=0.35, viscosity="Fitted", recovery="nodal").summary
+    assert nodal["errors"]["max_normalised"]["sxy"] > 2 * err[-1]["errors"]["max_normalised"]["sxy"]
+
+
+def test_a_disc_a_cell_across_falls_back_or_keeps_both_materials():
+    # N = 17, Q2: the disc is 3.4 cells across; the fit may not lose it (it once gave every cell the matrix)
+    s = run_model("inclusion", element="Q2", n=17, param=0.1, viscosity="Fitted", recovery="sides").summary
+    if "fit" in s:
+        assert s["errors"]["max_normalised"]["sxy"] < 10
