@@ -4,7 +4,9 @@ For each scheme, element and resolution: the whole process's wall time, the firs
 against the published 0.00309 at t = 209, the initial growth rate (the slope of log vrms over t <= 60)
 against linear theory's 0.01094, the share of the step time spent on the particles, and each material's
 area drift at the end. Writes benchmarks/results/evolve.{json,md}.
-Run: python benchmarks/bench_evolve.py [--quick]   (--quick: the 64-cell Q1 Direct run only, five times, medians)
+Run: python benchmarks/bench_evolve.py [--quick] [--schemes A,B]
+(--quick: the 64-cell Q1 Direct run only, five times, medians; --schemes: re-run only those schemes' cases and
+keep the others' recorded rows from benchmarks/results/evolve.json)
 """
 
 from __future__ import annotations
@@ -47,31 +49,51 @@ def run(viscosity, element, n, ratio):
             "added": s["particles_added"], "removed": s["particles_removed"]}
 
 
+def row(key, r):
+    v, el, n, _, ratio = key.split()
+    n, ratio = int(n), float(ratio)
+    d = r["area_drift"]
+    iso = ratio == 1  # the published figures are for the isoviscous case
+
+    def vs(x, ref):
+        return f" ({100 * (x / ref - 1):+.1f} %)" if iso else ""
+    g = "-" if r["growth"] is None else f"{r['growth']:.5f}{vs(r['growth'], GROWTH)}"
+    return (f"| {v} | {el} | {n} x {round(n / 0.9142)} | {ratio:g} | {r['steps']} | {r['peak']:.5f}"
+            f"{vs(r['peak'], PEAK)} | {r['peak_time']:.1f}{vs(r['peak_time'], PEAK_T)} "
+            f"| {g} | {d.get('area_0', 0):+.2e}, {d.get('area_1', 0):+.2e} | {r['particle_share']:.0%} "
+            f"| {r['wall']:.1f} s |")
+
+
 def main():
     quick = "--quick" in sys.argv
+    only = None
+    if "--schemes" in sys.argv:
+        only = set(sys.argv[sys.argv.index("--schemes") + 1].split(","))
     cases = [("Direct", "Q1", 64, 1.0)] if quick else CASES
     out = {"machine": machine(), "cases": {}}
+    recorded = {}
+    if only is not None:
+        recorded = json.loads((Path(__file__).parent / "results" / "evolve.json").read_text())["cases"]
     md = ["# Rayleigh-Taylor (van Keken et al. 1997), `picfem evolve rayleigh-taylor --t-end 2000`", "",
-          f"Machine: {out['machine']}.", "",
+          f"Machine: {out['machine']}." + (f" Re-run here: {', '.join(sorted(only))}; the other rows as recorded "
+                                           "before." if only else ""), "",
           "(The peak, time and growth rate published are for the isoviscous case, viscosity ratio 1.)", "",
           "| scheme | element | cells | viscosity ratio | steps | first vrms peak (vs 0.00309) | at t (vs 209) | growth rate (vs 0.01094) "
           "| area drift (light, dense) | particle share of step time | wall |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for v, el, n, ratio in cases:
-        if quick:
+        key = f"{v} {el} {n} ratio {ratio:g}"
+        if only is not None and v not in only and key in recorded:
+            r = recorded[key]
+        elif quick:
             runs = [run(v, el, n, ratio) for _ in range(5)]
             r = dict(runs[0])
-            for key in ("wall", "particle_share"):
-                r[key] = float(np.median([x[key] for x in runs]))
-                r[key + "_all"] = [x[key] for x in runs]
+            for k in ("wall", "particle_share"):
+                r[k] = float(np.median([x[k] for x in runs]))
+                r[k + "_all"] = [x[k] for x in runs]
         else:
             r = run(v, el, n, ratio)
-        out["cases"][f"{v} {el} {n} ratio {ratio:g}"] = r
-        d = r["area_drift"]
-        g = "-" if r["growth"] is None else f"{r['growth']:.5f} ({100 * (r['growth'] / GROWTH - 1):+.1f} %)"
-        md.append(f"| {v} | {el} | {n} x {round(n / 0.9142)} | {ratio:g} | {r['steps']} | {r['peak']:.5f} "
-                  f"({100 * (r['peak'] / PEAK - 1):+.1f} %) | {r['peak_time']:.1f} ({100 * (r['peak_time'] / PEAK_T - 1):+.1f} %) "
-                  f"| {g} | {d.get('area_0', 0):+.2e}, {d.get('area_1', 0):+.2e} | {r['particle_share']:.0%} "
-                  f"| {r['wall']:.1f} s |")
+        out["cases"][key] = r
+        md.append(row(key, r))
         print(md[-1], flush=True)
     write("evolve_quick" if quick else "evolve", out, "\n".join(md) + "\n")
 

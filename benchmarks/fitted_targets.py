@@ -80,6 +80,22 @@ def cost(model, element, n, repeats=3):
     return out
 
 
+def maps():
+    """tau_xy error maps of the strong inclusion (Q1, N = 133, delta = 0.35), zoomed on the disc."""
+    from _util import RESULTS
+
+    from picfem.models import run_model
+    from picfem.plot.error_map import plot_error_map
+
+    out = {}
+    for method, recovery in (("Element", "nodal"), ("Gauss-Hm2", "nodal"), ("Fitted", "nodal"), ("Fitted", "sides")):
+        r = run_model("inclusion", n=133, param=0.35, viscosity=method, recovery=recovery)
+        plot_error_map(r, RESULTS / "figures" / f"inclusion_{method}_{recovery}", fields=("sxy",),
+                       window=(-0.45, 0.45, -0.45, 0.45))
+        out[f"{method} {recovery}"] = r.summary["errors"]["max_normalised"]["sxy"]
+    return out
+
+
 def main():
     runs, rates = load()
     out = {"machine": machine(), "rows": []}
@@ -116,6 +132,10 @@ def main():
                       f"({best['rms_vx'][1]}) | {g(fn, 'rms_sxy')} / {g(fs, 'rms_sxy')} / "
                       f"{best['rms_sxy'][0]:.2g} ({best['rms_sxy'][1]}) | {c['Fitted']:.2f} / {c['Gauss-Hm2']:.2f} "
                       f"({c['Fitted'] / c['Gauss-Hm2']:.1f}x) |")
+    out["maps"] = maps()
+    md += ["", "Maps of the strong inclusion's tau_xy error (Q1, N = 133, delta = 0.35; "
+           "benchmarks/results/figures/inclusion_*.png), max normalised error: "
+           + ", ".join(f"{k} {v:.3f}" for k, v in out["maps"].items()) + "."]
     write("fitted_targets", out, "\n".join(md) + "\n")
 
 

@@ -188,8 +188,13 @@ def _summary_text(s: dict) -> str:
     if s.get("n_particles") is not None:
         lines.append(f"particles={s['n_particles']} ({s['ppc']} per cell, {s['layout']}, seed {s['seed']})  "
                      f"mixed cells={s['n_mixed_cells']}")
+    if s.get("fit"):
+        f = s["fit"]
+        lines.append(f"fitted mesh: {f['vertices_moved']} vertices moved, {f['cut_cells']} cells still cut")
     if s.get("errors"):
         e = s["errors"]
+        if s.get("error_measure") == "per-side":
+            lines.append("errors measured per material side (each cell against its own material's exact solution)")
         lines.append(f"{'field':6s} {'rms':>10s} {'max':>10s} {'max/|exact|':>12s}")
         for f in e["rms"]:
             lines.append(f"{f:6s} {_fmt(e['rms'][f]):>10s} {_fmt(e['max'][f]):>10s} {_fmt(e['max_normalised'][f]):>12s}")

@@ -85,3 +85,36 @@ def test_bad_mesh_sizes():
         box_mesh(0, 3)
     with pytest.raises(ValueError, match="bounds"):
         box_mesh(2, 2, bounds=(1, 0, 0, 1))
+
+
+@pytest.mark.parametrize("degree", [1, 2])
+def test_inverse_map_from_a_given_start_and_without_restarts(degree):
+    from picfem.mesh.locate import inverse_map
+
+    mesh = sine_distortion(box_mesh(8, 8, degree=degree), beta=0.8)
+    rng = np.random.default_rng(5)
+    cells = rng.integers(0, mesh.n_cells, 400)
+    xi = rng.uniform(-1, 1, (400, 2))
+    x = np.stack([map_points(mesh.cell_coords[c], mesh.element, xi[k:k + 1])[0] for k, c in enumerate(cells)])
+    for start in (None, np.clip(xi + rng.normal(0, 0.1, xi.shape), -1, 1)):
+        got, conv = inverse_map(mesh.cell_coords[cells], mesh.element, x, start=start)
+        assert conv.all() and np.allclose(got, xi, atol=1e-10)
+    # points of other cells: without restarts, Newton gives up on them quickly and says so (or lands outside)
+    other = (cells + 3) % mesh.n_cells
+    got, conv = inverse_map(mesh.cell_coords[other], mesh.element, x, restarts=False)
+    inside = conv & np.all(np.abs(got) <= 1 + 1e-10, axis=1)
+    assert not inside.any()
+
+
+def test_a_moved_discretisation_shares_its_patterns():
+    from picfem.stokes import discretise
+
+    mesh = box_mesh(6, 6, degree=2)
+    disc = discretise(mesh)
+    free = np.ones(disc.n_velocity_dofs, bool)
+    pattern = disc.velocity_pattern(free)
+    moved = disc.on_moved_mesh(sine_distortion(mesh, beta=0.5))
+    assert moved.velocity_pattern(free) is pattern
+    assert not np.allclose(moved.qp.x, disc.qp.x)
+    with pytest.raises(ValueError, match="same cells"):
+        disc.on_moved_mesh(box_mesh(5, 5, degree=2))

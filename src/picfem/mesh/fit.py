@@ -374,16 +374,33 @@ RESPACED = 3
 WIDTH_FACTOR, WIDTH_POWER = 0.5, 0.85
 
 
-def _local_quadratic(s: np.ndarray, v: np.ndarray, at: np.ndarray, width: float, period: float | None) -> np.ndarray:
-    """Locally weighted quadratic regression of ``v(s)`` at ``at`` (tricube weights over ``width``)."""
+#: The local quadratic regression becomes a local linear one towards an open line's ends, over this fraction of
+#: the window from either end.
+BLEND = 0.5
+
+
+def _local_polynomial(s: np.ndarray, v: np.ndarray, at: np.ndarray, width: float, period: float | None,
+                      degree: int) -> np.ndarray:
+    """Locally weighted polynomial regression of ``v(s)`` at ``at`` (tricube weights over ``width``)."""
     d = at[:, None] - s[None, :]
     if period is not None:
         d = (d + 0.5 * period) % period - 0.5 * period
     w = np.clip(1 - (np.abs(d) / width) ** 3, 0, None) ** 3
-    A = np.stack([np.ones_like(d), d, d * d], axis=-1)  # (m, n, 3) about each evaluation point
+    A = np.stack([d**k for k in range(degree + 1)], axis=-1)  # (m, n, degree + 1) about each evaluation point
     AtW = np.swapaxes(A * w[..., None], 1, 2)
-    coef = np.linalg.solve(AtW @ A + 1e-14 * np.eye(3), (AtW @ v[:, None])[..., 0][..., None])[..., 0]
+    coef = np.linalg.solve(AtW @ A + 1e-14 * np.eye(degree + 1), (AtW @ v[:, None])[..., 0][..., None])[..., 0]
     return coef[:, 0]
+
+
+def _local_quadratic(s: np.ndarray, v: np.ndarray, at: np.ndarray, width: float, period: float | None) -> np.ndarray:
+    """Local quadratic regression of ``v(s)`` at ``at``; on an open line, blended into a local linear one over the
+    last :data:`BLEND` windows at either end, where a one-sided quadratic fit is noisy (it set the worst stress on
+    Q2 at the box's sides; measured in the README)."""
+    q = _local_polynomial(s, v, at, width, period, 2)
+    if period is not None:
+        return q
+    lam = np.clip(np.minimum(at - s.min(), s.max() - at) / (BLEND * width), 0.0, 1.0)
+    return lam * q + (1 - lam) * _local_polynomial(s, v, at, width, period, 1)
 
 
 def _fit_graph(mesh, lat, fv, phi, mats):
@@ -456,6 +473,8 @@ def _fit_graph(mesh, lat, fv, phi, mats):
 #: The closed fit's level set is smoothed over at most this many cells: the regression along the loop does the
 #: rest, without the inward shift that a wide smoothing gives a curved interface (about sigma^2 / 2 R).
 CLOSED_SIGMA = 0.75
+#: Q2: spread the loop's vertices evenly over the angles (the concentric map of the square onto the disc).
+CLOSED_EVEN_ANGLES = True
 #: The lattice loop's half-width, as a fraction of the region's equivalent radius (area / pi)^(1/2) in cells.
 CLOSED_HALF_FRACTION = 0.85
 
@@ -470,8 +489,10 @@ def _fit_closed(mesh, lat, positions, material, mats, *, sigma=None, weights=Non
     at most ``CLOSED_SIGMA`` cells) are smoothed by a local quadratic regression
     in the ray's angle, over the window of :func:`_fit_graph` along the loop, and
     corrected for the smoothing's inward shift of a curved level (curvature times
-    half the smoothing's variance), and every node within :data:`RESPACED` rings of the loop moves along its ray by
-    a map linear between rings that keeps the rings beyond in place. The loop's
+    half the smoothing's variance), and every node within :data:`RESPACED` rings
+    of the loop moves along its ray by a map linear between rings that keeps the
+    rings beyond in place (on Q2 also turned towards the angle of the concentric
+    map of the square onto the disc, :data:`CLOSED_EVEN_ANGLES`). The loop's
     inside is then one material and the outside the other; no cell is cut. The
     four cells at the loop's corners get an angle near 180 degrees (two of their
     edges lie on the smooth curve), positive but shrinking with the cell.
@@ -534,21 +555,39 @@ def _fit_closed(mesh, lat, positions, material, mats, *, sigma=None, weights=Non
         cross, _ = _bisect(phi, a, b, phi(a))
         rc = np.hypot(*(cross - c).T)
         width = min(max(3.0, WIDTH_FACTOR * max(nx, ny) ** WIDTH_POWER) * cell_size / rc.mean(), 0.5 * np.pi)
-        target = _local_quadratic(theta[on_loop], rc, theta, width, 2 * np.pi)
+        # Q2: each node's angle on the curve from the loop's perimeter spread evenly over the angles (the
+        # concentric map of the square onto the disc), not the ray's own angle, which crowds the loop's vertices
+        # towards its corners: there the curved edges of the corner cell meet at 180 degrees, and a crowded corner
+        # cell is nearly flat; blended back to the ray's angle on the fixed rings (by w^2). Q1's straight edges
+        # meet at less than 180 degrees, and Q1 is better off with the rays (measured, README)
+        w = np.where(r <= 1, (r - lo) / (1 - lo), (hi - r) / (hi - 1))
+        if CLOSED_EVEN_ANGLES and p == 2:
+            ga, gb = ii[sel] / p - ic, jj[sel] / p - jc
+            major_x = np.abs(ga) >= np.abs(gb)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                even = np.where(major_x, np.where(ga > 0, 0.0, np.pi) + 0.25 * np.pi * gb / ga,
+                                np.where(gb > 0, 0.5, -0.5) * np.pi - 0.25 * np.pi * ga / gb)
+            dx, dy = mesh.cell_size
+            even = np.arctan2(np.sin(even) * dy, np.cos(even) * dx)  # index space to physical directions
+            turn = (even - theta + np.pi) % (2 * np.pi) - np.pi
+            theta_new = theta + w * w * turn
+        else:
+            theta_new = theta
+        u_new = np.column_stack([np.cos(theta_new), np.sin(theta_new)])
+        target = _local_quadratic(theta[on_loop], rc, theta_new, width, 2 * np.pi)  # crossings along the rays
         # the 0.5 level of a smoothed indicator lies inside a convex curve by kappa var / 2, var the smoothing's
         # variance: sigma^2 cells^2, plus 1/12 for the binning and 1/6 for the bilinear interpolation between bins
         dt = 0.02
-        r_m = _local_quadratic(theta[on_loop], rc, theta - dt, width, 2 * np.pi)
-        r_p = _local_quadratic(theta[on_loop], rc, theta + dt, width, 2 * np.pi)
+        r_m = _local_quadratic(theta[on_loop], rc, theta_new - dt, width, 2 * np.pi)
+        r_p = _local_quadratic(theta[on_loop], rc, theta_new + dt, width, 2 * np.pi)
         d1, d2 = (r_p - r_m) / (2 * dt), (r_p - 2 * target + r_m) / dt**2
         kappa = (target**2 + 2 * d1**2 - target * d2) / (target**2 + d1**2) ** 1.5
         target = target + 0.5 * kappa * (s**2 + 0.25) * cell_size**2
         if np.any(target <= lo * loop_pt) or np.any(target >= hi * loop_pt):
             continue  # the interface leaves the band
-        new_r = np.where(r <= 1, lo * loop_pt + (r - lo) / (1 - lo) * (target - lo * loop_pt),
-                         target + (r - 1) / (hi - 1) * (hi * loop_pt - target))
+        new_r = np.where(r <= 1, lo * loop_pt + w * (target - lo * loop_pt), hi * loop_pt + w * (target - hi * loop_pt))
         xy = mesh.nodes.copy()
-        xy[nodes] = c + u * new_r[:, None]
+        xy[nodes] = c + u_new * new_r[:, None]
         fitted = mesh.with_nodes(xy)
         if p == 2 and not _valid(fitted):  # curved edges fold a corner cell: straight edges between the vertices
             vmask = np.zeros(mesh.n_nodes, bool)

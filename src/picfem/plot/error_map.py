@@ -23,11 +23,15 @@ def _triangulation(mesh):
 def error_fields(result, field):
     """Normalised absolute error of ``field`` at the nodes (or per cell for ``p``).
 
+    A stress two-valued on an interface (``--recovery sides``) is measured at
+    each cell's own corners, against the exact solution of the cell's material
+    region ("cell-nodes").
+
     Returns
     -------
     values : ndarray
         ``|numerical - exact| / max |exact|``.
-    where : {"nodes", "cells"}
+    where : {"nodes", "cells", "cell-nodes"}
     """
     sol, exact, mesh = result.solution, result.problem.exact, result.problem.mesh
     if exact is None:
@@ -46,9 +50,9 @@ def error_fields(result, field):
     k = {"sxx": 0, "syy": 1, "sxy": 2}[field]
     if result.stress_nodes is None:
         raise ValueError("the error map of a stress needs a recovered nodal stress; use --recovery nodal, l2, spr or sides")
-    from ..recovery.sides import node_mean
-
-    num = node_mean(result.stress_nodes, mesh)[mesh.node_dof, k]
+    if result.stress_nodes.ndim == 3:  # two-valued (sides): each cell's corners against its own region's exact
+        return _cell_node_errors(result, k), "cell-nodes"
+    num = result.stress_nodes[mesh.node_dof, k]
     s = exact.stress(mesh.nodes)
     ex = s[:, [0, 1, 0][k], [0, 1, 1][k]]
     scale = np.abs(ex).max()
@@ -57,8 +61,29 @@ def error_fields(result, field):
     return np.abs(num - ex) / max(scale, 1e-300), "nodes"
 
 
-def plot_error_map(result, path_stem, *, fields=("sxy",), strain_rates=False, title=None):
+def _cell_node_errors(result, k):
+    """(n_cells * 4,) the error of a per-cell stress at each cell's corners, each cell against its region's exact."""
+    sol, problem, mesh = result.solution, result.problem, result.problem.mesh
+    exact = problem.exact
+    xy = mesh.cell_coords[:, :4].reshape(-1, 2)
+    region = None
+    if getattr(exact, "has_regions", False):
+        eta = sol.eta_qp
+        table = np.asarray(problem.material_viscosity, dtype=float)
+        own = np.argmin(np.abs(np.log(eta[:, :1]) - np.log(table)[None, :]), axis=1)
+        uniform = eta.min(axis=1) == eta.max(axis=1)
+        region = np.where(np.repeat(uniform, 4), np.repeat(own, 4), exact.region(xy))
+    ex = exact.fields(xy, region=region)[:, 3 + k]
+    scale = np.abs(ex).max()
+    if scale <= 1e-14:
+        scale = np.abs(exact.fields(xy)[:, 3:]).max()
+    return np.abs(result.stress_nodes[:, :4, k].reshape(-1) - ex) / max(scale, 1e-300)
+
+
+def plot_error_map(result, path_stem, *, fields=("sxy",), strain_rates=False, title=None, window=None):
     """Map the normalised errors of ``fields``; optionally the exact strain rates beside them (Fig. 13).
+
+    ``window`` ``(xmin, xmax, ymin, ymax)`` zooms every panel (the maximum in the titles stays the whole box's).
 
     Returns
     -------
@@ -79,12 +104,20 @@ def plot_error_map(result, path_stem, *, fields=("sxy",), strain_rates=False, ti
             panels.append((name, comp / max(np.abs(comp).max(), 1e-300), "exact"))
     ncol = min(3, len(panels))
     nrow = int(np.ceil(len(panels) / ncol))
-    xmin, xmax, ymin, ymax = mesh.bounds
+    xmin, xmax, ymin, ymax = mesh.bounds if window is None else window
     aspect = (ymax - ymin) / (xmax - xmin)
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 4.2 * aspect * nrow + 0.8), squeeze=False,
                              constrained_layout=True)
     for ax, (name, vals, where) in zip(axes.flat, panels):
-        if where == "cells":
+        if where == "cell-nodes":  # each cell's own copy of its corners: the field may jump between cells
+            import matplotlib.tri as mtri
+
+            base = 4 * np.arange(mesh.n_cells)[:, None]
+            tris = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]])
+            xy = mesh.cell_coords[:, :4].reshape(-1, 2)
+            im = ax.tripcolor(mtri.Triangulation(xy[:, 0], xy[:, 1], tris), vals, shading="gouraud",
+                              rasterized=True, cmap="viridis")
+        elif where == "cells":
             im = ax.tripcolor(tri, facecolors=np.concatenate([vals, vals]), rasterized=True, cmap="viridis")
         elif where == "exact":
             im = ax.tripcolor(tri, vals, shading="gouraud", rasterized=True, cmap="RdBu_r", vmin=-1, vmax=1)
@@ -94,6 +127,9 @@ def plot_error_map(result, path_stem, *, fields=("sxy",), strain_rates=False, ti
         fig.colorbar(im, ax=ax, label=label, shrink=0.85)
         ax.set_title(name if where == "exact" else f"{_LABEL.get(name, name)}: max {vals.max():.3g}")
         ax.set_aspect("equal")
+        if window is not None:
+            ax.set_xlim(xmin, xmax)
+            ax.set_ylim(ymin, ymax)
         ax.set_xlabel("x")
         ax.set_ylabel("y")
     for ax in list(axes.flat)[len(panels):]:
