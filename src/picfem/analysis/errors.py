@@ -157,6 +157,8 @@ class ErrorEvaluator:
                                 exact_at(mixed, cvm.x), "aspect"))
         self._ana_nodes = exact_fields(exact, mesh.nodes)
         self._exact_at = exact_at
+        # what the exact fields contribute, the same for every solution: int ana^2 and max |ana| per part
+        self._ana_norms = [(w @ (ana * ana), np.abs(ana).max(axis=0)) for _, _, _, w, ana, _ in self._parts]
         self._ana_cell_nodes = None  # each cell's nodes, by its region: built when first needed
 
     def __call__(self, sol: StokesSolution, stress_nodes) -> dict:
@@ -182,7 +184,7 @@ class ErrorEvaluator:
         emax = np.zeros(6)
         amax = np.zeros(6)
         aspect = np.zeros(4)  # int |e_x| + |e_y|, int |e_p|, int e_x^2 + e_y^2, int e_p^2
-        for cells, points, cv, w, ana, role in self._parts:
+        for (cells, points, cv, w, ana, role), (ana_sq, ana_max) in zip(self._parts, self._ana_norms):
             if len(cells) == 0:
                 continue
             _, num = numerical_fields(sol, stress_nodes, cells, points, cv)
@@ -193,9 +195,9 @@ class ErrorEvaluator:
             if role == "aspect":
                 continue
             err2 += w @ (d * d)
-            ana2 += w @ (ana * ana)
+            ana2 += ana_sq
             np.maximum(emax, np.abs(d).max(axis=0), out=emax)
-            np.maximum(amax, np.abs(ana).max(axis=0), out=amax)
+            np.maximum(amax, ana_max, out=amax)
 
         # nodes: velocity and recovered stress (pressure lives in cells); cell by cell where measured per side
         # or where the stress is two-valued

@@ -512,18 +512,21 @@ def _fit_closed(mesh, lat, positions, material, mats, *, sigma=None, weights=Non
         half = int(round(CLOSED_HALF_FRACTION * radius / cell_size))
         band = min(RESPACED, half - 1)
         if half < 2:
+            log.debug("closed fit: material %d's region is too small for a loop (half-width %d cells)", inside, half)
             continue
         vert = lat[::p, ::p]
         d2 = ((mesh.nodes[vert.ravel()] - centroid) ** 2).sum(axis=1)
         jc, ic = np.unravel_index(int(np.argmin(d2)), vert.shape)
         reach = half + band + 1
         if ic - reach < 0 or ic + reach > nx or jc - reach < 0 or jc + reach > ny:
-            continue  # the loop's band would reach the box's side
+            log.debug("closed fit: material %d's loop would reach the box's side", inside)
+            continue
         if np.any(m & ((positions[:, 0] < mesh.nodes[vert[jc, ic - reach], 0])
                        | (positions[:, 0] > mesh.nodes[vert[jc, ic + reach], 0])
                        | (positions[:, 1] < mesh.nodes[vert[jc - reach, ic], 1])
                        | (positions[:, 1] > mesh.nodes[vert[jc + reach, ic], 1]))):
-            continue  # the region reaches beyond the band: not a compact region about the loop
+            log.debug("closed fit: material %d reaches beyond the loop's band", inside)
+            continue
         s = CLOSED_SIGMA if sigma is None else min(float(sigma), CLOSED_SIGMA)
         phi = material_level_set(mesh, positions, material, mats, sigma=s, weights=weights)
         c = mesh.nodes[vert[jc, ic]]
@@ -551,7 +554,8 @@ def _fit_closed(mesh, lat, positions, material, mats, *, sigma=None, weights=Non
         along = phi((a[:, None, :] + samples[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2))
         along = along.reshape(len(a), len(samples)) * sign_in
         if np.any(along[:, -1] >= 0) or np.any(np.count_nonzero(np.diff(np.sign(along), axis=1), axis=1) != 1):
-            continue  # not star-shaped about the centre, or the region reaches the outer ring
+            log.debug("closed fit: material %d's region is not star-shaped about its centre", inside)
+            continue
         cross, _ = _bisect(phi, a, b, phi(a))
         rc = np.hypot(*(cross - c).T)
         width = min(max(3.0, WIDTH_FACTOR * max(nx, ny) ** WIDTH_POWER) * cell_size / rc.mean(), 0.5 * np.pi)
@@ -584,7 +588,8 @@ def _fit_closed(mesh, lat, positions, material, mats, *, sigma=None, weights=Non
         kappa = (target**2 + 2 * d1**2 - target * d2) / (target**2 + d1**2) ** 1.5
         target = target + 0.5 * kappa * (s**2 + 0.25) * cell_size**2
         if np.any(target <= lo * loop_pt) or np.any(target >= hi * loop_pt):
-            continue  # the interface leaves the band
+            log.debug("closed fit: the interface of material %d leaves the loop's band", inside)
+            continue
         new_r = np.where(r <= 1, lo * loop_pt + w * (target - lo * loop_pt), hi * loop_pt + w * (target - hi * loop_pt))
         xy = mesh.nodes.copy()
         xy[nodes] = c + u_new * new_r[:, None]
