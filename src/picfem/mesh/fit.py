@@ -503,9 +503,16 @@ def _fit_closed(mesh, lat, positions, material, mats, *, sigma=None, weights=Non
     p = mesh.degree
     w = np.ones(len(material)) if weights is None else np.asarray(weights, dtype=float)
     cell_size = float(np.mean(mesh.cell_size))
+    xmin, xmax, ymin, ymax = mesh.bounds
     for inside in mats:
         m = material == inside
         if not m.any():
+            continue
+        pm = positions[m]
+        if (pm[:, 0].min() < xmin + cell_size or pm[:, 0].max() > xmax - cell_size
+                or pm[:, 1].min() < ymin + cell_size or pm[:, 1].max() > ymax - cell_size):
+            if w[m].sum() < 0.5 * w.sum():  # say so for a minority material only (the matrix always does)
+                log.debug("closed fit: material %d reaches within a cell of the box's sides", inside)
             continue
         centroid = (positions[m] * w[m, None]).sum(axis=0) / w[m].sum()
         radius = np.sqrt(w[m].sum() / np.pi)
@@ -532,6 +539,7 @@ def _fit_closed(mesh, lat, positions, material, mats, *, sigma=None, weights=Non
         c = mesh.nodes[vert[jc, ic]]
         sign_in = 1.0 if inside == mats[1] else -1.0
         if sign_in * phi(c[None])[0] <= 0:
+            log.debug("closed fit: material %d's region does not hold its own centre", inside)
             continue
         # every node's ring coordinate rho (1 on the loop) in lattice units about the centre vertex
         jj, ii = np.unravel_index(np.arange(lat.size), lat.shape)
