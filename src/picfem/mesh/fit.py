@@ -14,8 +14,10 @@ interface slopes wrong by O(1) at every N, and the worst stress with them; over
 
 Where the interface crosses every column of the vertex lattice once (or every
 row), one vertex row (column) is moved onto a local quadratic regression of the
-crossings and the rows on either side are re-spaced: no cell is cut. Otherwise
-every lattice edge whose ends ``phi`` puts on opposite sides crosses the
+crossings and the rows on either side are re-spaced: no cell is cut. Where one
+material is a single near-round region away from the box's sides, a square loop
+of lattice vertices is mapped onto its interface along rays
+(:func:`_fit_closed`): no cell is cut either. Otherwise every lattice edge whose ends ``phi`` puts on opposite sides crosses the
 interface (found by bisection); its nearer free end moves onto the crossing, in
 passes, so that the interface runs through mesh vertices and, between them,
 along the cell edges joining them. A cell none of whose remaining vertices lie
@@ -497,7 +499,8 @@ def _fit_closed(mesh, lat, positions, material, mats, *, sigma=None, weights=Non
     four cells at the loop's corners get an angle near 180 degrees (two of their
     edges lie on the smooth curve), positive but shrinking with the cell.
     Where the region is not star-shaped about the vertex (a ray crosses twice),
-    too near the box or too small (less than two cells across), None.
+    reaches within a cell of the box or past the loop's band, or is too small
+    (a loop of half-width under 2 cells), None; the debug log says which.
     """
     nx, ny = mesh.shape
     p = mesh.degree
