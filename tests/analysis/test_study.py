@@ -193,3 +193,22 @@ def test_workers_run_one_blas_thread():
             "print(max(i['num_threads'] for i in threadpoolctl.threadpool_info()))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "1"
+
+
+def test_fitted_runs_with_per_side_recovery_too_and_gets_its_own_row(tmp_path):
+    from picfem.analysis.study import beyond_cases, beyond_rows
+
+    cases = beyond_cases(quick=True, methods=["Element", "Fitted"], elements=["Q1"])
+    by = {(c.viscosity, c.recovery) for c in cases}
+    assert by == {("Element", "nodal"), ("Fitted", "nodal"), ("Fitted", "sides")}
+    inclusion = [c for c in cases if c.model == "inclusion" and c.n in (33, 75) and c.viscosity == "Fitted"]
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        run_cases(inclusion, store, workers=1)
+        summaries = store.summaries_for(inclusion, __version__)
+    assert len(summaries) == len(inclusion)
+    assert all(s.get("error_measure") == "per-side" for s in summaries if s["viscosity"] == "Fitted")
+    rows = {(r["method"], r["norm"], r["field"]): r["rate"] for r in beyond_rows(summaries)
+            if r["model"] == "inclusion" and r["element"] == "Q1"}
+    # the per-side recovery's maximum converges on the strong inclusion, nodal averaging's does not
+    assert rows[("Fitted + sides", "max", "sxy")] > 0.7
+    assert rows[("Fitted", "max", "sxy")] < 0.4
