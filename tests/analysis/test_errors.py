@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 
 from picfem.analysis import ErrorRule
@@ -27,3 +28,26 @@ def test_errors_are_nonzero_when_wrong():
     for f in ("vx", "vy", "p", "sxx", "syy", "sxy"):
         assert 1e-6 < e["rms"][f] < 0.5
         assert e["max"][f] > 0 and 0 < e["max_normalised"][f] < 1.5
+
+
+def test_per_side_measure_is_the_standard_one_where_the_mesh_follows_the_interface():
+    # SolCx with the jump on a cell edge: every cell holds one region, so the per-side measure's rule points see
+    # the same exact values as the standard measure's; only the nodes differ (they are measured cell by cell,
+    # each side against its own limit, where the standard measure takes x >= x_c's side at the interface)
+    from picfem.analysis.errors import ErrorEvaluator
+    from picfem.models import run_model
+    from picfem.recovery import recover
+
+    r = run_model("solcx", n=16, interface=0.5, viscosity="exact", recovery="none")
+    mesh, ex, sol = r.problem.mesh, r.problem.exact, r.solution
+    stress = recover(sol, "nodal")
+    plain = ErrorEvaluator(mesh, ex)(sol, stress)
+    sided = ErrorEvaluator(mesh, ex, cell_region=ex.region(mesh.cell_centres))(sol, stress)
+    for f in ("vx", "vy", "p", "sxx", "syy", "sxy"):
+        assert np.isclose(sided["rms"][f], plain["rms"][f], rtol=1e-12)
+    assert np.isclose(sided["max"]["vx"], plain["max"]["vx"], rtol=1e-12)
+    # tau_xx jumps at x_c: nodal averaging's mean is half a jump from either side's limit, which the per-side
+    # measure sees from the left too
+    assert sided["max"]["sxx"] >= plain["max"]["sxx"]
+    with pytest.raises(ValueError, match="cell_region"):
+        ErrorEvaluator(mesh, ex, cell_region=np.zeros(3, dtype=int))
