@@ -60,3 +60,14 @@ def test_a_disc_a_cell_across_falls_back_or_keeps_both_materials():
     s = run_model("inclusion", element="Q2", n=17, param=0.1, viscosity="Fitted", recovery="sides").summary
     if "fit" in s:
         assert s["errors"]["max_normalised"]["sxy"] < 10
+
+
+def test_a_large_loop_widens_its_band_rather_than_falling_back():
+    # N = 265: the loop's corners move in by about 5 cells; the narrowest band folds a cell, a wider one holds
+    ctx = prepare_run("inclusion", n=265, param=0.35)
+    sw, mesh = ctx.swarm(), ctx.problem.mesh
+    area = ctx.disc.qp.dV.sum(axis=1)
+    fit = fit_mesh_to_particles(mesh, sw.positions, sw.material, cell=sw.cell,
+                                weights=(area / np.maximum(sw.counts, 1))[sw.cell])
+    assert fit.n_moved > 0 and len(fit.cut_cells) == 0
+    assert _min_det(fit.mesh) > 0

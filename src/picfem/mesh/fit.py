@@ -477,6 +477,8 @@ def _fit_graph(mesh, lat, fv, phi, mats):
 CLOSED_SIGMA = 0.75
 #: Q2: spread the loop's vertices evenly over the angles (the concentric map of the square onto the disc).
 CLOSED_EVEN_ANGLES = True
+#: The closed loop's band, in rings on either side, is tried at these fractions of its half-width (plus one).
+CLOSED_BAND_FRACTIONS = (0.18, 0.3, 0.45)
 #: The lattice loop's half-width, as a fraction of the region's equivalent radius (area / pi)^(1/2) in cells.
 CLOSED_HALF_FRACTION = 0.85
 
@@ -520,105 +522,109 @@ def _fit_closed(mesh, lat, positions, material, mats, *, sigma=None, weights=Non
         centroid = (positions[m] * w[m, None]).sum(axis=0) / w[m].sum()
         radius = np.sqrt(w[m].sum() / np.pi)
         half = int(round(CLOSED_HALF_FRACTION * radius / cell_size))
-        band = min(RESPACED, half - 1)
-        if half < 2:
-            log.debug("closed fit: material %d's region is too small for a loop (half-width %d cells)", inside, half)
-            continue
-        vert = lat[::p, ::p]
-        d2 = ((mesh.nodes[vert.ravel()] - centroid) ** 2).sum(axis=1)
-        jc, ic = np.unravel_index(int(np.argmin(d2)), vert.shape)
-        reach = half + band + 1
-        if ic - reach < 0 or ic + reach > nx or jc - reach < 0 or jc + reach > ny:
-            log.debug("closed fit: material %d's loop would reach the box's side", inside)
-            continue
-        if np.any(m & ((positions[:, 0] < mesh.nodes[vert[jc, ic - reach], 0])
-                       | (positions[:, 0] > mesh.nodes[vert[jc, ic + reach], 0])
-                       | (positions[:, 1] < mesh.nodes[vert[jc - reach, ic], 1])
-                       | (positions[:, 1] > mesh.nodes[vert[jc + reach, ic], 1]))):
-            log.debug("closed fit: material %d reaches beyond the loop's band", inside)
-            continue
-        s = CLOSED_SIGMA if sigma is None else min(float(sigma), CLOSED_SIGMA)
-        phi = material_level_set(mesh, positions, material, mats, sigma=s, weights=weights)
-        c = mesh.nodes[vert[jc, ic]]
-        sign_in = 1.0 if inside == mats[1] else -1.0
-        if sign_in * phi(c[None])[0] <= 0:
-            log.debug("closed fit: material %d's region does not hold its own centre", inside)
-            continue
-        # every node's ring coordinate rho (1 on the loop) in lattice units about the centre vertex
-        jj, ii = np.unravel_index(np.arange(lat.size), lat.shape)
-        node = lat.ravel()
-        rho = np.maximum(np.abs(ii / p - ic), np.abs(jj / p - jc)) / half
-        lo, hi = (half - band) / half, (half + band) / half
-        sel = (rho > lo) & (rho < hi)
-        nodes = node[sel]
-        r = rho[sel]
-        d = mesh.nodes[nodes] - c
-        dist = np.hypot(d[:, 0], d[:, 1])
-        u = d / dist[:, None]
-        theta = np.arctan2(u[:, 1], u[:, 0])
-        loop_pt = dist / r  # distance of the loop's point on each node's ray
-        # the crossings along the loop vertices' rays, checked for a single crossing out to the outer ring
-        on_loop = np.isclose(r, 1.0) & (jj[sel] % p == 0) & (ii[sel] % p == 0)
-        a = np.repeat(c[None], int(on_loop.sum()), axis=0)
-        b = c + u[on_loop] * (hi * loop_pt[on_loop])[:, None]
-        samples = np.linspace(0.0, 1.0, 4 * (half + band) + 1)
-        along = phi((a[:, None, :] + samples[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2))
-        along = along.reshape(len(a), len(samples)) * sign_in
-        if np.any(along[:, -1] >= 0) or np.any(np.count_nonzero(np.diff(np.sign(along), axis=1), axis=1) != 1):
-            log.debug("closed fit: material %d's region is not star-shaped about its centre", inside)
-            continue
-        cross, _ = _bisect(phi, a, b, phi(a))
-        rc = np.hypot(*(cross - c).T)
-        width = min(max(3.0, WIDTH_FACTOR * max(nx, ny) ** WIDTH_POWER) * cell_size / rc.mean(), 0.5 * np.pi)
-        # Q2: each node's angle on the curve from the loop's perimeter spread evenly over the angles (the
-        # concentric map of the square onto the disc), not the ray's own angle, which crowds the loop's vertices
-        # towards its corners: there the curved edges of the corner cell meet at 180 degrees, and a crowded corner
-        # cell is nearly flat; blended back to the ray's angle on the fixed rings (by w^2). Q1's straight edges
-        # meet at less than 180 degrees, and Q1 is better off with the rays (measured, README)
-        w = np.where(r <= 1, (r - lo) / (1 - lo), (hi - r) / (hi - 1))
-        if CLOSED_EVEN_ANGLES and p == 2:
-            ga, gb = ii[sel] / p - ic, jj[sel] / p - jc
-            major_x = np.abs(ga) >= np.abs(gb)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                even = np.where(major_x, np.where(ga > 0, 0.0, np.pi) + 0.25 * np.pi * gb / ga,
-                                np.where(gb > 0, 0.5, -0.5) * np.pi - 0.25 * np.pi * ga / gb)
-            dx, dy = mesh.cell_size
-            even = np.arctan2(np.sin(even) * dy, np.cos(even) * dx)  # index space to physical directions
-            turn = (even - theta + np.pi) % (2 * np.pi) - np.pi
-            theta_new = theta + w * w * turn
-        else:
-            theta_new = theta
-        u_new = np.column_stack([np.cos(theta_new), np.sin(theta_new)])
-        target = _local_quadratic(theta[on_loop], rc, theta_new, width, 2 * np.pi)  # crossings along the rays
-        # the 0.5 level of a smoothed indicator lies inside a convex curve by kappa var / 2, var the smoothing's
-        # variance: sigma^2 cells^2, plus 1/12 for the binning and 1/6 for the bilinear interpolation between bins
-        dt = 0.02
-        r_m = _local_quadratic(theta[on_loop], rc, theta_new - dt, width, 2 * np.pi)
-        r_p = _local_quadratic(theta[on_loop], rc, theta_new + dt, width, 2 * np.pi)
-        d1, d2 = (r_p - r_m) / (2 * dt), (r_p - 2 * target + r_m) / dt**2
-        kappa = (target**2 + 2 * d1**2 - target * d2) / (target**2 + d1**2) ** 1.5
-        target = target + 0.5 * kappa * (s**2 + 0.25) * cell_size**2
-        if np.any(target <= lo * loop_pt) or np.any(target >= hi * loop_pt):
-            log.debug("closed fit: the interface of material %d leaves the loop's band", inside)
-            continue
-        new_r = np.where(r <= 1, lo * loop_pt + w * (target - lo * loop_pt), hi * loop_pt + w * (target - hi * loop_pt))
-        xy = mesh.nodes.copy()
-        xy[nodes] = c + u_new * new_r[:, None]
-        fitted = mesh.with_nodes(xy)
-        if p == 2 and not _valid(fitted):  # curved edges fold a corner cell: straight edges between the vertices
-            vmask = np.zeros(mesh.n_nodes, bool)
-            vmask[lat[::p, ::p].ravel()] = True
-            fitted = mesh.with_nodes(_place_q2_nodes(mesh, mesh.nodes, np.where(vmask[:, None], xy, mesh.nodes),
-                                                     np.zeros(mesh.n_nodes, bool), lat, phi))
-        if not _valid(fitted):
-            log.debug("fitted mesh: the closed loop would fold a cell")
-            continue
-        ci, cj = np.arange(mesh.n_cells) % nx, np.arange(mesh.n_cells) // nx
-        inner = np.maximum(np.abs(ci + 0.5 - ic), np.abs(cj + 0.5 - jc)) < half
-        outside = mats[0] if inside == mats[1] else mats[1]
-        cell_material = np.where(inner, inside, outside)
-        log.debug("fitted mesh: closed interface on a loop of half-width %d about vertex (%d, %d)", half, ic, jc)
-        return FittedMesh(fitted, cell_material, mats, int(np.count_nonzero(on_loop)), 0, phi)
+        # rings re-spaced on either side: enough to hold the curve (the loop lies 15 % inside it, its corners
+        # about 20 % outside), at least RESPACED, and inside the loop; a wider band where a narrower one folds a
+        # cell or lets the curve out (large loops: their corners move in by more cells)
+        bands = sorted({min(max(RESPACED, int(np.ceil(f * half)) + 1), half - 1) for f in CLOSED_BAND_FRACTIONS})
+        for band in bands:
+            if half < 2:
+                log.debug("closed fit: material %d's region is too small for a loop (half-width %d cells)", inside, half)
+                continue
+            vert = lat[::p, ::p]
+            d2 = ((mesh.nodes[vert.ravel()] - centroid) ** 2).sum(axis=1)
+            jc, ic = np.unravel_index(int(np.argmin(d2)), vert.shape)
+            reach = half + band + 1
+            if ic - reach < 0 or ic + reach > nx or jc - reach < 0 or jc + reach > ny:
+                log.debug("closed fit: material %d's loop would reach the box's side", inside)
+                continue
+            if np.any(m & ((positions[:, 0] < mesh.nodes[vert[jc, ic - reach], 0])
+                           | (positions[:, 0] > mesh.nodes[vert[jc, ic + reach], 0])
+                           | (positions[:, 1] < mesh.nodes[vert[jc - reach, ic], 1])
+                           | (positions[:, 1] > mesh.nodes[vert[jc + reach, ic], 1]))):
+                log.debug("closed fit: material %d reaches beyond the loop's band", inside)
+                continue
+            s = CLOSED_SIGMA if sigma is None else min(float(sigma), CLOSED_SIGMA)
+            phi = material_level_set(mesh, positions, material, mats, sigma=s, weights=weights)
+            c = mesh.nodes[vert[jc, ic]]
+            sign_in = 1.0 if inside == mats[1] else -1.0
+            if sign_in * phi(c[None])[0] <= 0:
+                log.debug("closed fit: material %d's region does not hold its own centre", inside)
+                continue
+            # every node's ring coordinate rho (1 on the loop) in lattice units about the centre vertex
+            jj, ii = np.unravel_index(np.arange(lat.size), lat.shape)
+            node = lat.ravel()
+            rho = np.maximum(np.abs(ii / p - ic), np.abs(jj / p - jc)) / half
+            lo, hi = (half - band) / half, (half + band) / half
+            sel = (rho > lo) & (rho < hi)
+            nodes = node[sel]
+            r = rho[sel]
+            d = mesh.nodes[nodes] - c
+            dist = np.hypot(d[:, 0], d[:, 1])
+            u = d / dist[:, None]
+            theta = np.arctan2(u[:, 1], u[:, 0])
+            loop_pt = dist / r  # distance of the loop's point on each node's ray
+            # the crossings along the loop vertices' rays, checked for a single crossing out to the outer ring
+            on_loop = np.isclose(r, 1.0) & (jj[sel] % p == 0) & (ii[sel] % p == 0)
+            a = np.repeat(c[None], int(on_loop.sum()), axis=0)
+            b = c + u[on_loop] * (hi * loop_pt[on_loop])[:, None]
+            samples = np.linspace(0.0, 1.0, 4 * (half + band) + 1)
+            along = phi((a[:, None, :] + samples[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2))
+            along = along.reshape(len(a), len(samples)) * sign_in
+            if np.any(along[:, -1] >= 0) or np.any(np.count_nonzero(np.diff(np.sign(along), axis=1), axis=1) != 1):
+                log.debug("closed fit: material %d's region is not star-shaped about its centre", inside)
+                continue
+            cross, _ = _bisect(phi, a, b, phi(a))
+            rc = np.hypot(*(cross - c).T)
+            width = min(max(3.0, WIDTH_FACTOR * max(nx, ny) ** WIDTH_POWER) * cell_size / rc.mean(), 0.5 * np.pi)
+            # Q2: each node's angle on the curve from the loop's perimeter spread evenly over the angles (the
+            # concentric map of the square onto the disc), not the ray's own angle, which crowds the loop's vertices
+            # towards its corners: there the curved edges of the corner cell meet at 180 degrees, and a crowded corner
+            # cell is nearly flat; blended back to the ray's angle on the fixed rings (by w^2). Q1's straight edges
+            # meet at less than 180 degrees, and Q1 is better off with the rays (measured, README)
+            w = np.where(r <= 1, (r - lo) / (1 - lo), (hi - r) / (hi - 1))
+            if CLOSED_EVEN_ANGLES and p == 2:
+                ga, gb = ii[sel] / p - ic, jj[sel] / p - jc
+                major_x = np.abs(ga) >= np.abs(gb)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    even = np.where(major_x, np.where(ga > 0, 0.0, np.pi) + 0.25 * np.pi * gb / ga,
+                                    np.where(gb > 0, 0.5, -0.5) * np.pi - 0.25 * np.pi * ga / gb)
+                dx, dy = mesh.cell_size
+                even = np.arctan2(np.sin(even) * dy, np.cos(even) * dx)  # index space to physical directions
+                turn = (even - theta + np.pi) % (2 * np.pi) - np.pi
+                theta_new = theta + w * w * turn
+            else:
+                theta_new = theta
+            u_new = np.column_stack([np.cos(theta_new), np.sin(theta_new)])
+            target = _local_quadratic(theta[on_loop], rc, theta_new, width, 2 * np.pi)  # crossings along the rays
+            # the 0.5 level of a smoothed indicator lies inside a convex curve by kappa var / 2, var the smoothing's
+            # variance: sigma^2 cells^2, plus 1/12 for the binning and 1/6 for the bilinear interpolation between bins
+            dt = 0.02
+            r_m = _local_quadratic(theta[on_loop], rc, theta_new - dt, width, 2 * np.pi)
+            r_p = _local_quadratic(theta[on_loop], rc, theta_new + dt, width, 2 * np.pi)
+            d1, d2 = (r_p - r_m) / (2 * dt), (r_p - 2 * target + r_m) / dt**2
+            kappa = (target**2 + 2 * d1**2 - target * d2) / (target**2 + d1**2) ** 1.5
+            target = target + 0.5 * kappa * (s**2 + 0.25) * cell_size**2
+            if np.any(target <= lo * loop_pt) or np.any(target >= hi * loop_pt):
+                log.debug("closed fit: the interface of material %d leaves the loop's band", inside)
+                continue
+            new_r = np.where(r <= 1, lo * loop_pt + w * (target - lo * loop_pt), hi * loop_pt + w * (target - hi * loop_pt))
+            xy = mesh.nodes.copy()
+            xy[nodes] = c + u_new * new_r[:, None]
+            fitted = mesh.with_nodes(xy)
+            if p == 2 and not _valid(fitted):  # curved edges fold a corner cell: straight edges between the vertices
+                vmask = np.zeros(mesh.n_nodes, bool)
+                vmask[lat[::p, ::p].ravel()] = True
+                fitted = mesh.with_nodes(_place_q2_nodes(mesh, mesh.nodes, np.where(vmask[:, None], xy, mesh.nodes),
+                                                         np.zeros(mesh.n_nodes, bool), lat, phi))
+            if not _valid(fitted):
+                log.debug("closed fit: the loop would fold a cell (band %d)", band)
+                continue
+            ci, cj = np.arange(mesh.n_cells) % nx, np.arange(mesh.n_cells) // nx
+            inner = np.maximum(np.abs(ci + 0.5 - ic), np.abs(cj + 0.5 - jc)) < half
+            outside = mats[0] if inside == mats[1] else mats[1]
+            cell_material = np.where(inner, inside, outside)
+            log.debug("fitted mesh: closed interface on a loop of half-width %d about vertex (%d, %d)", half, ic, jc)
+            return FittedMesh(fitted, cell_material, mats, int(np.count_nonzero(on_loop)), 0, phi)
     return None
 
 
