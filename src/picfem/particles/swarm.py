@@ -70,6 +70,17 @@ class Swarm:
         return self.material_viscosity[self.material]
 
     @cached_property
+    def position_tree(self):
+        """A KD-tree of the particles' positions (``scipy.spatial.cKDTree``), built once per swarm.
+
+        The Gauss means query it around the quadrature points of mixed cells;
+        a study runs eight of them on one swarm.
+        """
+        from scipy.spatial import cKDTree  # here, not at import: most commands never search the particles
+
+        return cKDTree(self.positions)
+
+    @cached_property
     def counts(self) -> np.ndarray:
         """(n_cells,) particles per cell."""
         return np.bincount(self.cell, minlength=self.mesh.n_cells)

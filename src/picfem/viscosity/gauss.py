@@ -20,8 +20,12 @@ from .registry import SchemeSpec, register_scheme
 __all__ = ["gauss_mean", "particles_within"]
 
 
-def particles_within(mesh, positions: np.ndarray, points: np.ndarray, radius: float):
+def particles_within(mesh, positions: np.ndarray, points: np.ndarray, radius: float, *, tree=None):
     """All (point, particle) pairs closer than ``radius``, wrapping periodic x.
+
+    ``tree``: a KD-tree of ``positions`` (a swarm's ``position_tree``), built
+    here where not given. On a mesh periodic in x, the points within
+    ``radius`` of either side are searched again shifted by the box's width.
 
     Returns
     -------
@@ -31,20 +35,20 @@ def particles_within(mesh, positions: np.ndarray, points: np.ndarray, radius: fl
         Index into ``positions``.
     dist : (n_pairs,) ndarray
     """
-    pos, owner = positions, np.arange(len(positions))
+    from scipy.spatial import cKDTree  # imported by the Gauss schemes only
+
+    if tree is None:
+        tree = cKDTree(positions)
+    pts, owner = points, np.arange(len(points))
     if mesh.periodic_x:
         xmin, xmax = mesh.bounds[:2]
         width = xmax - xmin
-        lo = pos[:, 0] < xmin + radius
-        hi = pos[:, 0] > xmax - radius
-        ghosts_lo = pos[lo] + [width, 0.0]
-        ghosts_hi = pos[hi] - [width, 0.0]
-        pos = np.concatenate([pos, ghosts_lo, ghosts_hi])
+        lo = points[:, 0] < xmin + radius
+        hi = points[:, 0] > xmax - radius
+        pts = np.concatenate([points, points[lo] + [width, 0.0], points[hi] - [width, 0.0]])
         owner = np.concatenate([owner, owner[lo], owner[hi]])
-    from scipy.spatial import cKDTree  # imported by the Gauss schemes only
-
-    pairs = cKDTree(points).sparse_distance_matrix(cKDTree(pos), radius, output_type="ndarray")
-    return pairs["i"].astype(np.int64), owner[pairs["j"]], pairs["v"]
+    pairs = cKDTree(pts).sparse_distance_matrix(tree, radius, output_type="ndarray")
+    return owner[pairs["i"]], pairs["j"].astype(np.int64), pairs["v"]
 
 
 def gauss_mean(disc, problem, swarm, *, mean: str = "harmonic", distance: float = 2.0) -> np.ndarray:
@@ -67,7 +71,7 @@ def gauss_mean(disc, problem, swarm, *, mean: str = "harmonic", distance: float 
     dx, dy = disc.mesh.cell_size
     h = np.sqrt(dx * dy)
     pts = disc.qp.x[cells].reshape(-1, 2)
-    i, j, dist = particles_within(disc.mesh, swarm.positions, pts, distance * h)
+    i, j, dist = particles_within(disc.mesh, swarm.positions, pts, distance * h, tree=swarm.position_tree)
     w = 1.0 / np.maximum(dist, 1e-12 * h)
     eta_p = swarm.viscosity[j]
     n = len(pts)
