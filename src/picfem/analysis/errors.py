@@ -118,7 +118,6 @@ class ErrorEvaluator:
 
     def __init__(self, mesh, exact, rule: ErrorRule = ErrorRule(), *, refine: bool = True, cell_region=None):
         self.mesh = mesh
-        self.exact = exact
         if cell_region is not None:
             if not getattr(exact, "has_regions", False):
                 raise ValueError(f"{type(exact).__name__} has no material regions to measure per side")
@@ -155,7 +154,8 @@ class ErrorEvaluator:
             cvm = _subset(cv, ~keep)
             self._parts.append((mixed, base.points, cvm, (cvm.detJ * base.weights[None, :]).reshape(-1),
                                 exact_at(mixed, cvm.x), "aspect"))
-        self._ana_nodes = exact_fields(exact, mesh.nodes)
+        # the exact fields at the nodes: once per node, or once per cell's node where measured per side
+        self._ana_nodes = exact_fields(exact, mesh.nodes) if cell_region is None else None
         self._exact_at = exact_at
         # what the exact fields contribute, the same for every solution: int ana^2 and max |ana| per part
         self._ana_norms = [(w @ (ana * ana), np.abs(ana).max(axis=0)) for _, _, _, w, ana, _ in self._parts]

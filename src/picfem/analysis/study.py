@@ -75,9 +75,11 @@ def _elements_of(rows) -> list[str]:
 
 
 def _methods_of(rows) -> list[str]:
-    """Table A1's methods, then any other method present (``Fitted``), in that order."""
-    present = {r.get("method", r.get("viscosity")) for r in _table_summaries(rows)} if rows and "recovery" in rows[0] \
-        else {r.get("method", r.get("viscosity")) for r in rows}
+    """Table A1's methods, then any other method present (``Fitted``, ``Fitted + sides``), in that order.
+
+    ``rows``: table rows (``method``) or the summaries a table shows (``viscosity``, :func:`_table_summaries`).
+    """
+    present = {r.get("method", r.get("viscosity")) for r in rows}
     return list(TABLE_METHODS) + sorted(m for m in present if m not in TABLE_METHODS and m is not None)
 
 
@@ -404,12 +406,12 @@ def paper_table_a1() -> dict:
 def table_a1_rows(summaries) -> list[dict]:
     """Long-form Table A1 rows with our rate beside the paper's (nodal averaging, 32 ppc)."""
     paper = paper_table_a1()
-    ours = {(r["model"], r["method"], r["element"], r["norm"], r["field"]): r["rate"]
-            for r in rates_table(_table_summaries(summaries))}
+    shown = _table_summaries(summaries)
+    ours = {(r["model"], r["method"], r["element"], r["norm"], r["field"]): r["rate"] for r in rates_table(shown)}
     rows = []
     columns = table_columns(_elements_of(summaries))
     for model in TABLE_MODELS:
-        for method in _methods_of(summaries):
+        for method in _methods_of(shown):
             for element, norm, field in columns:
                 k = (model, method, element, norm, field)
                 rate = ours.get(k)
@@ -426,11 +428,11 @@ def _f(v):
 
 def beyond_rows(summaries) -> list[dict]:
     """Rows of the beyond-the-paper table, in Table A1's layout (no paper values)."""
-    ours = {(r["model"], r["method"], r["element"], r["norm"], r["field"]): r["rate"]
-            for r in rates_table(_table_summaries(summaries))}
+    shown = _table_summaries(summaries)
+    ours = {(r["model"], r["method"], r["element"], r["norm"], r["field"]): r["rate"] for r in rates_table(shown)}
     return [{"model": model, "method": method, "element": e, "norm": n, "field": f, "rate": ours.get((model, method, e, n, f)),
              "paper_rate": None, "difference": None}
-            for model in BEYOND_MODELS for method in _methods_of(summaries)
+            for model in BEYOND_MODELS for method in _methods_of(shown)
             for e, n, f in table_columns(_elements_of(summaries))]
 
 

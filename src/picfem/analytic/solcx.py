@@ -101,10 +101,6 @@ class SolCx(ExactSolution):
         """1 right of the interface (``x >= x_c``, the model's material 1), 0 left."""
         return (as_points(xy)[:, 0] >= self.x_c).astype(np.int64)
 
-    def _Psi(self, xy: np.ndarray, k: int) -> np.ndarray:
-        """k-th derivative of Psi at the points ``xy`` (n, 2)."""
-        return self._Psi_all(xy, k + 1)[k]
-
     def _Psi_all(self, xy: np.ndarray, kmax: int = 4) -> list[np.ndarray]:
         """Psi and its derivatives up to order ``kmax - 1`` at the points ``xy`` (n, 2), each by its region."""
         x = xy[:, 0]
@@ -153,21 +149,24 @@ class SolCx(ExactSolution):
 
     def velocity(self, xy):
         xy = as_points(xy)
-        x, y = xy[:, 0], xy[:, 1]
-        return np.column_stack([PI * np.cos(PI * y) * self._Psi(xy, 0), -np.sin(PI * y) * self._Psi(xy, 1)])
+        y = xy[:, 1]
+        P0, P1 = self._Psi_all(xy, 2)
+        return np.column_stack([PI * np.cos(PI * y) * P0, -np.sin(PI * y) * P1])
 
     def pressure(self, xy):
         xy = as_points(xy)
         x, y = xy[:, 0], xy[:, 1]
         eta = self.viscosity(xy)
-        return np.cos(PI * y) * (eta * (self._Psi(xy, 3) - PI**2 * self._Psi(xy, 1)) - np.cos(PI * x)) / PI
+        _, P1, _, P3 = self._Psi_all(xy)
+        return np.cos(PI * y) * (eta * (P3 - PI**2 * P1) - np.cos(PI * x)) / PI
 
     def strain_rate(self, xy):
         xy = as_points(xy)
-        x, y = xy[:, 0], xy[:, 1]
+        y = xy[:, 1]
         e = np.empty((len(xy), 2, 2))
-        exx = PI * np.cos(PI * y) * self._Psi(xy, 1)
-        exy = -0.5 * np.sin(PI * y) * (self._Psi(xy, 2) + PI**2 * self._Psi(xy, 0))
+        P0, P1, P2 = self._Psi_all(xy, 3)
+        exx = PI * np.cos(PI * y) * P1
+        exy = -0.5 * np.sin(PI * y) * (P2 + PI**2 * P0)
         e[:, 0, 0] = exx
         e[:, 1, 1] = -exx
         e[:, 0, 1] = exy

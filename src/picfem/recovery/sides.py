@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .base import register, stress_components_qp
+from .nodal import nodal_average_values
 
 if TYPE_CHECKING:
     from ..stokes.solve import StokesSolution
@@ -38,17 +39,12 @@ def cell_sides(eta_qp: np.ndarray) -> np.ndarray:
 @register("sides")
 def nodal_average_sides(sol: StokesSolution) -> np.ndarray:
     """Stress averaged to each node per material side, ``(n_cells, n_cell_nodes, 3)`` (see the module)."""
-    disc = sol.disc
-    nodes = disc.mesh.cell_dof_nodes  # (c, a)
+    nodes = sol.disc.mesh.cell_dof_nodes  # (c, a)
     side = cell_sides(sol.eta_qp)
-    key = (nodes.astype(np.int64) * (side.max() + 1) + side[:, None]).ravel()
+    key = nodes.astype(np.int64) * (side.max() + 1) + side[:, None]
     _, slot = np.unique(key, return_inverse=True)  # one slot per (node, side)
-    slot = slot.ravel()
-    wN = disc.qp.dV[:, :, None] * disc.qp.N[None]  # (c, q, a)
-    denom = np.bincount(slot, weights=wN.sum(axis=1).ravel())
-    num = np.swapaxes(wN, 1, 2) @ stress_components_qp(sol)  # (c, a, 3)
-    out = np.stack([np.bincount(slot, weights=num[..., k].ravel(), minlength=len(denom)) for k in range(3)], axis=-1)
-    return (out / denom[:, None])[slot].reshape(nodes.shape + (3,))
+    slot = slot.reshape(nodes.shape)
+    return nodal_average_values(sol.disc, stress_components_qp(sol), slots=slot)[slot]
 
 
 def node_mean(stress: np.ndarray, mesh) -> np.ndarray:
