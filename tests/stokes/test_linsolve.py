@@ -41,6 +41,21 @@ def test_pardiso_reuses_the_analysis_of_a_pattern_and_stays_exact():
 
 
 @pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
+def test_pardiso_orders_a_one_off_by_minimum_degree_and_keeps_no_analysis():
+    linsolve.release_analyses()
+    b = np.random.default_rng(1).normal(size=40 * 40)
+    A = _spd(40, 0)
+    once = factorize(A, "pardiso", one_off=True)
+    again = factorize(A, "pardiso")
+    assert once._solver.get_iparm(2) == 0 and again._solver.get_iparm(2) == 2  # minimum degree; METIS
+    x1, x2 = once.solve(b), again.solve(b)
+    assert np.linalg.norm(A @ x1 - b) <= 1e-12 * np.linalg.norm(b) and np.allclose(x1, x2, rtol=1e-12, atol=1e-14)
+    del once, again
+    assert len(linsolve._ANALYSED) == 1  # the one-off's analysis was not kept
+    linsolve.release_analyses()
+
+
+@pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
 def test_pardiso_empty_row_is_singular():
     A = sp.csr_matrix(np.diag([1.0, 0.0, 2.0]))
     A.eliminate_zeros()
@@ -51,7 +66,7 @@ def test_pardiso_empty_row_is_singular():
 def test_matrix_pattern_assembles_the_free_block_and_its_triangle():
     from picfem.models import build_problem
     from picfem.stokes import discretise
-    from picfem.stokes.assembly import assemble_matrix, matrix_pattern
+    from picfem.stokes.assembly import assemble_kept, assemble_matrix, matrix_pattern
 
     disc = discretise(build_problem("simple-shear", element="Q2", n=5).mesh)  # periodic: shared nodes
     dofs, n = disc.velocity_dofs, disc.n_velocity_dofs
@@ -65,9 +80,30 @@ def test_matrix_pattern_assembles_the_free_block_and_its_triangle():
         ref = sp.triu(full) if upper else full
         assert A.shape == ref.shape and A.has_sorted_indices
         assert abs(A - ref).max() <= 1e-13 * abs(ref).max()
+        # summed at once (a first assembly): the same matrix with the same structure
+        B = assemble_kept(dofs, local, n, keep, upper=upper)
+        assert np.array_equal(B.indptr, A.indptr) and np.array_equal(B.indices, A.indices)
+        assert abs(B - ref).max() <= 1e-13 * abs(ref).max()
     U = matrix_pattern(dofs, n, keep, upper=True).assemble(local)
     x = rng.normal(size=U.shape[0])
     assert np.allclose(linsolve.symmetric_matvec(U, x), full @ x, rtol=1e-13, atol=1e-12)
+
+
+def test_a_one_off_assembly_builds_no_pattern_and_gives_the_same_matrix():
+    from picfem.models import build_problem
+    from picfem.stokes import discretise
+
+    disc = discretise(build_problem("solcx", n=6).mesh)
+    free = np.ones(disc.n_velocity_dofs, dtype=bool)
+    free[:7] = False
+    dofs = disc.velocity_dofs
+    local = np.random.default_rng(0).normal(size=(len(dofs), dofs.shape[1], dofs.shape[1]))
+    once = disc.assemble_velocity(free, local, one_off=True)
+    assert not disc._patterns
+    kept = disc.assemble_velocity(free, local)
+    assert len(disc._patterns) == 1
+    assert np.array_equal(once.indices, kept.indices) and np.array_equal(once.indptr, kept.indptr)
+    assert abs(once - kept).max() <= 1e-13 * abs(once).max()
 
 
 def test_matrix_free_residuals_give_the_same_solution(monkeypatch):

@@ -101,33 +101,41 @@ class SolCx(ExactSolution):
         """1 right of the interface (``x >= x_c``, the model's material 1), 0 left."""
         return (as_points(xy)[:, 0] >= self.x_c).astype(np.int64)
 
-    def _Psi_all(self, xy: np.ndarray, kmax: int = 4) -> list[np.ndarray]:
-        """Psi and its derivatives up to order ``kmax - 1`` at the points ``xy`` (n, 2), each by its region."""
+    def _Psi_all(self, xy: np.ndarray, kmax: int = 4, right: np.ndarray | None = None) -> list[np.ndarray]:
+        """Psi and its derivatives up to order ``kmax - 1`` at the points ``xy`` (n, 2), each by its region.
+
+        With ``A = (a + b s) e^{pi s}``, ``B = b e^{pi s}``, ``C = (c + d s) e^{-pi s}``,
+        ``D = d e^{-pi s}`` the k-th derivative of the homogeneous part is
+        ``pi^k (A + (-1)^k C) + k pi^(k-1) (B - (-1)^k D)``.
+        """
         x = xy[:, 0]
-        right = self.region(xy) == 1
+        if right is None:
+            right = self.region(xy) == 1
         a, b, c, d = self._coef[right.astype(np.intp)].T
-        eta = np.where(right, self.eta_b, self.eta_a)
         s = x - self.x_c
         ep = np.exp(PI * s)
         em = 1.0 / ep
-        sn, cs = np.sin(PI * x), np.cos(PI * x)
-        trig = (sn, cs, -sn, -cs)
-        out = []
-        for k in range(kmax):
-            # d^k[(a + b s) e^{pi s}] = e^{pi s} (pi^k (a + b s) + k pi^(k-1) b); likewise for e^{-pi s}
-            hom = ep * (PI**k * (a + b * s) + k * PI ** (k - 1) * b) + em * (
-                (-PI) ** k * (c + d * s) + k * (-PI) ** (k - 1) * d
-            )
-            out.append(hom - PI**k * trig[k] / (4 * PI**3 * eta))
-        return out
+        A, B = ep * (a + b * s), ep * b
+        C, D = em * (c + d * s), em * d
+        even_h, odd_h = A + C, A - C
+        even_b, odd_b = B - D, B + D
+        w = np.where(right, 1.0 / (4 * PI**3 * self.eta_b), 1.0 / (4 * PI**3 * self.eta_a))
+        sn, cs = np.sin(PI * x) * w, np.cos(PI * x) * w
+        out = [even_h - sn, PI * (odd_h - cs) + odd_b]
+        if kmax > 2:
+            out.append(PI**2 * (even_h + sn) + 2 * PI * even_b)
+        if kmax > 3:
+            out.append(PI**3 * (odd_h + cs) + 3 * PI**2 * odd_b)
+        return out[:kmax]
 
     def fields(self, xy, region=None):
         if region is not None:
             return self._in_regions(region).fields(xy)
         xy = as_points(xy)
         x, y = xy[:, 0], xy[:, 1]
-        P0, P1, P2, P3 = self._Psi_all(xy)
-        eta = self.viscosity(xy)
+        right = self.region(xy) == 1
+        P0, P1, P2, P3 = self._Psi_all(xy, right=right)
+        eta = np.where(right, self.eta_b, self.eta_a)
         cy, sy = np.cos(PI * y), np.sin(PI * y)
         out = np.empty((len(x), 6))
         out[:, 0] = PI * cy * P0

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -245,7 +247,8 @@ def run_model(
                       seed=seed, quadrature=quadrature, error_rule=error_rule, model_options=model_options,
                       particles=spec.needs_particles, force=force)
     return run_prepared(ctx, viscosity=viscosity, recovery=recovery, solver=solver, scheme_options=scheme_options,
-                        averaging=averaging, pressure_normalisation=pressure_normalisation, started=t0)
+                        averaging=averaging, pressure_normalisation=pressure_normalisation, started=t0,
+                        single=True)
 
 
 def _check_names(viscosity, recovery, averaging="none"):
@@ -283,8 +286,10 @@ def pressure_normalisation_for(problem: Problem, how: str | None) -> str | bool:
 def _fit_to_particles(ctx, problem, disc, swarm, evaluator, *, sigma=None):
     """The problem, discretisation, swarm and error rule on the mesh fitted to the swarm's interface, and the fit.
 
-    No mixed cell (the mesh follows the interface already): the unmoved mesh. More than two materials:
-    a logged warning, and the unmoved mesh (``Fitted`` is then ``Direct``).
+    ``evaluator`` is a callable that builds the error rule of the unmoved mesh (``None`` where nothing
+    is measured, as in a time step); what comes back builds the moved mesh's. No mixed cell (the mesh
+    follows the interface already): the unmoved mesh. More than two materials: a logged warning, and
+    the unmoved mesh (``Fitted`` is then ``Direct``).
     """
     import dataclasses
     import logging
@@ -319,33 +324,62 @@ def _fit_to_particles(ctx, problem, disc, swarm, evaluator, *, sigma=None):
     disc = disc.on_moved_mesh(mesh)
     swarm = relocate_swarm(swarm, mesh)
     problem = dataclasses.replace(problem, mesh=mesh)
-    if evaluator is not None:  # the error rule on the moved mesh (a time step has none to rebuild), per side
+    if evaluator is not None and problem.exact is not None:  # the error rule on the moved mesh, per side
         regions = fit.cell_material if getattr(problem.exact, "has_regions", False) else None
-        evaluator = ErrorEvaluator(mesh, problem.exact, ctx.error_rule, refine=problem.viscosity_at is None,
-                                   cell_region=regions)
+        evaluator = functools.partial(ErrorEvaluator, mesh, problem.exact, ctx.error_rule,
+                                      refine=problem.viscosity_at is None, cell_region=regions)
     return problem, disc, swarm, evaluator, fit
 
 
 def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "nodal", solver: str = "auto",
                  scheme_options: dict | None = None, averaging: str = "none",
-                 pressure_normalisation: str | None = None, started: float | None = None) -> RunResult:
-    """Run one scheme and recovery on a prepared model instance (see :class:`RunContext`)."""
-    from ..viscosity.averaging import average_viscosity
+                 pressure_normalisation: str | None = None, started: float | None = None,
+                 single: bool = False) -> RunResult:
+    """Run one scheme and recovery on a prepared model instance (see :class:`RunContext`).
 
+    ``single``: the only run on this instance (what :func:`run_model` does). The error rule is then
+    built on a second thread while the particles are made and the system solved (a single run has
+    the cores to itself; a study's workers share them already), and the system is assembled and
+    factorised the quicker way for one solve (``solve_stokes(..., one_off=True)``).
+    """
     t0 = time.perf_counter() if started is None else started
     spec_v = _check_names(viscosity, recovery, averaging)
     problem, disc = ctx.problem, ctx.disc
     how = pressure_normalisation_for(problem, pressure_normalisation)
-    _ = disc.qp
-    swarm = ctx.swarm() if spec_v.needs_particles else None
-    evaluator = ctx.error_evaluator()
-    fit = None
-    if spec_v.moves_mesh:  # Fitted: the solve's mesh follows the particles' interface
-        if "fit" in (scheme_options or {}):
-            raise ValueError(f"viscosity scheme {viscosity!r} has no option 'fit'; its options: ['sigma']")
-        sigma = (scheme_options or {}).get("sigma")
-        problem, disc, swarm, evaluator, fit = _fit_to_particles(ctx, problem, disc, swarm, evaluator, sigma=sigma)
-        scheme_options = {**(scheme_options or {}), "fit": fit}
+    pool = None
+    try:
+        evaluate = ctx.error_evaluator
+        if single and not spec_v.moves_mesh and ctx._errors is None and problem.exact is not None:
+            # the error rule (the exact fields at its points) needs nothing of the solve: built on a
+            # second thread meanwhile (NumPy and PARDISO release the GIL; the solve's PARDISO runs on
+            # one thread below 10^5 unknowns)
+            pool = ThreadPoolExecutor(1, thread_name_prefix="picfem-errors")
+            evaluate = pool.submit(ctx.error_evaluator).result
+        _ = disc.qp
+        swarm = ctx.swarm() if spec_v.needs_particles else None
+        fit = None
+        if spec_v.moves_mesh:  # Fitted: the solve's mesh follows the particles' interface
+            if "fit" in (scheme_options or {}):
+                raise ValueError(f"viscosity scheme {viscosity!r} has no option 'fit'; its options: ['sigma']")
+            sigma = (scheme_options or {}).get("sigma")
+            problem, disc, swarm, evaluate, fit = _fit_to_particles(ctx, problem, disc, swarm, evaluate,
+                                                                    sigma=sigma)
+            scheme_options = {**(scheme_options or {}), "fit": fit}
+            if single and fit is not None and problem.exact is not None:
+                pool = ThreadPoolExecutor(1, thread_name_prefix="picfem-errors")
+                evaluate = pool.submit(evaluate).result
+        return _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, viscosity=viscosity, recovery=recovery,
+                          solver=solver, scheme_options=scheme_options, averaging=averaging, how=how,
+                          one_off=single)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, *, viscosity, recovery, solver, scheme_options,
+               averaging, how, one_off):
+    from ..viscosity.averaging import average_viscosity
+
     t1 = time.perf_counter()
     eta_qp = project_viscosity(viscosity, disc, problem, swarm, **(scheme_options or {}))
     if averaging != "none":
@@ -354,10 +388,12 @@ def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "
     f_qp = None
     if problem.body_force is not None:
         f_qp = problem.body_force(disc.qp.x.reshape(-1, 2)).reshape(disc.mesh.n_cells, disc.n_qp, 2)
-    sol = solve_stokes(disc, eta_qp, problem.bcs, body_force_qp=f_qp, solver=solver, normalise_pressure=how)
+    sol = solve_stokes(disc, eta_qp, problem.bcs, body_force_qp=f_qp, solver=solver, normalise_pressure=how,
+                       one_off=one_off)
     t3 = time.perf_counter()
     stress = recover(sol, recovery)
     t4 = time.perf_counter()
+    evaluator = evaluate()
     errors = None if evaluator is None else evaluator(sol, stress)
     t5 = time.perf_counter()
     ppc, layout, seed = ctx.ppc, ctx.layout, ctx.seed

@@ -19,6 +19,7 @@ __all__ = [
     "assemble_vector",
     "MatrixPattern",
     "matrix_pattern",
+    "assemble_kept",
 ]
 
 
@@ -150,6 +151,45 @@ class MatrixPattern:
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
 
+def _kept_entries(dofs: np.ndarray, keep: np.ndarray, upper: bool):
+    """Blocks ``(entries, rows, cols)`` of the cell-matrix entries kept: their indices into
+    ``local.ravel()`` and their rows and columns in the kept numbering."""
+    new = (np.cumsum(keep) - 1).astype(np.int32)
+    n_cells, m = dofs.shape
+    # in blocks of cells, 32-bit where it fits: on a 1600 x 800 mesh the
+    # entries number 82 million
+    idx = np.int32 if n_cells * m * m < 2**31 else np.int64
+    block = max(1, 2**22 // (m * m))
+    for s0 in range(0, n_cells, block):
+        d = dofs[s0:s0 + block]
+        k, nd = keep[d], new[d]  # per cell and local unknown
+        mask = k[:, :, None] & k[:, None, :]
+        if upper:
+            mask &= nd[:, :, None] <= nd[:, None, :]
+        e = np.flatnonzero(mask)
+        r = np.broadcast_to(nd[:, :, None], mask.shape).reshape(-1)[e]
+        c = np.broadcast_to(nd[:, None, :], mask.shape).reshape(-1)[e]
+        yield (e + s0 * m * m).astype(idx), r, c
+
+
+def assemble_kept(dofs: np.ndarray, local: np.ndarray, n: int, keep: np.ndarray | None = None, *,
+                  upper: bool = False) -> sp.csr_matrix:
+    """``assemble_matrix(dofs, local, n)`` restricted to the unknowns ``keep`` (and to the upper
+    triangle), summed at once: the same matrix as ``matrix_pattern(...).assemble(local)``, with the
+    same structure, for a pattern not worth keeping (one solve)."""
+    keep = np.ones(n, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
+    nk = int(keep.sum())
+    flat = local.reshape(-1)
+    data, rs, cs = [], [], []
+    for e, r, c in _kept_entries(dofs, keep, upper):
+        data.append(flat[e])
+        rs.append(r)
+        cs.append(c)
+    A = sp.csr_matrix((np.concatenate(data), (np.concatenate(rs), np.concatenate(cs))), shape=(nk, nk))
+    A.sum_duplicates()
+    return A
+
+
 def matrix_pattern(dofs: np.ndarray, n: int, keep: np.ndarray | None = None, *, upper: bool = False) -> MatrixPattern:
     """The pattern of ``assemble_matrix(dofs, local, n)``, restricted to the unknowns ``keep``.
 
@@ -163,26 +203,13 @@ def matrix_pattern(dofs: np.ndarray, n: int, keep: np.ndarray | None = None, *, 
         Keep only entries with row <= column (of the kept numbering).
     """
     keep = np.ones(n, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
-    new = (np.cumsum(keep) - 1).astype(np.int32)
     nk = int(keep.sum())
-    n_cells, m = dofs.shape
-    # in blocks of cells, 32-bit where it fits: on a 1600 x 800 mesh the
-    # entries number 82 million
-    idx = np.int32 if n_cells * m * m < 2**31 else np.int64
+    idx = np.int32 if dofs.size * dofs.shape[1] < 2**31 else np.int64
     entries, rs, cs = [], [], []
-    block = max(1, 2**22 // (m * m))
-    for s0 in range(0, n_cells, block):
-        d = dofs[s0:s0 + block]
-        rows = np.broadcast_to(d[:, :, None], (len(d), m, m)).reshape(-1)
-        cols = np.broadcast_to(d[:, None, :], (len(d), m, m)).reshape(-1)
-        mask = keep[rows] & keep[cols]
-        r, c = new[rows], new[cols]
-        if upper:
-            mask &= r <= c
-        e = np.nonzero(mask)[0]
-        entries.append((e + s0 * m * m).astype(idx))
-        rs.append(r[e])
-        cs.append(c[e])
+    for e, r, c in _kept_entries(dofs, keep, upper):
+        entries.append(e)
+        rs.append(r)
+        cs.append(c)
     entry = np.concatenate(entries)
     r, c = np.concatenate(rs), np.concatenate(cs)
     del entries, rs, cs

@@ -172,6 +172,18 @@ class Discretisation:
             self._patterns.pop(next(iter(self._patterns)))
         return pattern
 
+    def assemble_velocity(self, free: np.ndarray, local: np.ndarray, *, one_off: bool = False):
+        """The upper triangle (CSR) of the free velocity block summed from the cell matrices ``local``.
+
+        Through the kept :meth:`velocity_pattern` (one ``bincount``), or, ``one_off`` (a single
+        solve), summed at once without building a pattern: the same matrix and structure either way.
+        """
+        if one_off and np.packbits(free).tobytes() not in self._patterns:
+            from .assembly import assemble_kept
+
+            return assemble_kept(self.velocity_dofs, local, self.n_velocity_dofs, free, upper=True)
+        return self.velocity_pattern(free).assemble(local)
+
     def on_moved_mesh(self, mesh: Mesh) -> "Discretisation":
         """The same pair and rule on ``mesh``, a moved copy of this one (same topology, nodes elsewhere).
 

@@ -47,6 +47,13 @@ _ANALYSED_MAX = 4
 _REUSE_MAX_NNZ = 5_000_000
 # Systems smaller than this are factorised and solved on one MKL thread.
 _THREADS_FROM = 100_000
+# Fill-reducing orderings (PARDISO iparm 2). Nested dissection (METIS) leaves the least fill; minimum
+# degree is analysed in half the time or less. A one-off factorisation (a single run) below this size
+# is ordered by minimum degree (analysis and factorisation 0.07 s instead of 0.10 s at Q1 N = 133,
+# 0.09 s instead of 0.16 s at Q2 N = 67); where the pattern recurs (a study, a time loop) METIS, whose
+# factorisations are 20-30 % quicker, is analysed once and kept.
+_MINIMUM_DEGREE_BELOW = 100_000
+_MINIMUM_DEGREE, _NESTED_DISSECTION = 0, 2
 
 
 def _pattern_key(A: sp.csr_matrix) -> tuple:
@@ -73,14 +80,15 @@ class _Pardiso:
     # The phases are called one by one (pypardiso's set_phase and its call into
     # MKL): analysis (11) once per pattern, numeric factorisation (22) per
     # matrix, solve (33) per right-hand side.
-    def __init__(self, A: sp.csr_matrix, upper: bool = False, indefinite: bool = False):
+    def __init__(self, A: sp.csr_matrix, upper: bool = False, indefinite: bool = False, one_off: bool = False):
         self._A = A if upper else sp.triu(A, format="csr")
         self._A.sort_indices()
         if not np.diff(self._A.indptr).all():
             raise SingularSystemError("PARDISO could not factorise the matrix: it has an empty row (singular)")
         self._mtype = -2 if indefinite else 2
         # an indefinite matrix's analysis depends on its values (matching, scaling): never reused
-        self._key = _pattern_key(self._A) if (self._A.nnz <= _REUSE_MAX_NNZ and not indefinite) else None
+        self._key = (_pattern_key(self._A) if (self._A.nnz <= _REUSE_MAX_NNZ and not (indefinite or one_off))
+                     else None)
         # the matrix's own index arrays, zero-based (iparm 35): pypardiso would make 1-based copies at every call
         self._ia = np.ascontiguousarray(self._A.indptr, dtype=np.int32)
         self._ja = np.ascontiguousarray(self._A.indices, dtype=np.int32)
@@ -90,6 +98,8 @@ class _Pardiso:
             t0 = time.perf_counter()
             if self._solver is None:
                 self._solver = _blank_pardiso(self._mtype)
+                if one_off and self._A.shape[0] < _MINIMUM_DEGREE_BELOW:
+                    self._solver.set_iparm(2, _MINIMUM_DEGREE)
                 self._phase(11)
             t1 = time.perf_counter()
             self._phase(22)
@@ -169,7 +179,7 @@ def _blank_pardiso(mtype: int = 2):
     # solve twice (three times the cost of a back-solve); the Stokes solve
     # refines on the true residuals of the saddle point itself.
     solver.set_iparm(1, 1)
-    solver.set_iparm(2, 2)  # nested dissection (METIS)
+    solver.set_iparm(2, _NESTED_DISSECTION)  # METIS (a one-off below 10^5 unknowns: minimum degree)
     solver.set_iparm(8, 0)  # no iterative refinement inside PARDISO
     indefinite = mtype == -2
     # saddle points (zero pressure block): tiny pivots perturbed to 1e-13, with
@@ -240,7 +250,8 @@ def symmetric_matvec(U: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
     return U @ x + U.T @ x - U.diagonal() * x
 
 
-def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, indefinite: bool = False) -> Factor:
+def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, indefinite: bool = False,
+              one_off: bool = False) -> Factor:
     """Factorise the symmetric matrix ``A`` with the named back-end.
 
     Parameters
@@ -254,6 +265,9 @@ def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, inde
     indefinite : bool
         ``A`` is indefinite (a saddle point): PARDISO with pivoting (``mtype -2``)
         or SuperLU.
+    one_off : bool
+        No other matrix of this pattern will follow (a single run): PARDISO orders it for the
+        quickest analysis (minimum degree, below 10^5 unknowns) and keeps no analysis.
 
     Raises
     ------
@@ -274,7 +288,7 @@ def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, inde
         raise ValueError(f"linear solver {solver!r} needs the package {SOLVERS[solver][0]!r}, which is not installed")
     log.debug("factorising %d x %d matrix (%d nonzeros) with %s", A.shape[0], A.shape[1], A.nnz, solver)
     if solver == "pardiso":
-        return _Pardiso(sp.csr_matrix(A), upper=upper, indefinite=indefinite)
+        return _Pardiso(sp.csr_matrix(A), upper=upper, indefinite=indefinite, one_off=one_off)
     if upper:
         A = A + sp.triu(A, k=1, format="csr").T
     t0 = time.perf_counter()

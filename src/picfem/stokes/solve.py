@@ -70,12 +70,14 @@ def _aspect_ratio(disc: Discretisation) -> np.ndarray:
     The inf-sup constant of thin cells is small, so the penalty there grows
     with the aspect ratio to keep the pressure iteration short.
     """
-    J = jacobian(disc.mesh.cell_coords, disc.mesh.element.gradients(disc.quadrature.points))
+    mesh = disc.mesh
+    coords = mesh.cell_coords[:1] if mesh.uniform_cells else mesh.cell_coords  # translates: one cell says it
+    J = jacobian(coords, mesh.element.gradients(disc.quadrature.points))
     # singular values of 2 x 2 matrices: s1^2 + s2^2 = |J|_F^2, s1 s2 = |det J|
     fro = (J**2).sum(axis=(-1, -2))
     det = np.abs(J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0])
     s1_sq = 0.5 * (fro + np.sqrt(np.maximum(fro**2 - 4 * det**2, 0.0)))
-    return (s1_sq / det).max(axis=1)
+    return np.broadcast_to((s1_sq / det).max(axis=1), (mesh.n_cells,))
 
 
 @dataclass
@@ -167,6 +169,7 @@ def solve_stokes(
     tol: float = 1e-13,
     max_iterations: int = 300,
     normalise_pressure: bool | str = True,
+    one_off: bool = False,
 ) -> StokesSolution:
     """Solve ``-grad p + div(2 eta edot(v)) + f = 0``, ``div v = 0``.
 
@@ -193,6 +196,10 @@ def solve_stokes(
         ``"volume"``) or over the top boundary (``"surface"``, ASPECT's
         default), for problems where it is defined up to a constant only;
         ``False`` leaves it as the boundary conditions fix it.
+    one_off : bool
+        No solve on this discretisation follows (a single run): the matrix is summed without
+        keeping a pattern and factorised without keeping an analysis, each the quicker way for one
+        solve (the same solution to rounding). Studies and time loops leave it ``False``.
 
     Raises
     ------
@@ -224,7 +231,7 @@ def solve_stokes(
 
     if disc.continuous_pressure:
         u, p_nodes, div_res, steps, timings = solve_taylor_hood(disc, eta, bcs, f_qp, solver=solver, tol=tol,
-                                                                pin_pressure=bool(how))
+                                                                pin_pressure=bool(how), one_off=one_off)
         p = p_nodes[disc.pressure_dofs]
         if how:
             mean = pressure_mean(disc, p, how)
@@ -251,12 +258,12 @@ def solve_stokes(
     penalty_local *= lam[:, None, None]
     A_local += penalty_local
     del penalty_local
-    A_ff = disc.velocity_pattern(free).assemble(A_local)
+    A_ff = disc.assemble_velocity(free, A_local, one_off=one_off)
     del A_local
     t1 = time.perf_counter()
 
     try:
-        factor = factorize(A_ff, solver, upper=True)
+        factor = factorize(A_ff, solver, upper=True, one_off=one_off)
     except SingularSystemError as exc:
         raise SingularSystemError(f"{exc}; the Stokes system is singular - are enough velocities prescribed?") from exc
 

@@ -41,7 +41,7 @@ def _pressure_mass(disc: Discretisation) -> sp.csr_matrix:
 
 
 def solve_taylor_hood(disc: Discretisation, eta: np.ndarray, bcs, f_qp, *, solver: str, tol: float,
-                      pin_pressure: bool):
+                      pin_pressure: bool, one_off: bool = False):
     """Velocity, cell pressure coefficients, divergence residual, refinement steps and timings (see ``solve_stokes``)."""
     t0 = time.perf_counter()
     mesh = disc.mesh
@@ -55,7 +55,7 @@ def solve_taylor_hood(disc: Discretisation, eta: np.ndarray, bcs, f_qp, *, solve
     u[fixed] = fixed_val
 
     K_local = viscous_local(disc, eta)
-    K_ff = disc.velocity_pattern(free).assemble(K_local)  # upper triangle of the free block
+    K_ff = disc.assemble_velocity(free, K_local, one_off=one_off)  # upper triangle of the free block
     B_local = divergence_local(disc)  # (c, 4, 2 a): -int q div v
     pd = disc.pressure_dofs
     rows = np.broadcast_to(pd[:, :, None], B_local.shape).ravel()
@@ -80,7 +80,7 @@ def solve_taylor_hood(disc: Discretisation, eta: np.ndarray, bcs, f_qp, *, solve
     t1 = time.perf_counter()
 
     try:
-        factor = factorize(A, solver, upper=True, indefinite=True)
+        factor = factorize(A, solver, upper=True, indefinite=True, one_off=one_off)
     except SingularSystemError as exc:
         raise SingularSystemError(f"{exc}; the Stokes system is singular - are enough velocities prescribed?") from exc
     x = factor.solve(b)
