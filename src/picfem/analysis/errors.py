@@ -68,18 +68,22 @@ def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_p
     if cv is None or (stress_nodes is None and cv.dN is None):
         cv = cell_values(mesh.cell_coords[cells], mesh.element, ref_points, gradients=stress_nodes is None)
     dofn = mesh.cell_dof_nodes[cells]
+    out = np.empty((len(cells), len(ref_points), 6))
     cell_vel = np.take(sol.velocity, dofn, axis=0)
-    vel = cv.N[None] @ cell_vel
+    np.matmul(cv.N[None], cell_vel, out=out[..., :2])
     psi = disc.pressure_basis_at(ref_points, cv.x, cells)
-    p = (psi @ sol.pressure[cells][:, :, None])[:, :, 0]
+    np.matmul(psi, sol.pressure[cells][:, :, None], out=out[..., 2:3])
     if stress_nodes is None:
         L = gradient(cell_vel, cv.dN)
         nearest = np.argmin(((ref_points[:, None, :] - disc.quadrature.points[None]) ** 2).sum(-1), axis=1)
         eta = sol.eta_qp[cells][:, nearest]
-        s = np.stack([2 * eta * L[..., 0, 0], 2 * eta * L[..., 1, 1], eta * (L[..., 0, 1] + L[..., 1, 0])], -1)
+        out[..., 3] = 2 * eta * L[..., 0, 0]
+        out[..., 4] = 2 * eta * L[..., 1, 1]
+        out[..., 5] = eta * (L[..., 0, 1] + L[..., 1, 0])
     else:
-        s = cv.N[None] @ (stress_nodes[cells] if stress_nodes.ndim == 3 else np.take(stress_nodes, dofn, axis=0))
-    return cv, np.concatenate([vel, p[..., None], s], axis=-1)
+        nodal = stress_nodes[cells] if stress_nodes.ndim == 3 else np.take(stress_nodes, dofn, axis=0)
+        np.matmul(cv.N[None], nodal, out=out[..., 3:])
+    return cv, out
 
 
 def _mixed_exact_cells(mesh, exact, cv_x) -> np.ndarray:
@@ -188,15 +192,18 @@ class ErrorEvaluator:
             if len(cells) == 0:
                 continue
             _, num = numerical_fields(sol, stress_nodes, cells, points, cv)
-            d = ana - num.reshape(-1, 6)
+            d = num.reshape(-1, 6)  # a fresh array: the error in place (its sign goes in the squares and |.|)
+            d -= ana
+            sq = w @ (d * d)  # int err^2 per field
+            np.abs(d, out=d)
             if role != "paper":
-                ad = np.abs(d[:, :3])
-                aspect += [w @ (ad[:, 0] + ad[:, 1]), w @ ad[:, 2], w @ (d[:, 0] ** 2 + d[:, 1] ** 2), w @ d[:, 2] ** 2]
+                l1 = w @ d[:, :3]
+                aspect += [l1[0] + l1[1], l1[2], sq[0] + sq[1], sq[2]]
             if role == "aspect":
                 continue
-            err2 += w @ (d * d)
+            err2 += sq
             ana2 += ana_sq
-            np.maximum(emax, np.abs(d).max(axis=0), out=emax)
+            np.maximum(emax, d.max(axis=0), out=emax)
             np.maximum(amax, ana_max, out=amax)
 
         # nodes: velocity and recovered stress (pressure lives in cells); cell by cell where measured per side

@@ -373,11 +373,12 @@ def solve_stokes(
     total_it = 0
     prev_mom = np.inf
     # outer iterative refinement on the true saddle-point residuals recovers the
-    # digits that the penalty's conditioning costs each inner solve; it stops at
-    # rounding (1e-13), or once a round gains less than a factor 10 (the floor
-    # of this system's rounding, often a few 1e-13)
+    # digits that the penalty's conditioning costs each inner solve; it stops
+    # below 1e-12, about this system's rounding floor (a few 1e-13 on SolCx),
+    # or once a round gains less than a factor 10
+    r_mom = momentum_residual()
+    scale = max(np.linalg.norm(F[free]), np.linalg.norm(r_mom), 1e-300)  # one scale, so that rounds compare
     for outer in range(4):
-        r_mom = momentum_residual()
         r_div = Bu(u)
         stop = stop_from(u.copy())
         du, dp, it = correction(r_mom, r_div, stop)
@@ -385,11 +386,10 @@ def solve_stokes(
         u += du
         p += dp
         _, div_res = divergence(u)
-        if outer == 0:  # one scale for every round, so that rounds compare
-            scale = max(np.linalg.norm(F[free]), np.linalg.norm(r_mom), 1e-300)
-        mom = np.linalg.norm(momentum_residual()) / scale
+        r_mom = momentum_residual()  # the next round's right-hand side
+        mom = np.linalg.norm(r_mom) / scale
         log.debug("Stokes refinement %d: momentum residual %.2e, divergence residual %.2e", outer, mom, div_res)
-        if div_res < max(tol, 1e-12) and (mom < 1e-13 or mom > 0.1 * prev_mom):
+        if div_res < max(tol, 1e-12) and (mom < 1e-12 or mom > 0.1 * prev_mom):
             break
         prev_mom = mom
     it = total_it
