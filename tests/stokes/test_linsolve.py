@@ -121,3 +121,16 @@ def test_matrix_free_residuals_give_the_same_solution(monkeypatch):
     eta = a.solution.eta_qp
     ref = (viscous_local(d, eta) @ u[:, :, None])[:, :, 0]
     assert np.allclose(viscous_apply(d, eta, u), ref, rtol=0, atol=1e-12 * abs(ref).max())
+
+
+@pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
+def test_pardiso_without_its_library_says_so_not_singular(monkeypatch):
+    import pypardiso
+
+    def no_library(*args, **kwargs):
+        raise OSError("libmkl_rt.so: cannot open shared object file")
+
+    monkeypatch.setattr(linsolve, "_PARDISO_POOL", [])
+    monkeypatch.setattr(pypardiso, "PyPardisoSolver", no_library)
+    with pytest.raises(OSError, match="MKL library could not be loaded.*--solver superlu"):
+        factorize(_spd(5, 0), "pardiso")

@@ -107,6 +107,11 @@ class _Pardiso:
             log.debug("PARDISO: %d unknowns, %d factor entries, peak %.0f MB (analysis), %.0f MB (factor)",
                       self._A.shape[0], self._solver.get_iparm(18), self._solver.get_iparm(15) / 1024,
                       (self._solver.get_iparm(16) + self._solver.get_iparm(17)) / 1024)
+        except OSError as exc:  # MKL's library would not load: nothing to do with the matrix
+            self._release(keep=False)
+            raise OSError(
+                f"PARDISO's MKL library could not be loaded ({exc}); install mkl (pip install mkl), point "
+                "PYPARDISO_MKL_RT at libmkl_rt, or choose another linear solver (--solver superlu)") from exc
         except Exception as exc:  # PyPardisoError carries MKL's error code
             self._release(keep=False)
             raise SingularSystemError(f"PARDISO could not factorise the matrix: {exc}") from exc
