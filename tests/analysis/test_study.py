@@ -185,6 +185,10 @@ def test_a_group_on_one_context_gives_the_single_runs_answers(model, element, pa
             assert summary["viscosity"] == case.viscosity and summary["recovery"] == case.recovery
             assert _close(summary["errors"], single["errors"])
             assert summary["n_mixed_cells"] == single["n_mixed_cells"]
+            # the scheme's second recovery reuses its solve
+            shared = summary.get("solve_shared", False)
+            assert shared == (case.recovery == "spr" and len(group) > 1)
+            assert (summary["timings"]["solve"] == 0.0) == shared and summary["timings"]["recover"] > 0
 
 
 def test_workers_run_one_blas_thread():

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import logging
 import math
 import os
@@ -215,15 +216,21 @@ def run_group(cases) -> list[tuple[Case, dict]]:
     list of (Case, dict)
         Each case with its JSON summary, in the order given.
     """
-    from ..models.run import prepare_run, run_prepared
+    from ..models.run import prepare_run, run_recoveries
 
     first = cases[0]
     if any(_group_key(c) != _group_key(first) for c in cases):
         raise ValueError("run_group takes the cases of one model instance")
     ctx = prepare_run(first.model, element=first.element, n=first.n, param=first.param, ppc=first.ppc,
                       layout=first.layout, seed=first.seed, discretisations=_DISCRETISATIONS)
-    return [(c, run_prepared(ctx, viscosity=c.viscosity, recovery=c.recovery, averaging=c.averaging).summary)
-            for c in cases]
+    # one solve per scheme: consecutive cases that differ only in the recovery share it
+    out = []
+    for _, same in itertools.groupby(cases, key=lambda c: (c.viscosity, c.averaging)):
+        same = list(same)
+        results = run_recoveries(ctx, viscosity=same[0].viscosity, recoveries=[c.recovery for c in same],
+                                 averaging=same[0].averaging)
+        out += [(c, r.summary) for c, r in zip(same, results)]
+    return out
 
 
 def _check_memory(cases, workers: int, force: bool) -> None:

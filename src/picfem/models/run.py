@@ -18,7 +18,8 @@ from .memory import check_memory, estimate_peak_bytes
 from ..viscosity import project_viscosity, resolve_scheme
 from .base import ENSEMBLE_PARAMETERS, Problem, get_model
 
-__all__ = ["RunResult", "RunContext", "run_model", "build_problem", "prepare_run", "run_prepared"]
+__all__ = ["RunResult", "RunContext", "run_model", "build_problem", "prepare_run", "run_prepared",
+           "run_recoveries"]
 
 
 @dataclass
@@ -342,8 +343,27 @@ def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "
     the cores to itself; a study's workers share them already), and the system is assembled and
     factorised the quicker way for one solve (``solve_stokes(..., one_off=True)``).
     """
+    return run_recoveries(ctx, viscosity=viscosity, recoveries=[recovery], solver=solver,
+                          scheme_options=scheme_options, averaging=averaging,
+                          pressure_normalisation=pressure_normalisation, started=started, single=single)[0]
+
+
+def run_recoveries(ctx: RunContext, *, viscosity: str = "exact", recoveries=("nodal",), solver: str = "auto",
+                   scheme_options: dict | None = None, averaging: str = "none",
+                   pressure_normalisation: str | None = None, started: float | None = None,
+                   single: bool = False) -> list[RunResult]:
+    """One scheme on a prepared model instance, its solution recovered each way in ``recoveries``.
+
+    The solution does not depend on the recovery: the particles' projection (or the mesh's fit) and
+    the solve are done once and shared; the first result carries their timings, the others zeros
+    there and ``"solve_shared": true``. Arguments as for :func:`run_prepared`.
+    """
+    recoveries = list(recoveries)
+    if not recoveries:
+        raise ValueError("run_recoveries needs at least one recovery")
     t0 = time.perf_counter() if started is None else started
-    spec_v = _check_names(viscosity, recovery, averaging)
+    for recovery in recoveries:
+        spec_v = _check_names(viscosity, recovery, averaging)
     problem, disc = ctx.problem, ctx.disc
     how = pressure_normalisation_for(problem, pressure_normalisation)
     pool = None
@@ -368,15 +388,15 @@ def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "
             if single and fit is not None and problem.exact is not None:
                 pool = ThreadPoolExecutor(1, thread_name_prefix="picfem-errors")
                 evaluate = pool.submit(evaluate).result
-        return _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, viscosity=viscosity, recovery=recovery,
-                          solver=solver, scheme_options=scheme_options, averaging=averaging, how=how,
-                          one_off=single)
+        return _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, viscosity=viscosity,
+                          recoveries=recoveries, solver=solver, scheme_options=scheme_options,
+                          averaging=averaging, how=how, one_off=single)
     finally:
         if pool is not None:
             pool.shutdown(wait=False, cancel_futures=True)
 
 
-def _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, *, viscosity, recovery, solver, scheme_options,
+def _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, *, viscosity, recoveries, solver, scheme_options,
                averaging, how, one_off):
     from ..viscosity.averaging import average_viscosity
 
@@ -391,11 +411,6 @@ def _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, *, viscosity, recov
     sol = solve_stokes(disc, eta_qp, problem.bcs, body_force_qp=f_qp, solver=solver, normalise_pressure=how,
                        one_off=one_off)
     t3 = time.perf_counter()
-    stress = recover(sol, recovery)
-    t4 = time.perf_counter()
-    evaluator = evaluate()
-    errors = None if evaluator is None else evaluator(sol, stress)
-    t5 = time.perf_counter()
     ppc, layout, seed = ctx.ppc, ctx.layout, ctx.seed
 
     if fit is not None:  # the cells the interface still crosses
@@ -404,45 +419,56 @@ def _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, *, viscosity, recov
         mixed = int(swarm.mixed_cells().sum())
     else:  # cells whose quadrature points see more than one viscosity
         mixed = int(np.count_nonzero(eta_qp.min(axis=1) != eta_qp.max(axis=1)))
-    summary = {
-        "model": problem.model,
-        "element": disc.element_name,
-        "n": int(problem.mesh.shape[0]),
-        **({"reference": True} if problem.parameters.get("reference") else {}),
-        "shape": list(problem.mesh.shape),
-        **{k: float(v) for k, v in problem.parameters.items() if k in ENSEMBLE_PARAMETERS + ("contrast", "B")},
-        "interface": problem.interface,
-        "viscosity": viscosity,
-        "averaging": averaging,
-        "recovery": recovery,
-        "pressure_normalisation": how or None,
-        "quadrature": int(round(np.sqrt(disc.n_qp))),
-        "n_dofs": int(disc.n_dofs),
-        "div_residual": sol.div_residual,
-        "solver_iterations": sol.iterations,
-        "ppc": ppc if swarm is not None else None,
-        "layout": layout if swarm is not None else None,
-        "seed": seed if swarm is not None else None,
-        "n_particles": int(swarm.n_particles) if swarm is not None else None,
-        "n_mixed_cells": mixed,
-        "memory_estimate_bytes": ctx.memory_estimate,
-        **({"fit": {"vertices_moved": fit.n_moved, "moves_undone": fit.n_undone, "cut_cells": int(len(fit.cut_cells))}}
-           if fit is not None else {}),
-        "errors": errors,
-        **({"error_measure": "per-side"} if getattr(evaluator, "cell_region", None) is not None else {}),
-        "units": {k: v for k, v in problem.units.items() if isinstance(v, str)} or None,
-        "tips": None if problem.tips is None else problem.tips.tolist(),
-        "timings": {
-            "setup": t1 - t0,
-            "project": t2 - t1,
-            "assemble": sol.timings["assemble"],
-            "solve": sol.timings["solve"],
-            "analyse": sol.timings.get("analyse", 0.0),
-            "factorise": sol.timings.get("factorise", 0.0),
-            "recover": t4 - t3,
-            "errors": t5 - t4,
-            "total": t5 - t0,
-        },
-        "version": __version__,
-    }
-    return RunResult(summary=summary, problem=problem, solution=sol, stress_nodes=stress, swarm=swarm)
+    results = []
+    for i, recovery in enumerate(recoveries):
+        first = i == 0
+        t3 = t3 if first else time.perf_counter()
+        stress = recover(sol, recovery)
+        t4 = time.perf_counter()
+        evaluator = evaluate()
+        errors = None if evaluator is None else evaluator(sol, stress)
+        t5 = time.perf_counter()
+        summary = {
+            "model": problem.model,
+            "element": disc.element_name,
+            "n": int(problem.mesh.shape[0]),
+            **({"reference": True} if problem.parameters.get("reference") else {}),
+            "shape": list(problem.mesh.shape),
+            **{k: float(v) for k, v in problem.parameters.items() if k in ENSEMBLE_PARAMETERS + ("contrast", "B")},
+            "interface": problem.interface,
+            "viscosity": viscosity,
+            "averaging": averaging,
+            "recovery": recovery,
+            "pressure_normalisation": how or None,
+            "quadrature": int(round(np.sqrt(disc.n_qp))),
+            "n_dofs": int(disc.n_dofs),
+            "div_residual": sol.div_residual,
+            "solver_iterations": sol.iterations,
+            "ppc": ppc if swarm is not None else None,
+            "layout": layout if swarm is not None else None,
+            "seed": seed if swarm is not None else None,
+            "n_particles": int(swarm.n_particles) if swarm is not None else None,
+            "n_mixed_cells": mixed,
+            "memory_estimate_bytes": ctx.memory_estimate,
+            **({"fit": {"vertices_moved": fit.n_moved, "moves_undone": fit.n_undone, "cut_cells": int(len(fit.cut_cells))}}
+               if fit is not None else {}),
+            "errors": errors,
+            **({"error_measure": "per-side"} if getattr(evaluator, "cell_region", None) is not None else {}),
+            "units": {k: v for k, v in problem.units.items() if isinstance(v, str)} or None,
+            "tips": None if problem.tips is None else problem.tips.tolist(),
+            **({} if first else {"solve_shared": True}),
+            "timings": {
+                "setup": t1 - t0 if first else 0.0,
+                "project": t2 - t1 if first else 0.0,
+                "assemble": sol.timings["assemble"] if first else 0.0,
+                "solve": sol.timings["solve"] if first else 0.0,
+                "analyse": sol.timings.get("analyse", 0.0) if first else 0.0,
+                "factorise": sol.timings.get("factorise", 0.0) if first else 0.0,
+                "recover": t4 - t3,
+                "errors": t5 - t4,
+                "total": t5 - (t0 if first else t3),
+            },
+            "version": __version__,
+        }
+        results.append(RunResult(summary=summary, problem=problem, solution=sol, stress_nodes=stress, swarm=swarm))
+    return results
