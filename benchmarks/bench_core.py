@@ -25,6 +25,7 @@ from picfem.stokes.assembly import assemble_matrix, viscous_local
 from picfem.viscosity import project_viscosity
 
 REPEAT = 5
+PROCESS_REPEAT = 9  # whole processes vary most on a shared machine
 SCHEMES = ["Direct", "Node", "Element", "Gauss-Hm0.5", "Gauss-Hm1", "Gauss-Hm2", "Gauss-Hm4",
            "Gauss-Am0.5", "Gauss-Am1", "Gauss-Am2", "Gauss-Am4"]
 
@@ -117,7 +118,12 @@ def main():
         "picfem run simple-shear --n 133 --viscosity Gauss-Hm2 --recovery spr": [
             "run", "simple-shear", "--n", "133", "--viscosity", "Gauss-Hm2", "--recovery", "spr"],
     }
-    out["processes"] = {k: median_process_time([exe, *v], REPEAT) for k, v in procs.items()}
+    # the floor under every `picfem run`: the interpreter, and NumPy with SciPy's sparse matrices (which
+    # import numpy.f2py and numpy.testing through SciPy's array-API layer)
+    floor = {"python -c pass": [sys.executable, "-c", "pass"],
+             "python -c 'import numpy, scipy.sparse'": [sys.executable, "-c", "import numpy, scipy.sparse"]}
+    out["processes"] = {k: median_process_time([exe, *v], PROCESS_REPEAT) for k, v in procs.items()}
+    out["floor"] = {k: median_process_time(v, PROCESS_REPEAT) for k, v in floor.items()}
     out["entry point"] = exe
     out["imports"] = import_times()
 
@@ -135,8 +141,9 @@ def main():
     md += [f"| {k} | {v:.3f} |" for k, v in pre.items()]
     md += ["", "| recovery, Q1 N = 133 | seconds |", "|---|---|"]
     md += [f"| {k} | {v:.3f} |" for k, v in rec.items()]
-    md += ["", f"| whole process (`{exe}`) | seconds |", "|---|---|"]
+    md += ["", f"| whole process (`{exe}`), median of {PROCESS_REPEAT} | seconds |", "|---|---|"]
     md += [f"| `{k}` | {v:.2f} |" for k, v in out["processes"].items()]
+    md += [f"| `{k}` (the floor) | {v:.2f} |" for k, v in out["floor"].items()]
     md += ["", "Imports (`python -X importtime`, whole-process seconds of the top-level modules):", ""]
     md += [f"- `{k}`: {v:.3f} s" for k, v in out["imports"].items()]
     write("core", out, "\n".join(md) + "\n")

@@ -73,6 +73,10 @@ def test_direct_matches_brute_force():
         for q in range(disc.n_qp):
             d = np.linalg.norm(sw.positions[own] - disc.qp.x[c, q], axis=1)
             assert idx[c, q] == own[np.argmin(d)]
+    # kept for this discretisation (a time step's viscosity and density share it), read-only
+    assert nearest_particle_in_cell(disc, sw) is idx and not idx.flags.writeable
+    other = discretise(pr.mesh, quadrature=2)
+    assert nearest_particle_in_cell(other, sw).shape == (pr.mesh.n_cells, 4)
 
 
 def test_element_harmonic_mean_of_types_and_of_particles():

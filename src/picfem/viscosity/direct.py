@@ -12,7 +12,14 @@ _BLOCK = 4096  # cells per block, to bound the (cells, qp, particles) distance a
 
 
 def nearest_particle_in_cell(disc, swarm) -> np.ndarray:
-    """(n_cells, n_qp) index of the particle of the same cell nearest to each quadrature point."""
+    """(n_cells, n_qp) index of the particle of the same cell nearest to each quadrature point.
+
+    Kept on the swarm for the last discretisation asked (read-only): a time step's viscosity and
+    density both take it.
+    """
+    kept = swarm.__dict__.get("_nearest_in_cell")
+    if kept is not None and kept[0] is disc:
+        return kept[1]
     pad = swarm.padded()
     x_qp = disc.qp.x
     out = np.empty((disc.mesh.n_cells, disc.n_qp), dtype=np.int64)
@@ -28,6 +35,8 @@ def nearest_particle_in_cell(disc, swarm) -> np.ndarray:
         d2[np.broadcast_to(idx[:, None, :] < 0, d2.shape)] = np.inf
         j = np.argmin(d2, axis=2)
         out[s:s + _BLOCK] = np.take_along_axis(idx, j, axis=1)
+    out.flags.writeable = False
+    swarm.__dict__["_nearest_in_cell"] = (disc, out)  # a frozen dataclass: its __dict__ holds the cache
     return out
 
 
