@@ -216,3 +216,28 @@ def test_fitted_runs_with_per_side_recovery_too_and_gets_its_own_row(tmp_path):
     # the per-side recovery's maximum converges on the strong inclusion, nodal averaging's does not
     assert rows[("Fitted + sides", "max", "sxy")] > 0.7
     assert rows[("Fitted", "max", "sxy")] < 0.4
+
+
+def test_a_single_run_builds_its_error_rule_aside_and_leaves_no_thread():
+    import threading
+
+    from picfem.models import run_model
+    from picfem.models.run import prepare_run, run_prepared
+
+    before = threading.active_count()
+    names = []
+    real = threading.Thread.start
+
+    def spy(self):
+        names.append(self.name)
+        return real(self)
+
+    threading.Thread.start = spy
+    try:
+        single = run_model("solcx", n=9, viscosity="exact").summary
+    finally:
+        threading.Thread.start = real
+    assert any(n.startswith("picfem-errors") for n in names)
+    assert threading.active_count() == before
+    inline = run_prepared(prepare_run("solcx", n=9, particles=False), viscosity="exact").summary
+    assert _close(single["errors"], inline["errors"])

@@ -366,7 +366,7 @@ def run_recoveries(ctx: RunContext, *, viscosity: str = "exact", recoveries=("no
         spec_v = _check_names(viscosity, recovery, averaging)
     problem, disc = ctx.problem, ctx.disc
     how = pressure_normalisation_for(problem, pressure_normalisation)
-    pool = None
+    pool, done = None, False
     try:
         evaluate = ctx.error_evaluator
         if single and not spec_v.moves_mesh and ctx._errors is None and problem.exact is not None:
@@ -388,12 +388,14 @@ def run_recoveries(ctx: RunContext, *, viscosity: str = "exact", recoveries=("no
             if single and fit is not None and problem.exact is not None:
                 pool = ThreadPoolExecutor(1, thread_name_prefix="picfem-errors")
                 evaluate = pool.submit(evaluate).result
-        return _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, viscosity=viscosity,
-                          recoveries=recoveries, solver=solver, scheme_options=scheme_options,
-                          averaging=averaging, how=how, one_off=single)
+        results = _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, viscosity=viscosity,
+                             recoveries=recoveries, solver=solver, scheme_options=scheme_options,
+                             averaging=averaging, how=how, one_off=single)
+        done = True
+        return results
     finally:
-        if pool is not None:
-            pool.shutdown(wait=False, cancel_futures=True)
+        if pool is not None:  # its thread has finished unless the run failed first: then not waited for
+            pool.shutdown(wait=done, cancel_futures=True)
 
 
 def _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, *, viscosity, recoveries, solver, scheme_options,
