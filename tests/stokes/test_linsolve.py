@@ -134,3 +134,18 @@ def test_pardiso_without_its_library_says_so_not_singular(monkeypatch):
     monkeypatch.setattr(pypardiso, "PyPardisoSolver", no_library)
     with pytest.raises(OSError, match="MKL library could not be loaded.*--solver superlu"):
         factorize(_spd(5, 0), "pardiso")
+
+
+@pytest.mark.parametrize("element", ["Q1", "Q2"])
+def test_viscous_matrices_of_a_uniform_mesh_equal_the_cell_by_cell_ones(element):
+    from picfem.models import build_problem
+    from picfem.stokes import discretise
+    from picfem.stokes.assembly import _viscous_kernel, viscous_local
+
+    disc = discretise(build_problem("solcx", element=element, n=6).mesh)
+    assert disc.mesh.uniform_cells
+    eta = np.random.default_rng(2).uniform(1.0, 1e3, (disc.mesh.n_cells, disc.n_qp))
+    per_cell = _viscous_kernel(np.ascontiguousarray(disc.qp.dN), eta * disc.qp.dV)
+    fast = viscous_local(disc, eta)
+    assert fast.shape == per_cell.shape
+    assert np.abs(fast - per_cell).max() <= 1e-13 * np.abs(per_cell).max()

@@ -32,7 +32,19 @@ def viscous_local(disc: Discretisation, eta_qp: np.ndarray) -> np.ndarray:
     """
     G = disc.qp.dN  # (c, q, a, 2)
     c, q, a, _ = G.shape
-    wG = (eta_qp * disc.qp.dV)[:, :, None, None] * G
+    w = eta_qp * disc.qp.dV
+    if disc.mesh.uniform_cells and c > 1:
+        # every cell has the first one's gradients: the matrices are the weights times one (2a, 2a)
+        # matrix per quadrature point, a single (c, q) x (q, 4a^2) product
+        per_point = _viscous_kernel(G[0][:, None], np.ones((q, 1)))  # (q, 2a, 2a)
+        return (w @ per_point.reshape(q, -1)).reshape(c, 2 * a, 2 * a)
+    return _viscous_kernel(G, w)
+
+
+def _viscous_kernel(G: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``sum_q w 2 edot(N_b) : edot(N_a)`` per cell from the gradients ``G (c, q, a, 2)`` and weights ``w (c, q)``."""
+    c, q, a, _ = G.shape
+    wG = w[:, :, None, None] * G
     # M[c, (a, j), (b, i)] = sum_q w dN_a/dx_j dN_b/dx_i
     M = np.matmul(wG.reshape(c, q, 2 * a).transpose(0, 2, 1), G.reshape(c, q, 2 * a)).reshape(c, a, 2, a, 2)
     # 2 edot(u):edot(v) = grad u : grad v + grad u : grad v^T
