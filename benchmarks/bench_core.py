@@ -6,8 +6,10 @@ Writes benchmarks/results/core.{json,md}. Run: python benchmarks/bench_core.py
 from __future__ import annotations
 
 import shutil
+import statistics
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -85,12 +87,23 @@ def main():
     t_swarm, _ = median_time(lambda: make_swarm(pr), REPEAT)
     t_layout, _ = median_time(lambda: layout_points("spacefiller", 32, pr.mesh.n_cells), REPEAT)
     sw = make_swarm(pr)
-    pre = {}
+    # on a fresh swarm (what a single run pays: Direct's nearest particles, the KD-tree of the Gauss means)
+    # and again on the same swarm (a study's later schemes, which share those, kept on the swarm)
+    pre, pre_again = {}, {}
     for name in SCHEMES:
-        pre[name], _ = median_time(lambda: project_viscosity(name, disc, pr, sw), REPEAT)
+        fresh = []
+        for _ in range(REPEAT):
+            s_fresh = make_swarm(pr)
+            t = time.perf_counter()
+            project_viscosity(name, disc, pr, s_fresh)
+            fresh.append(time.perf_counter() - t)
+        pre[name] = statistics.median(fresh)
+        project_viscosity(name, disc, pr, sw)
+        pre_again[name], _ = median_time(lambda: project_viscosity(name, disc, pr, sw), REPEAT)
     out["swarm Q1 N=133 (566k particles)"] = t_swarm
     out["spacefiller layout Q1 N=133 (566k particles)"] = t_layout
     out["pre-processing Q1 N=133"] = pre
+    out["pre-processing Q1 N=133, on a swarm used before"] = pre_again
     eta = project_viscosity("Gauss-Hm2", disc, pr, sw)
     sol = solve_stokes(disc, eta, pr.bcs)
     rec = {}
@@ -137,8 +150,9 @@ def main():
            f"{t_layout:.3f} s (target <= 0.1 s).", "",
            f"Errors, Q1 N = 133: the rule with the exact fields at its points {t_err_build:.3f} s (built once per "
            f"model instance in a study), each evaluation {t_err:.3f} s, both {t_err_all:.3f} s.", "",
-           "| pre-processing, Q1 N = 133, 32 ppc | seconds (target < 1) |", "|---|---|"]
-    md += [f"| {k} | {v:.3f} |" for k, v in pre.items()]
+           "| pre-processing, Q1 N = 133, 32 ppc | seconds on a fresh swarm (target < 1) | on a swarm used before |",
+           "|---|---|---|"]
+    md += [f"| {k} | {v:.3f} | {pre_again[k]:.3f} |" for k, v in pre.items()]
     md += ["", "| recovery, Q1 N = 133 | seconds |", "|---|---|"]
     md += [f"| {k} | {v:.3f} |" for k, v in rec.items()]
     md += ["", f"| whole process (`{exe}`), median of {PROCESS_REPEAT} | seconds |", "|---|---|"]
