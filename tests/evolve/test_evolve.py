@@ -176,3 +176,21 @@ def test_fitted_evolves_like_direct_at_the_start():
     assert abs(f[0]["vrms"] / d[0]["vrms"] - 1) < 0.2
     assert f[-1]["vrms"] > f[0]["vrms"]
     assert abs(f[-1]["area_0"] / f[0]["area_0"] - 1) < 5e-3
+
+
+def test_keep_inside_wraps_clamps_and_counts_and_leaves_inside_points_alone():
+    from picfem.evolve.advect import keep_inside
+    from picfem.mesh import box_mesh
+
+    box = box_mesh(4, 3, bounds=(0, 2, 0, 1))
+    xy = np.array([[0.5, 0.5], [1.5, 0.25]])
+    out, k = keep_inside(box, xy)
+    assert k == 0 and np.array_equal(out, xy) and out is not xy
+    bad = np.array([[-0.1, 0.5], [1.0, 1.2], [2.0, 0.3], [0.7, 0.7]])
+    out, k = keep_inside(box, bad)
+    assert k == 2  # two left the box; the one on x = 2 is moved inside by rounding's width, not counted
+    assert np.all((out[:, 0] > 0) & (out[:, 0] < 2) & (out[:, 1] > 0) & (out[:, 1] < 1))
+    assert np.array_equal(out[3], bad[3])
+    periodic = box_mesh(4, 3, bounds=(0, 2, 0, 1), periodic_x=True)
+    out, k = keep_inside(periodic, np.array([[2.5, 0.5], [-0.25, 0.5]]))
+    assert k == 0 and np.allclose(out[:, 0], [0.5, 1.75])

@@ -70,6 +70,9 @@ def keep_inside(mesh, xy: np.ndarray, *, in_place: bool = False) -> tuple[np.nda
     xmin, xmax, ymin, ymax = mesh.bounds
     out = xy if in_place else xy.copy()
     eps = 1e-12 * max(xmax - xmin, ymax - ymin)
+    x, y = out[:, 0], out[:, 1]  # column reductions: an axis-0 reduction of (n, 2) is ten times slower
+    if x.min() >= xmin + eps and x.max() <= xmax - eps and y.min() >= ymin + eps and y.max() <= ymax - eps:
+        return out, 0  # every point well inside (most stages): nothing to wrap or clamp
     if mesh.periodic_x:
         out[:, 0] = xmin + np.mod(out[:, 0] - xmin, xmax - xmin)
         clamp_x = np.zeros(len(out), dtype=bool)
