@@ -241,3 +241,22 @@ def test_a_single_run_builds_its_error_rule_aside_and_leaves_no_thread():
     assert threading.active_count() == before
     inline = run_prepared(prepare_run("solcx", n=9, particles=False), viscosity="exact").summary
     assert _close(single["errors"], inline["errors"])
+
+
+def test_recoveries_of_one_scheme_share_its_solve_and_its_error_rule(monkeypatch):
+    from picfem.analysis import errors as E
+    from picfem.models import run as R
+
+    built = []
+    real = E.ErrorEvaluator.__init__
+
+    def counting(self, *args, **kwargs):
+        built.append(kwargs.get("cell_region") is not None)
+        real(self, *args, **kwargs)
+
+    monkeypatch.setattr(E.ErrorEvaluator, "__init__", counting)
+    ctx = R.prepare_run("inclusion", n=33)
+    nodal, sides = R.run_recoveries(ctx, viscosity="Fitted", recoveries=["nodal", "sides"])
+    assert built == [True]  # the moved mesh's per-side rule, once for both recoveries
+    assert nodal.solution is sides.solution and sides.summary["solve_shared"]
+    assert nodal.summary["error_measure"] == sides.summary["error_measure"] == "per-side"

@@ -362,19 +362,23 @@ def run_recoveries(ctx: RunContext, *, viscosity: str = "exact", recoveries=("no
     if not recoveries:
         raise ValueError("run_recoveries needs at least one recovery")
     t0 = time.perf_counter() if started is None else started
-    for recovery in recoveries:
-        spec_v = _check_names(viscosity, recovery, averaging)
+    spec_v = [_check_names(viscosity, r, averaging) for r in recoveries][0]
     problem, disc = ctx.problem, ctx.disc
     how = pressure_normalisation_for(problem, pressure_normalisation)
     pool, done = None, False
+
+    def aside(build):
+        # the error rule (the exact fields at its points) needs nothing of the solve: built on a
+        # second thread meanwhile (NumPy and PARDISO release the GIL; the solve's PARDISO runs on
+        # one thread below 10^5 unknowns); the returned callable waits for it
+        nonlocal pool
+        pool = ThreadPoolExecutor(1, thread_name_prefix="picfem-errors")
+        return pool.submit(build).result
+
     try:
         evaluate = ctx.error_evaluator
         if single and not spec_v.moves_mesh and ctx._errors is None and problem.exact is not None:
-            # the error rule (the exact fields at its points) needs nothing of the solve: built on a
-            # second thread meanwhile (NumPy and PARDISO release the GIL; the solve's PARDISO runs on
-            # one thread below 10^5 unknowns)
-            pool = ThreadPoolExecutor(1, thread_name_prefix="picfem-errors")
-            evaluate = pool.submit(ctx.error_evaluator).result
+            evaluate = aside(ctx.error_evaluator)
         _ = disc.qp
         swarm = ctx.swarm() if spec_v.needs_particles else None
         fit = None
@@ -386,8 +390,7 @@ def run_recoveries(ctx: RunContext, *, viscosity: str = "exact", recoveries=("no
                                                                     sigma=sigma)
             scheme_options = {**(scheme_options or {}), "fit": fit}
             if single and fit is not None and problem.exact is not None:
-                pool = ThreadPoolExecutor(1, thread_name_prefix="picfem-errors")
-                evaluate = pool.submit(evaluate).result
+                evaluate = aside(evaluate)
         results = _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, viscosity=viscosity,
                              recoveries=recoveries, solver=solver, scheme_options=scheme_options,
                              averaging=averaging, how=how, one_off=single)
@@ -427,7 +430,8 @@ def _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, *, viscosity, recov
         t3 = t3 if first else time.perf_counter()
         stress = recover(sol, recovery)
         t4 = time.perf_counter()
-        evaluator = evaluate()
+        if first:  # built (or waited for) once: the later recoveries use the same rule
+            evaluator = evaluate()
         errors = None if evaluator is None else evaluator(sol, stress)
         t5 = time.perf_counter()
         summary = {

@@ -164,14 +164,15 @@ class MatrixPattern:
 
 
 def _kept_entries(dofs: np.ndarray, keep: np.ndarray, upper: bool):
-    """Blocks ``(entries, rows, cols)`` of the cell-matrix entries kept: their indices into
-    ``local.ravel()`` and their rows and columns in the kept numbering."""
+    """``(entries, rows, cols)`` of the cell-matrix entries kept: their indices into ``local.ravel()``
+    (32-bit where they fit) and their rows and columns in the kept numbering."""
     new = (np.cumsum(keep) - 1).astype(np.int32)
     n_cells, m = dofs.shape
     # in blocks of cells, 32-bit where it fits: on a 1600 x 800 mesh the
     # entries number 82 million
     idx = np.int32 if n_cells * m * m < 2**31 else np.int64
     block = max(1, 2**22 // (m * m))
+    entries, rs, cs = [], [], []
     for s0 in range(0, n_cells, block):
         d = dofs[s0:s0 + block]
         k, nd = keep[d], new[d]  # per cell and local unknown
@@ -179,9 +180,10 @@ def _kept_entries(dofs: np.ndarray, keep: np.ndarray, upper: bool):
         if upper:
             mask &= nd[:, :, None] <= nd[:, None, :]
         e = np.flatnonzero(mask)
-        r = np.broadcast_to(nd[:, :, None], mask.shape).reshape(-1)[e]
-        c = np.broadcast_to(nd[:, None, :], mask.shape).reshape(-1)[e]
-        yield (e + s0 * m * m).astype(idx), r, c
+        rs.append(np.broadcast_to(nd[:, :, None], mask.shape).reshape(-1)[e])
+        cs.append(np.broadcast_to(nd[:, None, :], mask.shape).reshape(-1)[e])
+        entries.append((e + s0 * m * m).astype(idx))
+    return np.concatenate(entries), np.concatenate(rs), np.concatenate(cs)
 
 
 def assemble_kept(dofs: np.ndarray, local: np.ndarray, n: int, keep: np.ndarray | None = None, *,
@@ -191,13 +193,8 @@ def assemble_kept(dofs: np.ndarray, local: np.ndarray, n: int, keep: np.ndarray 
     same structure, for a pattern not worth keeping (one solve)."""
     keep = np.ones(n, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
     nk = int(keep.sum())
-    flat = local.reshape(-1)
-    data, rs, cs = [], [], []
-    for e, r, c in _kept_entries(dofs, keep, upper):
-        data.append(flat[e])
-        rs.append(r)
-        cs.append(c)
-    A = sp.csr_matrix((np.concatenate(data), (np.concatenate(rs), np.concatenate(cs))), shape=(nk, nk))
+    entry, r, c = _kept_entries(dofs, keep, upper)
+    A = sp.csr_matrix((local.reshape(-1)[entry], (r, c)), shape=(nk, nk))
     A.sum_duplicates()
     return A
 
@@ -216,15 +213,7 @@ def matrix_pattern(dofs: np.ndarray, n: int, keep: np.ndarray | None = None, *, 
     """
     keep = np.ones(n, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
     nk = int(keep.sum())
-    idx = np.int32 if dofs.size * dofs.shape[1] < 2**31 else np.int64
-    entries, rs, cs = [], [], []
-    for e, r, c in _kept_entries(dofs, keep, upper):
-        entries.append(e)
-        rs.append(r)
-        cs.append(c)
-    entry = np.concatenate(entries)
-    r, c = np.concatenate(rs), np.concatenate(cs)
-    del entries, rs, cs
+    entry, r, c = _kept_entries(dofs, keep, upper)
     # SciPy's COO-to-CSR sum gives the structure; each entry's place in it is
     # then found in the row-major keys, which CSR order sorts
     S = sp.csr_matrix((np.ones(len(entry), dtype=np.float32), (r, c)), shape=(nk, nk))
@@ -237,6 +226,6 @@ def matrix_pattern(dofs: np.ndarray, n: int, keep: np.ndarray | None = None, *, 
     q *= nk
     q += c
     del c
-    slot = np.searchsorted(keys, q).astype(idx)
+    slot = np.searchsorted(keys, q).astype(entry.dtype)  # 32-bit where the entries are
     del q, keys
     return MatrixPattern(nk, S.indptr.astype(np.int32), S.indices.astype(np.int32), entry, slot, upper)

@@ -161,7 +161,7 @@ class Discretisation:
         """
         from .assembly import matrix_pattern
 
-        key = np.packbits(free).tobytes()
+        key = _free_key(free)
         pattern = self._patterns.pop(key, None)
         if pattern is None:
             pattern = matrix_pattern(self.velocity_dofs, self.n_velocity_dofs, free, upper=True)
@@ -178,7 +178,7 @@ class Discretisation:
         Through the kept :meth:`velocity_pattern` (one ``bincount``), or, ``one_off`` (a single
         solve), summed at once without building a pattern: the same matrix and structure either way.
         """
-        if one_off and np.packbits(free).tobytes() not in self._patterns:
+        if one_off and _free_key(free) not in self._patterns:
             from .assembly import assemble_kept
 
             return assemble_kept(self.velocity_dofs, local, self.n_velocity_dofs, free, upper=True)
@@ -213,6 +213,11 @@ class Discretisation:
     @property
     def n_dofs(self) -> int:
         return self.n_velocity_dofs + self.n_pressure_dofs
+
+
+def _free_key(free: np.ndarray) -> bytes:
+    """The key of a set of free unknowns among the kept patterns."""
+    return np.packbits(free).tobytes()
 
 
 def discretise(mesh: Mesh, *, quadrature: int | None = None, element: str | None = None) -> Discretisation:
