@@ -149,3 +149,46 @@ def test_viscous_matrices_of_a_uniform_mesh_equal_the_cell_by_cell_ones(element)
     fast = viscous_local(disc, eta)
     assert fast.shape == per_cell.shape
     assert np.abs(fast - per_cell).max() <= 1e-13 * np.abs(per_cell).max()
+
+
+@pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
+def test_warm_up_loads_pardiso_once_and_never_raises(monkeypatch):
+    import pypardiso
+
+    monkeypatch.setattr(linsolve, "_PARDISO_POOL", [])
+    linsolve.warm_up("superlu")  # another back-end: nothing to load
+    assert linsolve._PARDISO_POOL == []
+    linsolve.warm_up()
+    assert len(linsolve._PARDISO_POOL) == 1  # the handle goes back to the pool, its factor freed
+    monkeypatch.setattr(linsolve, "_PARDISO_POOL", [])
+
+    def no_library(*args, **kwargs):
+        raise OSError("libmkl_rt.so: cannot open shared object file")
+
+    monkeypatch.setattr(pypardiso, "PyPardisoSolver", no_library)
+    linsolve.warm_up()  # the real factorisation will say so
+    with pytest.raises(OSError, match="MKL library could not be loaded"):
+        factorize(_spd(5, 0), "pardiso")
+
+
+@pytest.mark.parametrize("element", ["Q1", "Q2"])
+def test_gradients_and_loads_of_a_uniform_mesh_equal_the_cell_by_cell_ones(element):
+    from picfem.fem.mapping import gradient
+    from picfem.models import build_problem
+    from picfem.stokes import discretise
+    from picfem.stokes.assembly import load_local
+
+    disc = discretise(build_problem("solcx", element=element, n=6).mesh)
+    dN = disc.qp.dN
+    assert dN.strides[0] == 0  # broadcast from the first cell
+    rng = np.random.default_rng(4)
+    nodal = rng.normal(size=(disc.mesh.n_cells, dN.shape[2], 2))
+    per_cell = np.swapaxes(nodal, 1, 2)[:, None] @ np.ascontiguousarray(dN)
+    fast = gradient(nodal, dN)
+    assert fast.shape == per_cell.shape and np.abs(fast - per_cell).max() <= 1e-13 * np.abs(per_cell).max()
+    assert np.array_equal(gradient(nodal, np.ascontiguousarray(dN)), per_cell)  # a distorted mesh's path
+    f = rng.normal(size=(disc.mesh.n_cells, disc.n_qp, 2))
+    wN = np.ascontiguousarray(disc.qp.dV)[:, :, None] * disc.qp.N[None]
+    want = (np.swapaxes(wN, 1, 2) @ f).reshape(disc.mesh.n_cells, -1)
+    got = load_local(disc, f)
+    assert got.shape == want.shape and np.abs(got - want).max() <= 1e-13 * np.abs(want).max()

@@ -47,6 +47,13 @@ def gradient(nodal: np.ndarray, dN: np.ndarray) -> np.ndarray:
 
     ``dN`` is ``(n_cells, n_qp, n_basis, 2)``, the physical gradients.
     """
+    if dN.strides[0] == 0 and len(dN) > 1:
+        # a uniform mesh's broadcast gradients (cell_values(..., uniform=True)): one matrix
+        # product for all cells instead of a small one per cell and point (3-10x quicker)
+        c, a, k = nodal.shape
+        q = dN.shape[1]
+        L = np.swapaxes(nodal, 1, 2).reshape(c * k, a) @ dN[0].transpose(1, 0, 2).reshape(a, 2 * q)
+        return L.reshape(c, k, q, 2).transpose(0, 2, 1, 3)
     return np.swapaxes(nodal, 1, 2)[:, None] @ dN
 
 

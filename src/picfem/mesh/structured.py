@@ -95,6 +95,17 @@ class Mesh:
         return (mx - 1) * my if self.periodic_x else mx * my
 
     @cached_property
+    def dissection_order(self) -> np.ndarray:
+        """(n_dof_nodes,) the degree-of-freedom nodes in a fill-reducing elimination order
+        (:func:`picfem.mesh.dissection.nested_dissection` of the lattice), read-only."""
+        from .dissection import nested_dissection
+
+        mx, my = self.lattice_shape
+        order = nested_dissection(mx - 1 if self.periodic_x else mx, my, self.degree, self.periodic_x)
+        order.flags.writeable = False
+        return order
+
+    @cached_property
     def cell_dof_nodes(self) -> np.ndarray:
         """(n_cells, n_basis) degree-of-freedom node index per local node."""
         return self.node_dof[self.cells]

@@ -14,6 +14,7 @@ from ..analysis.errors import ErrorEvaluator, ErrorRule
 from ..recovery import recover
 from ..stokes import discretise, solve_stokes
 from ..stokes.discretisation import DEFAULT_QUADRATURE, PAIRS, pair_name
+from ..stokes.linsolve import warm_up
 from .memory import check_memory, estimate_peak_bytes
 from ..viscosity import project_viscosity, resolve_scheme
 from .base import ENSEMBLE_PARAMETERS, Problem, get_model
@@ -378,7 +379,11 @@ def run_recoveries(ctx: RunContext, *, viscosity: str = "exact", recoveries=("no
     try:
         evaluate = ctx.error_evaluator
         if single and not spec_v.moves_mesh and ctx._errors is None and problem.exact is not None:
-            evaluate = aside(ctx.error_evaluator)
+            def build():
+                warm_up(solver)  # MKL's kernels load here, not in the solve's first factorisation
+                return ctx.error_evaluator()
+
+            evaluate = aside(build)
         _ = disc.qp
         swarm = ctx.swarm() if spec_v.needs_particles else None
         fit = None

@@ -25,15 +25,15 @@ def l2_project_values(disc, values_qp: np.ndarray, *, solver: str = "auto") -> n
     -------
     (n_dof_nodes, k) ndarray
     """
-    from ..stokes.assembly import assemble_matrix
+    from ..stokes.assembly import assemble_matrix, cell_moments
     from ..stokes.linsolve import factorize
 
     nodes = disc.mesh.cell_dof_nodes
     n = disc.mesh.n_dof_nodes
     wN = disc.qp.dV[:, :, None] * disc.qp.N[None]
     X = assemble_matrix(nodes, np.einsum("cqa,qb->cab", wN, disc.qp.N), n)
-    rhs = np.swapaxes(wN, 1, 2) @ values_qp
-    factor = factorize(X, solver)
+    rhs = cell_moments(disc, values_qp)
+    factor = factorize(X, solver, ordering=disc.mesh.dissection_order)
     cols = []
     for k in range(values_qp.shape[-1]):
         P = np.bincount(nodes.ravel(), weights=rhs[..., k].ravel(), minlength=n)

@@ -15,6 +15,7 @@ __all__ = [
     "divergence_local",
     "pressure_mass_local",
     "load_local",
+    "cell_moments",
     "assemble_matrix",
     "assemble_vector",
     "MatrixPattern",
@@ -108,9 +109,21 @@ def load_local(disc: Discretisation, f_qp: np.ndarray) -> np.ndarray:
     -------
     (n_cells, 2 n_basis) ndarray
     """
+    return cell_moments(disc, f_qp).reshape(disc.mesh.n_cells, -1)
+
+
+def cell_moments(disc: Discretisation, values_qp: np.ndarray) -> np.ndarray:
+    """``int N_a v_k`` per cell of values at the quadrature points ``(n_cells, n_qp, k)``: ``(n_cells, n_basis, k)``."""
     c = disc.mesh.n_cells
-    wN = disc.qp.dV[:, :, None] * disc.qp.N[None]  # (c, q, a)
-    return (np.swapaxes(wN, 1, 2) @ f_qp).reshape(c, -1)
+    dV = disc.qp.dV
+    if dV.strides[0] == 0 and c > 1:  # a uniform mesh: one (q, a) weight matrix for all cells
+        q, a = disc.qp.N.shape
+        k = values_qp.shape[-1]
+        wN = dV[0][:, None] * disc.qp.N
+        out = (np.swapaxes(values_qp, 1, 2).reshape(k * c, q) @ wN).reshape(c, k, a)
+        return np.swapaxes(out, 1, 2)
+    wN = dV[:, :, None] * disc.qp.N[None]  # (c, q, a)
+    return np.swapaxes(wN, 1, 2) @ values_qp
 
 
 def assemble_matrix(dofs: np.ndarray, local: np.ndarray, n: int) -> sp.csr_matrix:

@@ -184,6 +184,30 @@ class Discretisation:
             return assemble_kept(self.velocity_dofs, local, self.n_velocity_dofs, free, upper=True)
         return self.velocity_pattern(free).assemble(local)
 
+    def velocity_ordering(self, free: np.ndarray) -> np.ndarray:
+        """A fill-reducing elimination order of the free velocity unknowns (indices among them).
+
+        The mesh's :attr:`~picfem.mesh.structured.Mesh.dissection_order`, both components of a
+        node together; kept for the last few sets of free unknowns.
+        """
+        key = _free_key(free)
+        order = self._orderings.pop(key, None)
+        if order is None:
+            nodes = self.mesh.dissection_order
+            rank = np.empty(len(nodes), dtype=np.int64)
+            rank[nodes] = np.arange(len(nodes))
+            dof = np.flatnonzero(free)
+            order = np.argsort(2 * rank[dof // 2] + dof % 2).astype(np.int32)
+            order.flags.writeable = False
+        self._orderings[key] = order
+        while len(self._orderings) > 2:
+            self._orderings.pop(next(iter(self._orderings)))
+        return order
+
+    @cached_property
+    def _orderings(self) -> dict:
+        return {}
+
     def on_moved_mesh(self, mesh: Mesh) -> "Discretisation":
         """The same pair and rule on ``mesh``, a moved copy of this one (same topology, nodes elsewhere).
 
@@ -194,10 +218,11 @@ class Discretisation:
         if mesh.cells.shape != self.mesh.cells.shape or not np.array_equal(mesh.cells, self.mesh.cells):
             raise ValueError("on_moved_mesh needs a mesh with the same cells (a moved copy)")
         new = Discretisation(mesh, self.quadrature, self.element_name)
-        for name in ("_patterns", "velocity_dofs", "_pressure_numbering"):
+        for name in ("_patterns", "_orderings", "velocity_dofs", "_pressure_numbering"):
             if name in self.__dict__:
                 new.__dict__[name] = self.__dict__[name]
         new.__dict__.setdefault("_patterns", self._patterns)
+        new.__dict__.setdefault("_orderings", self._orderings)
         return new
 
     @property

@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from .errors import SingularSystemError
 
 __all__ = ["Factor", "factorize", "symmetric_matvec", "available_solvers", "SOLVERS", "PREFERENCE",
-           "SingularSystemError", "release_analyses"]
+           "SingularSystemError", "release_analyses", "warm_up"]
 
 log = logging.getLogger(__name__)
 
@@ -56,11 +56,13 @@ _MINIMUM_DEGREE_BELOW = 100_000
 _MINIMUM_DEGREE, _NESTED_DISSECTION = 0, 2
 
 
-def _pattern_key(A: sp.csr_matrix) -> tuple:
+def _pattern_key(A: sp.csr_matrix, perm: np.ndarray) -> tuple:
+    """The key of an analysis: the matrix's pattern and the elimination order it was analysed with."""
     import hashlib
 
     h = hashlib.blake2b(A.indptr.tobytes(), digest_size=16)
     h.update(A.indices.tobytes())
+    h.update(perm.tobytes())
     return (A.shape[0], A.nnz, h.hexdigest())
 
 
@@ -80,15 +82,18 @@ class _Pardiso:
     # The phases are called one by one (pypardiso's set_phase and its call into
     # MKL): analysis (11) once per pattern, numeric factorisation (22) per
     # matrix, solve (33) per right-hand side.
-    def __init__(self, A: sp.csr_matrix, upper: bool = False, indefinite: bool = False, one_off: bool = False):
+    def __init__(self, A: sp.csr_matrix, upper: bool = False, indefinite: bool = False, one_off: bool = False,
+                 ordering: np.ndarray | None = None):
         self._A = A if upper else sp.triu(A, format="csr")
         self._A.sort_indices()
         if not np.diff(self._A.indptr).all():
             raise SingularSystemError("PARDISO could not factorise the matrix: it has an empty row (singular)")
         self._mtype = -2 if indefinite else 2
         # an indefinite matrix's analysis depends on its values (matching, scaling): never reused
-        self._key = (_pattern_key(self._A) if (self._A.nnz <= _REUSE_MAX_NNZ and not (indefinite or one_off))
-                     else None)
+        # the user's elimination order (iparm 5), or PARDISO's own (an empty array)
+        self._perm = np.zeros(0, dtype=np.int32) if ordering is None else np.ascontiguousarray(ordering, np.int32)
+        self._key = (_pattern_key(self._A, self._perm)
+                     if (self._A.nnz <= _REUSE_MAX_NNZ and not (indefinite or one_off)) else None)
         # the matrix's own index arrays, zero-based (iparm 35): pypardiso would make 1-based copies at every call
         self._ia = np.ascontiguousarray(self._A.indptr, dtype=np.int32)
         self._ja = np.ascontiguousarray(self._A.indices, dtype=np.int32)
@@ -98,7 +103,9 @@ class _Pardiso:
             t0 = time.perf_counter()
             if self._solver is None:
                 self._solver = _blank_pardiso(self._mtype)
-                if one_off and self._A.shape[0] < _MINIMUM_DEGREE_BELOW:
+                if ordering is not None:
+                    self._solver.set_iparm(5, 1)
+                elif one_off and self._A.shape[0] < _MINIMUM_DEGREE_BELOW:
                     self._solver.set_iparm(2, _MINIMUM_DEGREE)
                 self._phase(11)
             t1 = time.perf_counter()
@@ -143,7 +150,7 @@ class _Pardiso:
                        ctypes.byref(ctypes.c_int32(1)), ctypes.byref(ctypes.c_int32(s.mtype)),
                        ctypes.byref(ctypes.c_int32(phase)), ctypes.byref(ctypes.c_int32(self._A.shape[0])),
                        self._A.data.ctypes.data_as(f64), self._ia.ctypes.data_as(i32), self._ja.ctypes.data_as(i32),
-                       s.perm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(1)), s.iparm.ctypes.data_as(i32),
+                       self._perm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(1)), s.iparm.ctypes.data_as(i32),
                        ctypes.byref(ctypes.c_int32(0)), b.ctypes.data_as(f64), x.ctypes.data_as(f64), ctypes.byref(err))
         if err.value != 0:
             raise RuntimeError(f"PARDISO phase {phase} failed with error code {err.value}")
@@ -185,6 +192,7 @@ def _blank_pardiso(mtype: int = 2):
     # refines on the true residuals of the saddle point itself.
     solver.set_iparm(1, 1)
     solver.set_iparm(2, _NESTED_DISSECTION)  # METIS (a one-off below 10^5 unknowns: minimum degree)
+    solver.set_iparm(5, 0)  # PARDISO's ordering, unless the caller gives one
     solver.set_iparm(8, 0)  # no iterative refinement inside PARDISO
     indefinite = mtype == -2
     # saddle points (zero pressure block): tiny pivots perturbed to 1e-13, with
@@ -250,13 +258,25 @@ def available_solvers() -> list[str]:
     return [n for n, (mod, _) in SOLVERS.items() if mod is None or importlib.util.find_spec(mod) is not None]
 
 
+def warm_up(solver: str = "auto") -> None:
+    """Load the back-end's libraries now: MKL loads its PARDISO kernels at the first factorisation
+    (~15 ms), which a single run can pay on a second thread while it assembles. No error: a back-end
+    that does not load says so when the real factorisation is made."""
+    if solver not in ("auto", "pardiso") or "pardiso" not in available_solvers():
+        return
+    try:
+        _Pardiso(sp.csr_matrix(np.ones((1, 1))), upper=True, one_off=True)._release(keep=False)
+    except (OSError, SingularSystemError):
+        return
+
+
 def symmetric_matvec(U: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
     """``A x`` for the symmetric matrix ``A`` whose upper triangle is ``U``."""
     return U @ x + U.T @ x - U.diagonal() * x
 
 
 def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, indefinite: bool = False,
-              one_off: bool = False) -> Factor:
+              one_off: bool = False, ordering: np.ndarray | None = None) -> Factor:
     """Factorise the symmetric matrix ``A`` with the named back-end.
 
     Parameters
@@ -273,11 +293,15 @@ def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, inde
     one_off : bool
         No other matrix of this pattern will follow (a single run): PARDISO orders it for the
         quickest analysis (minimum degree, below 10^5 unknowns) and keeps no analysis.
+    ordering : (n,) array_like of int, optional
+        A fill-reducing elimination order of the unknowns (``ordering[k]`` is eliminated k-th),
+        such as :func:`picfem.mesh.dissection.nested_dissection` gives; PARDISO then skips its
+        own ordering. The other back-ends order for themselves and ignore it.
 
     Raises
     ------
     ValueError
-        For an unknown or uninstalled back-end.
+        For an unknown or uninstalled back-end, or an ``ordering`` that is no permutation of the unknowns.
     SingularSystemError
         When the back-end reports the matrix singular.
     """
@@ -291,9 +315,15 @@ def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, inde
                          "saddle point (Q2-Q1): use 'pardiso', 'superlu' or 'auto'")
     if solver not in avail:
         raise ValueError(f"linear solver {solver!r} needs the package {SOLVERS[solver][0]!r}, which is not installed")
+    if ordering is not None:
+        ordering = np.asarray(ordering)
+        n = A.shape[0]
+        if (ordering.shape != (n,) or ordering.dtype.kind not in "iu" or ordering.min(initial=0) < 0
+                or ordering.max(initial=0) >= n or not np.bincount(ordering, minlength=n).all()):
+            raise ValueError(f"ordering must be a permutation of the {A.shape[0]} unknowns")
     log.debug("factorising %d x %d matrix (%d nonzeros) with %s", A.shape[0], A.shape[1], A.nnz, solver)
     if solver == "pardiso":
-        return _Pardiso(sp.csr_matrix(A), upper=upper, indefinite=indefinite, one_off=one_off)
+        return _Pardiso(sp.csr_matrix(A), upper=upper, indefinite=indefinite, one_off=one_off, ordering=ordering)
     if upper:
         A = A + sp.triu(A, k=1, format="csr").T
     t0 = time.perf_counter()

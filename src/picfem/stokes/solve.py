@@ -263,7 +263,7 @@ def solve_stokes(
     t1 = time.perf_counter()
 
     try:
-        factor = factorize(A_ff, solver, upper=True, one_off=one_off)
+        factor = factorize(A_ff, solver, upper=True, one_off=one_off, ordering=disc.velocity_ordering(free))
     except SingularSystemError as exc:
         raise SingularSystemError(f"{exc}; the Stokes system is singular - are enough velocities prescribed?") from exc
 
