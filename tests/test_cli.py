@@ -119,3 +119,16 @@ def test_plot_error_map_and_convergence(tmp_path):
     assert (tmp_path / "c.png").exists()
     res = run("plot", "convergence", str(tmp_path / "nowhere"), "--model", "solcx", check=False)
     assert res.returncode == 2 and "no result store" in res.stderr
+
+
+def test_the_command_sets_numpy_blas_to_one_thread_unless_told(monkeypatch, capsys):
+    import os
+
+    from picfem.cli import main
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    assert main(["schemes"]) == 0
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    assert main(["schemes"]) == 0
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "2"

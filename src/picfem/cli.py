@@ -6,6 +6,7 @@ import argparse
 import json
 import logging
 import math
+import os
 import sys
 
 __all__ = ["main"]
@@ -634,6 +635,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    # NumPy's OpenBLAS on one thread unless the user asks for more: set before NumPy loads it (see
+    # picfem.models.run.numpy_blas_on_one_thread); PARDISO's MKL threads are not affected
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],

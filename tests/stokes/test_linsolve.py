@@ -192,3 +192,26 @@ def test_gradients_and_loads_of_a_uniform_mesh_equal_the_cell_by_cell_ones(eleme
     want = (np.swapaxes(wN, 1, 2) @ f).reshape(disc.mesh.n_cells, -1)
     got = load_local(disc, f)
     assert got.shape == want.shape and np.abs(got - want).max() <= 1e-13 * np.abs(want).max()
+
+
+def test_a_single_run_keeps_numpy_blas_on_one_thread(monkeypatch):
+    from threadpoolctl import ThreadpoolController, threadpool_info
+
+    from picfem.models.run import numpy_blas_on_one_thread
+
+    def threads(api):
+        return [d["num_threads"] for d in threadpool_info() if d["internal_api"] == api]
+
+    def threadpool_limits(limits):
+        return ThreadpoolController().select(internal_api="openblas").limit(limits=limits["openblas"])
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    with threadpool_limits(limits={"openblas": 2}):
+        with numpy_blas_on_one_thread():
+            inside = threads("openblas")
+        assert threads("openblas") == [2] * len(inside)  # restored afterwards
+    assert inside and set(inside) == {1}
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")  # the user's say goes
+    with threadpool_limits(limits={"openblas": 2}):
+        with numpy_blas_on_one_thread():
+            assert set(threads("openblas")) == {2}

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -245,12 +247,32 @@ def run_model(
     """
     t0 = time.perf_counter()
     spec = _check_names(viscosity, recovery, averaging)
-    ctx = prepare_run(model, element=element, n=n, param=param, interface=interface, ppc=ppc, layout=layout,
-                      seed=seed, quadrature=quadrature, error_rule=error_rule, model_options=model_options,
-                      particles=spec.needs_particles, force=force)
-    return run_prepared(ctx, viscosity=viscosity, recovery=recovery, solver=solver, scheme_options=scheme_options,
-                        averaging=averaging, pressure_normalisation=pressure_normalisation, started=t0,
-                        single=True)
+    with numpy_blas_on_one_thread():
+        ctx = prepare_run(model, element=element, n=n, param=param, interface=interface, ppc=ppc, layout=layout,
+                          seed=seed, quadrature=quadrature, error_rule=error_rule, model_options=model_options,
+                          particles=spec.needs_particles, force=force)
+        return run_prepared(ctx, viscosity=viscosity, recovery=recovery, solver=solver,
+                            scheme_options=scheme_options, averaging=averaging,
+                            pressure_normalisation=pressure_normalisation, started=t0, single=True)
+
+
+@contextlib.contextmanager
+def numpy_blas_on_one_thread():
+    """NumPy's OpenBLAS on one thread for what runs inside (unless ``OPENBLAS_NUM_THREADS`` says otherwise).
+
+    OpenBLAS's idle threads spin after every call, on the core that a single run gives to its
+    error rule's thread and to PARDISO (MKL, whose threads this leaves alone); the matrix products
+    here are small. Measured on the 2-core machine, ``picfem run solcx --n 133 --viscosity exact``
+    took 1.10 s of CPU time and 0.67 s of wall time with OpenBLAS's two threads, 0.74 s and 0.61 s
+    with one (medians of 15 alternating pairs).
+    """
+    if os.environ.get("OPENBLAS_NUM_THREADS"):  # the user's choice, or the command line's (set before NumPy loaded)
+        yield
+        return
+    from threadpoolctl import ThreadpoolController
+
+    with ThreadpoolController().select(internal_api="openblas").limit(limits=1):
+        yield
 
 
 def _check_names(viscosity, recovery, averaging="none"):
