@@ -37,9 +37,21 @@ class ErrorRule:
     fine: tuple[int, int] = (8, 3)
 
 
-def exact_fields(exact, xy: np.ndarray) -> np.ndarray:
-    """(n, 6) exact ``vx, vy, p, tau_xx, tau_yy, tau_xy`` at points."""
-    return exact.fields(xy)
+# Points per block when the exact fields are evaluated: a block's temporaries stay in the cache
+# (SolCx at 380k points: 76 -> 49 ms in blocks of 2^15).
+_BLOCK = 1 << 15
+
+
+def exact_fields(exact, xy: np.ndarray, region: np.ndarray | None = None) -> np.ndarray:
+    """(n, 6) exact ``vx, vy, p, tau_xx, tau_yy, tau_xy`` at points (each in its ``region`` where given)."""
+    xy = np.asarray(xy, dtype=float)
+    if len(xy) <= _BLOCK:
+        return exact.fields(xy) if region is None else exact.fields(xy, region=region)
+    out = np.empty((len(xy), 6))
+    for s in range(0, len(xy), _BLOCK):
+        part = slice(s, s + _BLOCK)
+        out[part] = exact.fields(xy[part]) if region is None else exact.fields(xy[part], region=region[part])
+    return out
 
 
 def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_points: np.ndarray, cv=None):
@@ -135,7 +147,7 @@ class ErrorEvaluator:
             if cell_region is None:
                 return exact_fields(exact, pts)
             given = np.repeat(cell_region[cells], x.shape[1])
-            return exact.fields(pts, region=np.where(given >= 0, given, exact.region(pts)))
+            return exact_fields(exact, pts, region=np.where(given >= 0, given, exact.region(pts)))
 
         base = composite_rule(*rule.base)
         fine = composite_rule(*rule.fine)

@@ -101,17 +101,20 @@ class SolCx(ExactSolution):
         """1 right of the interface (``x >= x_c``, the model's material 1), 0 left."""
         return (as_points(xy)[:, 0] >= self.x_c).astype(np.int64)
 
-    def _Psi_all(self, xy: np.ndarray, kmax: int = 4, right: np.ndarray | None = None) -> list[np.ndarray]:
+    def _Psi_all(self, xy: np.ndarray, kmax: int = 4, right: np.ndarray | None = None,
+                 trig: tuple[np.ndarray, np.ndarray] | None = None) -> list[np.ndarray]:
         """Psi and its derivatives up to order ``kmax - 1`` at the points ``xy`` (n, 2), each by its region.
 
         With ``A = (a + b s) e^{pi s}``, ``B = b e^{pi s}``, ``C = (c + d s) e^{-pi s}``,
         ``D = d e^{-pi s}`` the k-th derivative of the homogeneous part is
-        ``pi^k (A + (-1)^k C) + k pi^(k-1) (B - (-1)^k D)``.
+        ``pi^k (A + (-1)^k C) + k pi^(k-1) (B - (-1)^k D)``. ``trig``: ``(sin pi x, cos pi x)``
+        when the caller has them.
         """
-        x = xy[:, 0]
+        x = np.ascontiguousarray(xy[:, 0])  # NumPy's loops are quicker on contiguous arrays
         if right is None:
             right = self.region(xy) == 1
-        a, b, c, d = self._coef[right.astype(np.intp)].T
+        side = right.astype(np.intp)
+        a, b, c, d = (np.take(col, side) for col in self._coef.T)
         s = x - self.x_c
         ep = np.exp(PI * s)
         em = 1.0 / ep
@@ -119,8 +122,9 @@ class SolCx(ExactSolution):
         C, D = em * (c + d * s), em * d
         even_h, odd_h = A + C, A - C
         even_b, odd_b = B - D, B + D
-        w = np.where(right, 1.0 / (4 * PI**3 * self.eta_b), 1.0 / (4 * PI**3 * self.eta_a))
-        sn, cs = np.sin(PI * x) * w, np.cos(PI * x) * w
+        w = np.take(np.array([1.0 / (4 * PI**3 * self.eta_a), 1.0 / (4 * PI**3 * self.eta_b)]), side)
+        sin_x, cos_x = (np.sin(PI * x), np.cos(PI * x)) if trig is None else trig
+        sn, cs = sin_x * w, cos_x * w
         out = [even_h - sn, PI * (odd_h - cs) + odd_b]
         if kmax > 2:
             out.append(PI**2 * (even_h + sn) + 2 * PI * even_b)
@@ -132,15 +136,16 @@ class SolCx(ExactSolution):
         if region is not None:
             return self._in_regions(region).fields(xy)
         xy = as_points(xy)
-        x, y = xy[:, 0], xy[:, 1]
+        x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
         right = self.region(xy) == 1
-        P0, P1, P2, P3 = self._Psi_all(xy, right=right)
-        eta = np.where(right, self.eta_b, self.eta_a)
+        cos_x = np.cos(PI * x)
+        P0, P1, P2, P3 = self._Psi_all(xy, right=right, trig=(np.sin(PI * x), cos_x))
+        eta = np.take(np.array([self.eta_a, self.eta_b]), right.astype(np.intp))
         cy, sy = np.cos(PI * y), np.sin(PI * y)
         out = np.empty((len(x), 6))
         out[:, 0] = PI * cy * P0
         out[:, 1] = -sy * P1
-        out[:, 2] = cy * (eta * (P3 - PI**2 * P1) - np.cos(PI * x)) / PI
+        out[:, 2] = cy * (eta * (P3 - PI**2 * P1) - cos_x) / PI
         out[:, 3] = 2 * eta * PI * cy * P1
         out[:, 4] = -out[:, 3]
         out[:, 5] = -eta * sy * (P2 + PI**2 * P0)
