@@ -24,12 +24,12 @@ def median_time(fn, repeat: int = 5) -> tuple[float, list[float]]:
     return statistics.median(times), times
 
 
-def median_process_time(argv: list[str], repeat: int = 5) -> float:
+def median_process_time(argv: list[str], repeat: int = 5, env: dict | None = None) -> float:
     """Median wall time of a whole process (import, run, exit)."""
     times = []
     for _ in range(repeat):
         t = time.perf_counter()
-        subprocess.run(argv, check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, env=env)
         times.append(time.perf_counter() - t)
     return statistics.median(times)
 

@@ -5,10 +5,12 @@ Writes benchmarks/results/core.{json,md}. Run: python benchmarks/bench_core.py
 
 from __future__ import annotations
 
+import os
 import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -16,6 +18,7 @@ import numpy as np
 
 from _util import machine, median_process_time, median_time, write
 
+import picfem
 from picfem.mesh import box_mesh
 from picfem.models import build_problem, run_model
 from picfem.particles import make_swarm
@@ -135,8 +138,22 @@ def main():
     # import numpy.f2py and numpy.testing through SciPy's array-API layer)
     floor = {"python -c pass": [sys.executable, "-c", "pass"],
              "python -c 'import numpy, scipy.sparse'": [sys.executable, "-c", "import numpy, scipy.sparse"]}
+    # picfem byte-compiled, as pip leaves an installed package (and as an editable one is after its first
+    # run wherever Python may write bytecode); this machine sets PYTHONDONTWRITEBYTECODE=1, so it is done here
+    pkg = Path(picfem.__file__).parent
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(pkg)], check=True, env=env,
+                   stdout=subprocess.DEVNULL)
     out["processes"] = {k: median_process_time([exe, *v], PROCESS_REPEAT) for k, v in procs.items()}
     out["floor"] = {k: median_process_time(v, PROCESS_REPEAT) for k, v in floor.items()}
+    # and without picfem's bytecode: a copy of the source with none, first on the path, none written
+    with tempfile.TemporaryDirectory() as tmp:
+        shutil.copytree(pkg, Path(tmp) / "picfem", ignore=shutil.ignore_patterns("__pycache__"))
+        env_src = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", PYTHONPATH=tmp)
+        code = "import sys; from picfem.cli import main; sys.exit(main())"
+        out["processes_without_bytecode"] = {
+            k: median_process_time([sys.executable, "-c", code, *procs[k]], PROCESS_REPEAT, env=env_src)
+            for k in procs if k.startswith("picfem run solcx")}
     out["entry point"] = exe
     out["imports"] = import_times()
 
@@ -158,6 +175,11 @@ def main():
     md += ["", f"| whole process (`{exe}`), median of {PROCESS_REPEAT} | seconds |", "|---|---|"]
     md += [f"| `{k}` | {v:.2f} |" for k, v in out["processes"].items()]
     md += [f"| `{k}` (the floor) | {v:.2f} |" for k, v in out["floor"].items()]
+    md += ["", "picfem byte-compiled above, as `pip install` leaves a package (and an editable install is after its "
+           "first run wherever Python may write bytecode). Without picfem's bytecode (a copy of the source on "
+           "`PYTHONPATH`, `PYTHONDONTWRITEBYTECODE=1`, as this machine sets it for an editable install), median of "
+           f"{PROCESS_REPEAT}:", "", "| whole process, no bytecode for picfem | seconds |", "|---|---|"]
+    md += [f"| `{k}` | {v:.2f} |" for k, v in out["processes_without_bytecode"].items()]
     md += ["", "Imports (`python -X importtime`, whole-process seconds of the top-level modules):", ""]
     md += [f"- `{k}`: {v:.3f} s" for k, v in out["imports"].items()]
     write("core", out, "\n".join(md) + "\n")
