@@ -51,3 +51,14 @@ def test_per_side_measure_is_the_standard_one_where_the_mesh_follows_the_interfa
     assert sided["max"]["sxx"] >= plain["max"]["sxx"]
     with pytest.raises(ValueError, match="cell_region"):
         ErrorEvaluator(mesh, ex, cell_region=np.zeros(3, dtype=int))
+
+
+def test_exact_fields_in_blocks_equal_the_fields_at_once():
+    from picfem.analysis import errors
+    from picfem.analytic.solcx import SolCx
+
+    exact = SolCx(1.0, 1e6, 0.5)
+    xy = np.random.default_rng(5).random((2 * errors._BLOCK + 123, 2))
+    assert np.array_equal(errors.exact_fields(exact, xy), exact.fields(xy))
+    region = (np.arange(len(xy)) % 3 == 0).astype(np.int64)  # each point measured against a given side
+    assert np.array_equal(errors.exact_fields(exact, xy, region=region), exact.fields(xy, region=region))
