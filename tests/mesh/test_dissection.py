@@ -39,14 +39,14 @@ def test_a_tall_lattice_is_cut_across_its_rows_first():
     assert np.all(order[-9:] // 9 == 8)
 
 
-def _stokes_matrix(element, n):
-    # the free velocity block (upper triangle) of SolCx, and its discretisation's free unknowns
+def _stokes_matrix(model, element, n):
+    # the free velocity block (upper triangle) of a model's penalty system, and its discretisation's free unknowns
     from picfem.models import build_problem
     from picfem.stokes import discretise
     from picfem.stokes.assembly import divergence_local, pressure_mass_local, viscous_local
     from picfem.stokes.bc import constrained_dofs
 
-    problem = build_problem("solcx", element=element, n=n)
+    problem = build_problem(model, element=element, n=n)
     disc = discretise(problem.mesh)
     eta = problem.viscosity(disc.qp.x.reshape(-1, 2)).reshape(disc.mesh.n_cells, -1)
     B = divergence_local(disc)
@@ -58,9 +58,11 @@ def _stokes_matrix(element, n):
 
 
 @pardiso
-@pytest.mark.parametrize("element, n", [("Q1", 48), ("Q2", 24)])
-def test_the_dissection_fills_less_than_metis_and_solves_the_same(element, n):
-    disc, free, A = _stokes_matrix(element, n)
+@pytest.mark.parametrize("model, element, n", [("solcx", "Q1", 48), ("solcx", "Q2", 24),
+                                               ("simple-shear", "Q1", 48)])  # simple shear: periodic in x
+def test_the_dissection_fills_less_than_metis_and_solves_the_same(model, element, n):
+    disc, free, A = _stokes_matrix(model, element, n)
+    assert disc.mesh.periodic_x == (model == "simple-shear")
     order = disc.velocity_ordering(free)
     assert disc.velocity_ordering(free) is order  # kept
     b = np.random.default_rng(3).normal(size=A.shape[0])
