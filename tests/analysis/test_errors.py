@@ -62,3 +62,14 @@ def test_exact_fields_in_blocks_equal_the_fields_at_once():
     assert np.array_equal(errors.exact_fields(exact, xy), exact.fields(xy))
     region = (np.arange(len(xy)) % 3 == 0).astype(np.int64)  # each point measured against a given side
     assert np.array_equal(errors.exact_fields(exact, xy, region=region), exact.fields(xy, region=region))
+
+
+@pytest.mark.parametrize("n, k", [(1, 6), (63, 6), (64, 6), (1000, 6), (283024, 6), (777, 3)])
+def test_column_max_is_the_maximum_of_each_column(n, k):
+    from picfem.analysis.errors import column_max
+
+    a = np.random.default_rng(n).normal(size=(n, k))
+    assert np.array_equal(column_max(a), a.max(axis=0))
+    a[n // 2, k - 1] = np.nan  # a NaN wins, as with max
+    got = column_max(a)
+    assert np.isnan(got[k - 1]) and np.array_equal(got[:-1], a[:, :-1].max(axis=0))

@@ -42,6 +42,20 @@ class ErrorRule:
 _BLOCK = 1 << 15
 
 
+def column_max(a: np.ndarray) -> np.ndarray:
+    """``a.max(axis=0)`` of an (n, k) array, the same values, quicker: NumPy reduces a tall, narrow
+    array row by row (9 ms for 283k x 6 here), a wide one in long runs (0.7 ms as blocks of 64 rows)."""
+    a = np.ascontiguousarray(a)
+    n, k = a.shape
+    m = n // 64 * 64
+    if m == 0:
+        return a.max(axis=0)
+    out = a[:m].reshape(-1, 64 * k).max(axis=0).reshape(64, k).max(axis=0)
+    if m < n:
+        np.maximum(out, a[m:].max(axis=0), out=out)
+    return out
+
+
 def exact_fields(exact, xy: np.ndarray, region: np.ndarray | None = None) -> np.ndarray:
     """(n, 6) exact ``vx, vy, p, tau_xx, tau_yy, tau_xy`` at points (each in its ``region`` where given)."""
     xy = np.asarray(xy, dtype=float)
@@ -174,7 +188,7 @@ class ErrorEvaluator:
         self._ana_nodes = exact_fields(exact, mesh.nodes) if cell_region is None else None
         self._exact_at = exact_at
         # what the exact fields contribute, the same for every solution: int ana^2 and max |ana| per part
-        self._ana_norms = [(w @ (ana * ana), np.abs(ana).max(axis=0)) for _, _, _, w, ana, _ in self._parts]
+        self._ana_norms = [(w @ (ana * ana), column_max(np.abs(ana))) for _, _, _, w, ana, _ in self._parts]
         self._ana_cell_nodes = None  # each cell's nodes, by its region: built when first needed
 
     def __call__(self, sol: StokesSolution, stress_nodes) -> dict:
@@ -215,7 +229,7 @@ class ErrorEvaluator:
                 continue
             err2 += sq
             ana2 += ana_sq
-            np.maximum(emax, d.max(axis=0), out=emax)
+            np.maximum(emax, column_max(d), out=emax)
             np.maximum(amax, ana_max, out=amax)
 
         # nodes: velocity and recovered stress (pressure lives in cells); cell by cell where measured per side
@@ -237,8 +251,8 @@ class ErrorEvaluator:
                 num_n[:, 3:] = stress_nodes[mesh.node_dof]
         dn = np.abs(ana_n - num_n)
         has = ~np.isnan(dn[0])
-        emax[has] = np.maximum(emax[has], dn[:, has].max(axis=0))
-        amax[has] = np.maximum(amax[has], np.abs(ana_n[:, has]).max(axis=0))
+        emax[has] = np.maximum(emax[has], column_max(dn[:, has]))
+        amax[has] = np.maximum(amax[has], column_max(np.abs(ana_n[:, has])))
 
         tiny = 1e-14
         out = {"rms": {}, "rms_abs": {}, "max": {}, "max_normalised": {}}
