@@ -144,16 +144,24 @@ def main():
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     subprocess.run([sys.executable, "-m", "compileall", "-q", str(pkg)], check=True, env=env,
                    stdout=subprocess.DEVNULL)
-    out["processes"] = {k: median_process_time([exe, *v], PROCESS_REPEAT) for k, v in procs.items()}
-    out["floor"] = {k: median_process_time(v, PROCESS_REPEAT) for k, v in floor.items()}
-    # and without picfem's bytecode: a copy of the source with none, first on the path, none written
+    # and without picfem's bytecode: a copy of the source with none, first on the path, none written.
+    # Every command once per round, the rounds repeated: the machine's mood shifts within minutes, and
+    # the rows of one table should see the same moods
     with tempfile.TemporaryDirectory() as tmp:
         shutil.copytree(pkg, Path(tmp) / "picfem", ignore=shutil.ignore_patterns("__pycache__"))
         env_src = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", PYTHONPATH=tmp)
         code = "import sys; from picfem.cli import main; sys.exit(main())"
-        out["processes_without_bytecode"] = {
-            k: median_process_time([sys.executable, "-c", code, *procs[k]], PROCESS_REPEAT, env=env_src)
-            for k in procs if k.startswith("picfem run solcx")}
+        jobs = {("processes", k): ([exe, *v], None) for k, v in procs.items()}
+        jobs.update({("floor", k): (v, None) for k, v in floor.items()})
+        jobs.update({("processes_without_bytecode", k): ([sys.executable, "-c", code, *v], env_src)
+                     for k, v in procs.items() if k.startswith("picfem run solcx")})
+        times = {key: [] for key in jobs}
+        for _ in range(PROCESS_REPEAT):
+            for key, (argv, job_env) in jobs.items():
+                times[key].append(median_process_time(argv, 1, env=job_env))
+    for (group, k), ts in times.items():
+        out.setdefault(group, {})[k] = statistics.median(ts)
+    out["process_times_all"] = {f"{group}: {k}": ts for (group, k), ts in times.items()}
     out["entry point"] = exe
     out["imports"] = import_times()
 
@@ -172,7 +180,8 @@ def main():
     md += [f"| {k} | {v:.3f} | {pre_again[k]:.3f} |" for k, v in pre.items()]
     md += ["", "| recovery, Q1 N = 133 | seconds |", "|---|---|"]
     md += [f"| {k} | {v:.3f} |" for k, v in rec.items()]
-    md += ["", f"| whole process (`{exe}`), median of {PROCESS_REPEAT} | seconds |", "|---|---|"]
+    md += ["", f"| whole process (`{exe}`), median of {PROCESS_REPEAT} rounds of every command | seconds |",
+           "|---|---|"]
     md += [f"| `{k}` | {v:.2f} |" for k, v in out["processes"].items()]
     md += [f"| `{k}` (the floor) | {v:.2f} |" for k, v in out["floor"].items()]
     md += ["", "picfem byte-compiled above, as `pip install` leaves a package (and an editable install is after its "
