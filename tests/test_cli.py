@@ -121,14 +121,26 @@ def test_plot_error_map_and_convergence(tmp_path):
     assert res.returncode == 2 and "no result store" in res.stderr
 
 
-def test_the_command_sets_numpy_blas_to_one_thread_unless_told(monkeypatch, capsys):
+def test_the_command_sets_numpy_blas_to_one_thread_unless_told():
+    import json
     import os
+    import subprocess
+    import sys
 
-    from picfem.cli import main
+    code = ("import sys; from picfem.cli import main; main(['schemes']); import numpy; "
+            "from threadpoolctl import threadpool_info; "
+            "import json; print(json.dumps([d['num_threads'] for d in threadpool_info() "
+            "if d['internal_api'] == 'openblas']))")
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
 
-    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
-    assert main(["schemes"]) == 0
-    assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
-    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
-    assert main(["schemes"]) == 0
-    assert os.environ["OPENBLAS_NUM_THREADS"] == "2"
+    def openblas_threads(**extra):
+        out = subprocess.run([sys.executable, "-c", code], env={**env, **extra}, capture_output=True, text=True,
+                             check=True).stdout.strip().splitlines()[-1]
+        return json.loads(out)  # one count per OpenBLAS loaded
+
+    threads = openblas_threads()
+    if not threads:
+        pytest.skip("this NumPy has no OpenBLAS")
+    assert set(threads) == {1}
+    if os.cpu_count() > 1:
+        assert set(openblas_threads(OPENBLAS_NUM_THREADS="2")) == {2}  # the user's say goes

@@ -635,9 +635,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    # NumPy's OpenBLAS on one thread unless the user asks for more: set before NumPy loads it (see
-    # picfem.models.run.numpy_blas_on_one_thread); PARDISO's MKL threads are not affected
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    # NumPy's OpenBLAS on one thread unless the user asks for more, set before NumPy loads it (see
+    # picfem.models.run.numpy_blas_on_one_thread, which limits it in a process that loaded NumPy
+    # before); PARDISO's MKL threads are not affected
+    if "numpy" not in sys.modules:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],
