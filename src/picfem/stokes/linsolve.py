@@ -47,11 +47,12 @@ _ANALYSED_MAX = 4
 _REUSE_MAX_NNZ = 5_000_000
 # Systems smaller than this are factorised and solved on one MKL thread.
 _THREADS_FROM = 100_000
-# Fill-reducing orderings (PARDISO iparm 2). Nested dissection (METIS) leaves the least fill; minimum
-# degree is analysed in half the time or less. A one-off factorisation (a single run) below this size
-# is ordered by minimum degree (analysis and factorisation 0.07 s instead of 0.10 s at Q1 N = 133,
-# 0.09 s instead of 0.16 s at Q2 N = 67); where the pattern recurs (a study, a time loop) METIS, whose
-# factorisations are 20-30 % quicker, is analysed once and kept.
+# Fill-reducing orderings (PARDISO iparm 2), for a matrix given no ordering of its own (the penalty
+# systems get the mesh lattice's nested dissection, which beats both: benchmarks/solvers.py). METIS
+# leaves less fill; minimum degree is analysed in half the time or less. A one-off factorisation (a
+# single run) below this size is ordered by minimum degree (analysis and factorisation 0.07 s instead of
+# 0.10 s at Q1 N = 133, 0.09 s instead of 0.16 s at Q2 N = 67); where the pattern recurs (a study, a
+# time loop) METIS, whose factorisations are 20-30 % quicker, is analysed once and kept.
 _MINIMUM_DEGREE_BELOW = 100_000
 _MINIMUM_DEGREE, _NESTED_DISSECTION = 0, 2
 
@@ -291,8 +292,8 @@ def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, inde
         ``A`` is indefinite (a saddle point): PARDISO with pivoting (``mtype -2``)
         or SuperLU.
     one_off : bool
-        No other matrix of this pattern will follow (a single run): PARDISO orders it for the
-        quickest analysis (minimum degree, below 10^5 unknowns) and keeps no analysis.
+        No other matrix of this pattern will follow (a single run): PARDISO keeps no analysis and,
+        given no ``ordering``, orders it for the quickest analysis (minimum degree, below 10^5 unknowns).
     ordering : (n,) array_like of int, optional
         A fill-reducing elimination order of the unknowns (``ordering[k]`` is eliminated k-th),
         such as :func:`picfem.mesh.dissection.nested_dissection` gives; PARDISO then skips its

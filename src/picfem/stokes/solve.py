@@ -183,7 +183,9 @@ def solve_stokes(
     body_force_qp : (n_cells, n_qp, 2) array_like, optional
         ``f`` at the quadrature points (zero when omitted).
     solver : str
-        Linear solver back-end, see :func:`picfem.stokes.linsolve.factorize`.
+        Linear solver back-end, see :func:`picfem.stokes.linsolve.factorize`. PARDISO is given
+        the mesh lattice's nested dissection (:meth:`Discretisation.velocity_ordering`) as its
+        elimination order.
     penalty : float
         Penalty factor relative to each cell's largest viscosity times its
         aspect ratio. It sets how fast the iteration converges, not the answer.
