@@ -107,13 +107,13 @@ class SolCx(ExactSolution):
 
         With ``A = (a + b s) e^{pi s}``, ``B = b e^{pi s}``, ``C = (c + d s) e^{-pi s}``,
         ``D = d e^{-pi s}`` the k-th derivative of the homogeneous part is
-        ``pi^k (A + (-1)^k C) + k pi^(k-1) (B - (-1)^k D)``. ``trig``: ``(sin pi x, cos pi x)``
-        when the caller has them.
+        ``pi^k (A + (-1)^k C) + k pi^(k-1) (B - (-1)^k D)``. ``right``: per point, true (or 1)
+        right of the interface; ``trig``: ``(sin pi x, cos pi x)``; each when the caller has them.
         """
         x = np.ascontiguousarray(xy[:, 0])  # NumPy's loops are quicker on contiguous arrays
         if right is None:
             right = self.region(xy) == 1
-        side = right.astype(np.intp)
+        side = right.astype(np.intp, copy=False)
         a, b, c, d = (np.take(col, side) for col in self._coef.T)
         s = x - self.x_c
         ep = np.exp(PI * s)
@@ -137,10 +137,10 @@ class SolCx(ExactSolution):
             return self._in_regions(region).fields(xy)
         xy = as_points(xy)
         x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
-        right = self.region(xy) == 1
+        side = (self.region(xy) == 1).astype(np.intp)  # 1 right of the interface
         cos_x = np.cos(PI * x)
-        P0, P1, P2, P3 = self._Psi_all(xy, right=right, trig=(np.sin(PI * x), cos_x))
-        eta = np.take(np.array([self.eta_a, self.eta_b]), right.astype(np.intp))
+        P0, P1, P2, P3 = self._Psi_all(xy, right=side, trig=(np.sin(PI * x), cos_x))
+        eta = np.take(np.array([self.eta_a, self.eta_b]), side)
         cy, sy = np.cos(PI * y), np.sin(PI * y)
         out = np.empty((len(x), 6))
         out[:, 0] = PI * cy * P0

@@ -167,10 +167,7 @@ class Discretisation:
             pattern = matrix_pattern(self.velocity_dofs, self.n_velocity_dofs, free, upper=True)
         if len(pattern.entry) > _KEEP_PATTERN_ENTRIES:
             return pattern  # a one-off on a big mesh: its hundreds of MB go with the assembly
-        self._patterns[key] = pattern
-        while len(self._patterns) > 2:
-            self._patterns.pop(next(iter(self._patterns)))
-        return pattern
+        return _keep_recent(self._patterns, key, pattern)
 
     def assemble_velocity(self, free: np.ndarray, local: np.ndarray, *, one_off: bool = False):
         """The upper triangle (CSR) of the free velocity block summed from the cell matrices ``local``.
@@ -199,10 +196,7 @@ class Discretisation:
             dof = np.flatnonzero(free)
             order = np.argsort(2 * rank[dof // 2] + dof % 2).astype(np.int32)
             order.flags.writeable = False
-        self._orderings[key] = order
-        while len(self._orderings) > 2:
-            self._orderings.pop(next(iter(self._orderings)))
-        return order
+        return _keep_recent(self._orderings, key, order)
 
     @cached_property
     def _orderings(self) -> dict:
@@ -238,6 +232,14 @@ class Discretisation:
     @property
     def n_dofs(self) -> int:
         return self.n_velocity_dofs + self.n_pressure_dofs
+
+
+def _keep_recent(cache: dict, key, value, keep: int = 2):
+    """Store ``value`` as the newest entry of ``cache`` (callers pop it first), dropping the oldest beyond ``keep``."""
+    cache[key] = value
+    while len(cache) > keep:
+        cache.pop(next(iter(cache)))
+    return value
 
 
 def _free_key(free: np.ndarray) -> bytes:
