@@ -236,14 +236,40 @@ def _run_from_args(args):
     )
 
 
+#: The exit status of a run that failed (a solve that did not converge, incompatible boundary data).
+EXIT_FAILED = 3
+
+
+def _report_failure(exc, args) -> int:
+    """A failed run: one line on stderr, its report (``converged: false``) as JSON and in ``--out``."""
+    summary = getattr(exc, "summary", None)
+    if summary is not None:
+        if getattr(args, "out", None):
+            from .io import write_failed_run
+
+            write_failed_run(summary, args.out)
+        if getattr(args, "json", False):
+            print(dumps(summary))
+    print(f"picfem: run failed: {exc}", file=sys.stderr)
+    return EXIT_FAILED
+
+
 def cmd_run(args) -> int:
-    result = _run_from_args(args)
+    from .models.run import FAILURES
+
     if args.out:
         from pathlib import Path
 
+        from .io import check_out_dir
+
+        out = check_out_dir(Path(args.out) / "reference" if args.reference else Path(args.out))
+    try:
+        result = _run_from_args(args)
+    except FAILURES as exc:
+        return _report_failure(exc, args)
+    if args.out:
         from .io import write_run
 
-        out = Path(args.out) / "reference" if args.reference else Path(args.out)
         files = write_run(result, out)
         result.summary["files"] = [str(f) for f in files]
     print(dumps(result.summary) if args.json else _summary_text(result.summary))
@@ -264,10 +290,17 @@ def cmd_evolve(args) -> int:
         if args.model != "rayleigh-taylor":
             raise ValueError("--viscosity-ratio applies to the rayleigh-taylor model only")
         opts["viscosity_ratio"] = args.viscosity_ratio
-    res = evolve(args.model, element=args.element, n=args.n, param=value, model_options=opts, viscosity=args.viscosity,
-                 recovery=args.recovery, ppc=args.ppc, layout=args.layout, seed=args.seed, settings=settings,
-                 out=args.out, solver=args.solver, density=args.density_scheme, averaging=args.averaging,
-                 pressure_normalisation=args.pressure_normalisation)
+    from .models.run import FAILURES
+
+    try:
+        res = evolve(args.model, element=args.element, n=args.n, param=value, model_options=opts,
+                     viscosity=args.viscosity, recovery=args.recovery, ppc=args.ppc, layout=args.layout,
+                     seed=args.seed, settings=settings, out=args.out, solver=args.solver,
+                     density=args.density_scheme, averaging=args.averaging,
+                     pressure_normalisation=args.pressure_normalisation)
+    except FAILURES as exc:
+        print(f"picfem: evolve failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     h = res["history"]
     if not h:
         print(f"{res['model']}: nothing to do (the checkpoint in {args.out} is at the end already)")
@@ -350,9 +383,21 @@ def _run_study(args, cases, *, desc, table_a1=False, beyond=False, note="", out_
         counts = run_cases(cases, store, workers=args.workers, dask_scheduler=args.dask_scheduler, desc=desc,
                            limit=args.limit, force=args.force)
         summaries = store.summaries_for(cases, __version__)
+    from .analysis.study import failed
+
     print(f"{desc}: {counts['total']} runs, {counts['skipped']} already in the store, {counts['ran']} run now")
     if len(summaries) < counts["total"]:
         print(f"{counts['total'] - len(summaries)} runs still to do: run the same command again to resume")
+    failures = failed(summaries)
+    if failures:
+        print(f"{len(failures)} runs failed and are left out of every table (runs.csv lists them, "
+              "converged = False):", file=sys.stderr)
+        for f in failures[:10]:
+            param = next((f"{k} {f[k]}" for k in ("alpha", "beta", "gamma", "delta") if k in f), "")
+            print(f"  {f['model']} {f['element']} N={f['n']} {param} {f['viscosity']} {f['recovery']}: "
+                  f"{f['failure']}", file=sys.stderr)
+        if len(failures) > 10:
+            print(f"  ... and {len(failures) - 10} more", file=sys.stderr)
     import os
     from pathlib import Path
 
@@ -361,7 +406,7 @@ def _run_study(args, cases, *, desc, table_a1=False, beyond=False, note="", out_
                                 note=note,
                                 workers=args.workers or os.cpu_count() or 1)
     print(f"wrote {len(files)} files to {out_dir}/")
-    return 0
+    return EXIT_FAILED if failures else 0
 
 
 QUICK_NOTE = ("--quick: reduced ensembles (alpha, gamma and delta in 0.1, 0.5, 0.9; beta in 0.3, 0.8) and the three "

@@ -50,10 +50,10 @@ def test_rates_table_from_synthetic_summaries():
 def test_resume_skips_finished_runs(tmp_path):
     with ResultStore(tmp_path / "s.sqlite") as store:
         first = run_cases(SMALL, store, workers=1, limit=2)
-        assert first == {"total": 6, "skipped": 0, "ran": 2}
+        assert first == {"total": 6, "skipped": 0, "ran": 2, "failed": 0}
         assert store.count() == 2
         second = run_cases(SMALL, store, workers=2)
-        assert second == {"total": 6, "skipped": 2, "ran": 4}
+        assert second == {"total": 6, "skipped": 2, "ran": 4, "failed": 0}
         third = run_cases(SMALL, store, workers=1)
         assert third["ran"] == 0 and third["skipped"] == 6
         s = store.summaries_for(SMALL, __version__)

@@ -148,8 +148,11 @@ def test_geometry_model_from_geojson(tmp_path):
     x = r.problem.mesh.nodes[top, 0]
     # at the corners the free-slip sides' normal component wins over the top's tangential one
     assert np.allclose(r.solution.node_velocity[top, 0], np.where((x > 0) & (x < 1), 1.0, 0.0))
-    assert main(["run", "geometry", "--geometry", str(path), "--n", "8x8", "--bc-left", "vx=linear:0:1",
+    assert main(["run", "geometry", "--geometry", str(path), "--n", "8x8", "--bc-left", "vy=linear:0:1",
                  "--viscosity", "Direct", "--json"]) == 0
+    # an inflow on the left with every other side closed: volume is not conserved, the run fails (exit 3)
+    assert main(["run", "geometry", "--geometry", str(path), "--n", "8x8", "--bc-left", "vx=linear:0:1",
+                 "--viscosity", "Direct", "--json"]) == 3
 
 
 @pytest.mark.parametrize("content,match", [

@@ -216,7 +216,7 @@ def run_group(cases) -> list[tuple[Case, dict]]:
     list of (Case, dict)
         Each case with its JSON summary, in the order given.
     """
-    from ..models.run import prepare_run, run_recoveries
+    from ..models.run import FAILURES, prepare_run, run_recoveries
 
     first = cases[0]
     if any(_group_key(c) != _group_key(first) for c in cases):
@@ -227,10 +227,25 @@ def run_group(cases) -> list[tuple[Case, dict]]:
     out = []
     for _, same in itertools.groupby(cases, key=lambda c: (c.viscosity, c.averaging)):
         same = list(same)
-        results = run_recoveries(ctx, viscosity=same[0].viscosity, recoveries=[c.recovery for c in same],
-                                 averaging=same[0].averaging)
+        try:
+            results = run_recoveries(ctx, viscosity=same[0].viscosity, recoveries=[c.recovery for c in same],
+                                     averaging=same[0].averaging)
+        except FAILURES as exc:  # a failed run is stored as failed (converged: false), never as a result
+            log.warning("%s %s N=%s %s: %s", first.model, first.element, first.n, same[0].viscosity, exc)
+            out += [(c, summary) for c, summary in zip(same, exc.summaries)]
+            continue
         out += [(c, r.summary) for c, r in zip(same, results)]
     return out
+
+
+def failed(summaries) -> list[dict]:
+    """The summaries of runs that failed (``converged: false``)."""
+    return [s for s in summaries if s.get("converged") is False]
+
+
+def succeeded(summaries) -> list[dict]:
+    """The summaries of runs that produced a solution: what tables and rates are made of."""
+    return [s for s in summaries if s.get("converged") is not False]
 
 
 def _check_memory(cases, workers: int, force: bool) -> None:
@@ -306,14 +321,15 @@ def run_cases(cases, store: ResultStore, *, workers: int | None = None, dask_sch
     Returns
     -------
     dict
-        ``{"total", "skipped", "ran"}`` counts.
+        ``{"total", "skipped", "ran", "failed"}`` counts (``failed``: of the runs made now, those whose
+        solve failed; they are stored with ``converged: false`` and left out of every table).
     """
     have = store.keys()
     todo = [c for c in dict.fromkeys(cases) if c.key(__version__) not in have]
     skipped = len(set(cases)) - len(todo)
     if limit is not None:
         todo = todo[:limit]
-    counts = {"total": len(set(cases)), "skipped": skipped, "ran": 0}
+    counts = {"total": len(set(cases)), "skipped": skipped, "ran": 0, "failed": 0}
     if not todo:
         return counts
     n_workers = 1 if dask_scheduler else min(workers or os.cpu_count() or 1, len(todo))
@@ -324,6 +340,7 @@ def run_cases(cases, store: ResultStore, *, workers: int | None = None, dask_sch
         for case, summary in results:
             store.put(case, __version__, summary)
             counts["ran"] += 1
+            counts["failed"] += summary.get("converged") is False
             progress.update()
 
     groups = group_cases(todo)
@@ -372,7 +389,7 @@ def _run_dask(groups, address, finish):
 def _grouped(summaries, norm, field):
     """(model, element, viscosity, recovery, ppc) -> {n: [error, ...]}."""
     out = defaultdict(lambda: defaultdict(list))
-    for s in summaries:
+    for s in succeeded(summaries):
         if not s.get("errors"):
             continue
         v = s["errors"][norm][field]
@@ -499,11 +516,12 @@ def write_runs_csv(summaries, path) -> None:
     err_cols = [f"{norm}_{f}" for norm in ("rms", "max", "max_normalised") for f in FIELDS]
     with atomic_open(path, newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(cols + err_cols + ["seconds"])
+        w.writerow(cols + err_cols + ["seconds", "converged", "failure"])
         for s in sorted(summaries, key=lambda s: (s["model"], s["element"], s["viscosity"], s["recovery"], s["n"])):
             param = next((s[k] for k in ("alpha", "beta", "gamma", "delta") if k in s), None)
             row = [s.get(c) if c != "param" else param for c in cols]
             e = s.get("errors") or {}
             row += [(e.get(norm) or {}).get(f) for norm in ("rms", "max", "max_normalised") for f in FIELDS]
             row.append(s["timings"]["total"])
+            row += [s.get("converged", True), s.get("failure")]
             w.writerow(["" if v is None else v for v in row])

@@ -134,6 +134,52 @@ def _write_history(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
+def _identity(problem, disc, *, viscosity, recovery, ppc, layout, seed, settings, density, averaging, how,
+              model_options, param) -> dict:
+    """What defines an evolution, as a checkpoint records it: resuming with any of it changed is refused."""
+    from .. import __version__
+
+    def plain(v):
+        return v if isinstance(v, (str, int, float, bool, type(None))) else str(v)
+
+    return {
+        "model": problem.model,
+        "parameters": {k: plain(v) for k, v in sorted(problem.parameters.items())},
+        "param": param,
+        "model_options": {k: plain(v) for k, v in sorted((model_options or {}).items())},
+        "element": disc.element_name,
+        "shape": list(problem.mesh.shape),
+        "n_cells": int(problem.mesh.n_cells),
+        "mesh_bounds": list(problem.mesh.bounds),
+        "viscosity": viscosity,
+        "averaging": averaging,
+        "pressure_normalisation": how or None,
+        "density_scheme": density,
+        "ppc": ppc,
+        "layout": layout,
+        "seed": seed,
+        "integrator": settings.integrator,
+        "courant": settings.courant,
+        "dt": settings.dt,
+        "max_dt": settings.max_dt,
+        "min_ppc": settings.min_ppc,
+        "max_ppc": settings.max_ppc,
+        "t0": settings.t0,
+        "version": __version__,
+    }
+
+
+def _check_identity(path: Path, recorded: dict, now: dict) -> None:
+    if "identity" not in recorded:
+        raise ValueError(f"{path} was written by an older picfem and does not record what defines its run; "
+                         "choose another --out (or remove the checkpoint to start again)")
+    was = recorded["identity"]
+    diff = [f"{k}: {was.get(k)!r} in the checkpoint, {now.get(k)!r} now" for k in now if was.get(k) != now.get(k)]
+    if diff:
+        raise ValueError(f"{path} belongs to another run; resuming would continue it with other settings. "
+                         "Differences: " + "; ".join(diff) + ". Choose another --out, or repeat the run's own options")
+
+
 def evolve(model, *, element="Q1", n=None, param=None, model_options=None, viscosity="Direct", recovery="nodal",
            ppc=32, layout="spacefiller", seed=0, settings: EvolveSettings | None = None, out=None,
            progress: bool | None = None, solver="auto", density: str = "Direct", averaging: str = "none",
@@ -167,7 +213,9 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
         ``history`` (one dict per step), ``out``, ``resumed_from`` (a step, or ``None``), ``seconds``.
     """
     from ..models.run import _check_names, _fit_to_particles, prepare_run, pressure_normalisation_for
+    from ..models.run import FAILURES
     from ..stokes import solve_stokes
+    from ..stokes.errors import SolveNotConvergedError
     from ..viscosity import project_viscosity, resolve_scheme
     from ..viscosity.averaging import average_viscosity
 
@@ -201,12 +249,17 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
     out_dir = Path(out) if out is not None else None
     history: list[dict] = []
     resumed = None
+    identity = _identity(problem, disc, viscosity=viscosity, recovery=recovery, ppc=ppc, layout=layout, seed=seed,
+                         settings=settings, density=density, averaging=averaging, how=how,
+                         model_options=model_options, param=param)
+    if out_dir is not None:
+        from ..io import check_out_dir
+
+        check_out_dir(out_dir)
     if out_dir is not None and (out_dir / CHECKPOINT).exists():
         ck = np.load(out_dir / CHECKPOINT, allow_pickle=False)
         meta = json.loads(str(ck["meta"]))
-        if meta.get("model") != problem.model or meta.get("n_cells") != mesh.n_cells:
-            raise ValueError(f"{out_dir / CHECKPOINT} belongs to another run ({meta.get('model')}, "
-                             f"{meta.get('n_cells')} cells); choose another --out")
+        _check_identity(out_dir / CHECKPOINT, meta, identity)
         positions, material = ck["positions"], ck["material"].astype(np.int64)
         pvisc = ck["viscosity"] if ck["viscosity"].size else None
         t, step = float(meta["time"]), int(meta["step"])
@@ -256,7 +309,14 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
             f_qp = problem.body_force(s_disc.qp.x.reshape(-1, 2)).reshape(mesh.n_cells, s_disc.n_qp, 2)
         else:
             f_qp = None
-        sol = solve_stokes(s_disc, eta, problem.bcs, body_force_qp=f_qp, solver=solver, normalise_pressure=how)
+        try:
+            sol = solve_stokes(s_disc, eta, problem.bcs, body_force_qp=f_qp, solver=solver, normalise_pressure=how)
+        except FAILURES as exc:
+            kept = "" if out_dir is None or not (out_dir / CHECKPOINT).exists() else \
+                f"; the last checkpoint in {out_dir} is kept as it was"
+            raise type(exc)(f"time step {step} (t = {t:.6g}) failed: {exc}{kept}",
+                            **({"div_residual": exc.div_residual, "iterations": exc.iterations}
+                               if isinstance(exc, SolveNotConvergedError) else {})) from exc
         t_solve = time.perf_counter() - ts
         v_qp = s_disc.qp.N[None] @ sol.cell_velocity()  # (c, q, 2)
         vrms = math.sqrt(float((s_disc.qp.dV[:, :, None] * v_qp**2).sum()) / area)
@@ -296,7 +356,7 @@ def evolve(model, *, element="Q1", n=None, param=None, model_options=None, visco
             bar.postfix = f"{t:.4g}"
             bar.update(dt if settings.t_end is not None else 1)
         if out_dir is not None and (step % settings.checkpoint_every == 0 or done()):
-            meta = {"model": problem.model, "n_cells": mesh.n_cells, "time": t, "step": step}
+            meta = {"model": problem.model, "n_cells": mesh.n_cells, "time": t, "step": step, "identity": identity}
             _atomic_write_npz(out_dir / CHECKPOINT, positions=positions, material=material,
                               viscosity=np.zeros(0) if pvisc is None else pvisc, meta=json.dumps(meta),
                               history=json.dumps(history))

@@ -36,6 +36,46 @@ def stress_scale(problem) -> tuple[float, str]:
     return float(u.get("stress_factor", 1.0)), u.get("stress", "model units")
 
 
+def run_stem(summary: dict) -> str:
+    """``<model>_<element>_<NX>x<NY>_<viscosity>_<recovery>``: the name of a run's files."""
+    nx, ny = summary["shape"]
+    return f"{summary['model']}_{summary['element']}_{nx}x{ny}_{summary['viscosity']}_{summary['recovery']}"
+
+
+def check_out_dir(out_dir) -> Path:
+    """``out_dir`` as a Path, made if missing, after checking that it is a folder that can be written.
+
+    Raises
+    ------
+    ValueError
+        When it is a file (or a device), or cannot be made or written: before any work is done.
+    """
+    import os
+    import tempfile
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} is not a folder (it is a file or a device); give a folder to write to")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out, prefix=".picfem-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise ValueError(f"--out {str(out)!r} cannot be written ({reason}); give a folder you can write to") from None
+    return out
+
+
+def write_failed_run(summary: dict, out_dir) -> Path:
+    """Write the report of a run that failed (``converged: false``, its ``failure``) as ``<stem>.json``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{run_stem(summary)}.json"
+    path.write_text(json.dumps(summary, indent=2, default=float, allow_nan=True))
+    return path
+
+
 def write_run(result, out_dir, *, stem: str | None = None, particles: bool = True) -> list[Path]:
     """Write the fields of ``result`` (a :class:`~picfem.models.run.RunResult`) to ``out_dir``.
 
@@ -51,8 +91,7 @@ def write_run(result, out_dir, *, stem: str | None = None, particles: bool = Tru
     problem, sol = result.problem, result.solution
     mesh = problem.mesh
     s = result.summary
-    nx, ny = s["shape"]
-    stem = stem or f"{s['model']}_{s['element']}_{nx}x{ny}_{s['viscosity']}_{s['recovery']}"
+    stem = stem or run_stem(s)
     factor, unit = stress_scale(problem)
     vel_factor = float((problem.units or {}).get("velocity_factor", 1.0))
 

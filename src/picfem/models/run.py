@@ -16,13 +16,19 @@ from ..analysis.errors import ErrorEvaluator, ErrorRule
 from ..recovery import recover
 from ..stokes import discretise, solve_stokes
 from ..stokes.discretisation import DEFAULT_QUADRATURE, PAIRS, pair_name
+from ..stokes.errors import SolveNotConvergedError
 from ..stokes.linsolve import warm_up
+from ..stokes.modes import IncompatibleBoundaryError
 from .memory import check_memory, estimate_peak_bytes
 from ..viscosity import project_viscosity, resolve_scheme
 from .base import ENSEMBLE_PARAMETERS, Problem, get_model
 
 __all__ = ["RunResult", "RunContext", "run_model", "build_problem", "prepare_run", "run_prepared",
-           "run_recoveries"]
+           "run_recoveries", "FAILURES"]
+
+#: The errors that make one run fail without making its inputs wrong: the solve did not converge, or the
+#: boundary data are incompatible. They carry ``summary``, the failed run's report (``converged: false``).
+FAILURES = (SolveNotConvergedError, IncompatibleBoundaryError)
 
 
 @dataclass
@@ -440,10 +446,40 @@ def _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, *, viscosity, recov
     f_qp = None
     if problem.body_force is not None:
         f_qp = problem.body_force(disc.qp.x.reshape(-1, 2)).reshape(disc.mesh.n_cells, disc.n_qp, 2)
-    sol = solve_stokes(disc, eta_qp, problem.bcs, body_force_qp=f_qp, solver=solver, normalise_pressure=how,
-                       one_off=one_off)
-    t3 = time.perf_counter()
     ppc, layout, seed = ctx.ppc, ctx.layout, ctx.seed
+
+    def identity(recovery):  # what names the run, in every report of it, failed or not
+        return {
+            "model": problem.model,
+            "element": disc.element_name,
+            "n": int(problem.mesh.shape[0]),
+            **({"reference": True} if problem.parameters.get("reference") else {}),
+            "shape": list(problem.mesh.shape),
+            **{k: float(v) for k, v in problem.parameters.items() if k in ENSEMBLE_PARAMETERS + ("contrast", "B")},
+            "interface": problem.interface,
+            "viscosity": viscosity,
+            "averaging": averaging,
+            "recovery": recovery,
+            "pressure_normalisation": how or None,
+            "quadrature": int(round(np.sqrt(disc.n_qp))),
+            "n_dofs": int(disc.n_dofs),
+            "ppc": ppc if swarm is not None else None,
+            "layout": layout if swarm is not None else None,
+            "seed": seed if swarm is not None else None,
+        }
+
+    try:
+        sol = solve_stokes(disc, eta_qp, problem.bcs, body_force_qp=f_qp, solver=solver, normalise_pressure=how,
+                           one_off=one_off)
+    except FAILURES as exc:
+        exc.summaries = [{**identity(r), "converged": False, "failure": str(exc),
+                          "div_residual": getattr(exc, "div_residual", None),
+                          "solver_iterations": getattr(exc, "iterations", None), "errors": None,
+                          "timings": {"total": time.perf_counter() - t0}, "version": __version__}
+                         for r in recoveries]
+        exc.summary = exc.summaries[0]
+        raise
+    t3 = time.perf_counter()
 
     if fit is not None:  # the cells the interface still crosses
         mixed = int(len(fit.cut_cells))
@@ -462,24 +498,11 @@ def _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, *, viscosity, recov
         errors = None if evaluator is None else evaluator(sol, stress)
         t5 = time.perf_counter()
         summary = {
-            "model": problem.model,
-            "element": disc.element_name,
-            "n": int(problem.mesh.shape[0]),
-            **({"reference": True} if problem.parameters.get("reference") else {}),
-            "shape": list(problem.mesh.shape),
-            **{k: float(v) for k, v in problem.parameters.items() if k in ENSEMBLE_PARAMETERS + ("contrast", "B")},
-            "interface": problem.interface,
-            "viscosity": viscosity,
-            "averaging": averaging,
-            "recovery": recovery,
-            "pressure_normalisation": how or None,
-            "quadrature": int(round(np.sqrt(disc.n_qp))),
-            "n_dofs": int(disc.n_dofs),
+            **identity(recovery),
+            "converged": True,
             "div_residual": sol.div_residual,
             "solver_iterations": sol.iterations,
-            "ppc": ppc if swarm is not None else None,
-            "layout": layout if swarm is not None else None,
-            "seed": seed if swarm is not None else None,
+            "pressure_modes": sol.pressure_modes,
             "n_particles": int(swarm.n_particles) if swarm is not None else None,
             "n_mixed_cells": mixed,
             "memory_estimate_bytes": ctx.memory_estimate,

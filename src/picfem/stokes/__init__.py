@@ -11,7 +11,8 @@ _WHERE = {
     "DEFAULT_QUADRATURE": "discretisation", "Discretisation": "discretisation", "discretise": "discretisation",
     "pressure_basis": "discretisation", "PAIRS": "discretisation",
     "normalise_pressure": "pressure", "pressure_mean": "pressure",
-    "SingularSystemError": "errors", "available_solvers": "linsolve", "factorize": "linsolve",
+    "SingularSystemError": "errors", "SolveNotConvergedError": "errors",
+    "IncompatibleBoundaryError": "modes", "available_solvers": "linsolve", "factorize": "linsolve",
     "StokesSolution": "solve", "check_viscosity": "solve", "solve_stokes": "solve",
 }
 

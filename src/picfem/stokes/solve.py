@@ -30,14 +30,21 @@ from .assembly import (
 )
 from .bc import constrained_dofs
 from .discretisation import Discretisation
+from .errors import SolveNotConvergedError
 from .linsolve import SingularSystemError, factorize, symmetric_matvec
+from .norms import data_velocity, divergence_scale
+from .modes import check_volume_conserved, find_pressure_modes, mode_components
 from .pressure import NORMALISATIONS, pressure_mean
 from .pressure import normalise_pressure as normalise
 from .taylor_hood import solve_taylor_hood
 
-__all__ = ["StokesSolution", "solve_stokes", "check_viscosity"]
+__all__ = ["StokesSolution", "solve_stokes", "check_viscosity", "CONVERGED_DIVERGENCE"]
 
 log = logging.getLogger(__name__)
+
+#: A solve whose relative divergence residual stays at or above this (or the ``tol`` asked for, if larger) has
+#: failed: :class:`~picfem.stokes.errors.SolveNotConvergedError`, never a result.
+CONVERGED_DIVERGENCE = 1e-9
 
 #: Cell matrices up to this size are kept for the residuals (above it, K u is applied cell by cell).
 KEEP_CELL_MATRICES_BYTES = 256 * 2**20
@@ -95,8 +102,10 @@ class StokesSolution:
     eta_qp : (n_cells, n_qp) ndarray
         The viscosity used.
     div_residual : float
-        ``||P div u|| / ||grad u||`` (L2 norms; ``P`` the projection onto the
-        pressure space): the discrete incompressibility error.
+        ``||P div u||`` (L2 norm; ``P`` the projection onto the pressure space) relative to
+        :func:`~picfem.stokes.norms.divergence_scale` (``||grad u||``, or a velocity the data
+        drive for a flow at rest or in translation): the discrete incompressibility error. A solve returns only
+        when it is below ``max(tol, CONVERGED_DIVERGENCE)``.
     iterations : int
         Pressure (conjugate-gradient) iterations taken; for Q2-Q1 the
         refinement steps of the saddle-point solve.
@@ -115,6 +124,10 @@ class StokesSolution:
     timings: dict = field(default_factory=dict)
     pressure_nodes: np.ndarray | None = None
     """(n_pressure_dofs,) the continuous pressure's nodal values (Q2-Q1 only; see ``disc.pressure_dofs``)."""
+    pressure_modes: list = field(default_factory=list)
+    """Pressure modes the divergence cannot see (:mod:`picfem.stokes.modes`), one dict each: ``mode``
+    (``constant`` or ``checkerboard``), ``fraction`` (the share of the boundary data's divergence along it)
+    and ``removed_divergence`` (the divergence left in the solution for it, relative as ``div_residual``)."""
 
     @property
     def node_velocity(self) -> np.ndarray:
@@ -209,6 +222,10 @@ def solve_stokes(
         For a viscosity or body force of the wrong shape or value.
     SingularSystemError
         When the system is singular (for instance too few boundary conditions).
+    IncompatibleBoundaryError
+        When every normal velocity is prescribed and they carry a net flux (volume is not conserved).
+    SolveNotConvergedError
+        When the divergence residual stays at or above ``max(tol, CONVERGED_DIVERGENCE)``.
     """
     t0 = time.perf_counter()
     mesh = disc.mesh
@@ -232,14 +249,15 @@ def solve_stokes(
         pressure_mean(disc, np.zeros((mesh.n_cells, disc.n_p)), "surface")  # no top boundary: an error before the solve
 
     if disc.continuous_pressure:
-        u, p_nodes, div_res, steps, timings = solve_taylor_hood(disc, eta, bcs, f_qp, solver=solver, tol=tol,
-                                                                pin_pressure=bool(how), one_off=one_off)
+        u, p_nodes, div_res, steps, timings, modes = solve_taylor_hood(disc, eta, bcs, f_qp, solver=solver, tol=tol,
+                                                                       one_off=one_off)
+        _check_converged(div_res, tol, steps)
         p = p_nodes[disc.pressure_dofs]
         if how:
             mean = pressure_mean(disc, p, how)
             p, p_nodes = p - mean, p_nodes - mean
         return StokesSolution(disc=disc, velocity=u.reshape(-1, 2), pressure=p, eta_qp=eta, div_residual=div_res,
-                              iterations=steps, timings=timings, pressure_nodes=p_nodes)
+                              iterations=steps, timings=timings, pressure_nodes=p_nodes, pressure_modes=modes)
 
     dofs = disc.velocity_dofs
     n = disc.n_velocity_dofs
@@ -248,13 +266,15 @@ def solve_stokes(
     # gigabytes, and K u is applied cell by cell from the strain rate instead
     K = A_local.copy() if A_local.nbytes <= KEEP_CELL_MATRICES_BYTES else None
     B = divergence_local(disc)
-    Mp_inv = np.linalg.inv(pressure_mass_local(disc))
+    Mp = pressure_mass_local(disc)
+    Mp_inv = np.linalg.inv(Mp)
     lam = penalty * eta.max(axis=1) * _aspect_ratio(disc)
     F = np.zeros(n) if f_qp is None else assemble_vector(dofs, load_local(disc, f_qp), n)
 
     fixed, fixed_val = constrained_dofs(mesh, bcs)
     free = np.ones(n, dtype=bool)
     free[fixed] = False
+    modes = find_pressure_modes(disc, B, free)
     # the upper triangle of the free block, through the pattern kept on disc
     penalty_local = B.transpose(0, 2, 1) @ (Mp_inv @ B)
     penalty_local *= lam[:, None, None]
@@ -352,6 +372,12 @@ def solve_stokes(
     u = np.zeros(n)
     u[fixed] = fixed_val
     p = np.zeros((n_cells, disc.n_p))
+    # the divergence the modes make unreachable is the target instead of zero (B u = d)
+    d, mode_report, mode_parts = mode_components(modes, Bu(u), Mp, (np.abs(B) @ np.abs(u[dofs])[:, :, None])[:, :, 0])
+    check_volume_conserved(mode_report)
+
+    def Bu_target(uvec):
+        return Bu(uvec) - d
 
     def momentum_residual():  # F - K u - B^T p, free unknowns, with the unpenalised K
         Ku = viscous_apply(disc, eta, u[dofs]) if K is None else (K @ u[dofs][:, :, None])[:, :, 0]
@@ -359,12 +385,11 @@ def solve_stokes(
 
     grad_norm = None
 
-    def divergence(uvec):  # (below tol?, ||P div u|| / ||grad u||), the norm fixed by the first call
+    def divergence(uvec):  # (below tol?, ||P div u|| / divergence_scale), the scale fixed by the first call
         nonlocal grad_norm
         if grad_norm is None:
-            L = gradient(uvec[dofs].reshape(n_cells, -1, 2), disc.qp.dN)
-            grad_norm = np.sqrt(float(np.einsum("cq,cqij,cqij->", disc.qp.dV, L, L))) or 1.0
-        r = Bu(uvec)
+            grad_norm = divergence_scale(disc, uvec, data_velocity(disc, fixed_val, f_qp, eta))
+        r = Bu_target(uvec)
         res = np.sqrt(max(float(np.einsum("cm,cm->", r, Mp_apply(r))), 0.0)) / grad_norm
         return res < tol, res
 
@@ -381,7 +406,7 @@ def solve_stokes(
     r_mom = momentum_residual()
     scale = max(np.linalg.norm(F[free]), np.linalg.norm(r_mom), 1e-300)  # one scale, so that rounds compare
     for outer in range(4):
-        r_div = Bu(u)
+        r_div = Bu_target(u)
         stop = stop_from(u.copy())
         du, dp, it = correction(r_mom, r_div, stop)
         total_it += it
@@ -397,8 +422,15 @@ def solve_stokes(
     it = total_it
     factor_timings = factor.timings
     del factor  # the factor is the largest thing in memory: gone before anything else is made
-    if div_res >= 1e-9:
-        log.warning("Stokes iteration stopped after %d updates at divergence residual %.2e", it, div_res)
+    _check_converged(div_res, tol, it)
+    for mode, entry, part in zip(modes, mode_report, mode_parts):
+        entry["removed_divergence"] = float(np.sqrt(max(float(np.einsum("cm,cm->", part, Mp_apply(part))), 0.0)))
+        entry["removed_divergence"] /= grad_norm
+        if mode.name != "constant":  # the pressure along it is arbitrary: the one orthogonal to it is reported
+            Mq = (Mp @ mode.q[:, :, None])[:, :, 0]
+            p = p - (float(np.einsum("cm,cm->", p, Mq)) / float(np.einsum("cm,cm->", mode.q, Mq))) * mode.q
+            log.info("Stokes: the %s pressure mode's share of the boundary data (%.2e) removed", mode.name,
+                     entry["fraction"])
     if how:
         p = normalise(disc, p, how)
     t2 = time.perf_counter()
@@ -410,4 +442,15 @@ def solve_stokes(
         div_residual=float(div_res),
         iterations=it,
         timings={"assemble": t1 - t0, "solve": t2 - t1, **factor_timings},
+        pressure_modes=mode_report,
     )
+
+
+def _check_converged(div_res: float, tol: float, iterations: int) -> None:
+    limit = max(tol, CONVERGED_DIVERGENCE)
+    if not div_res < limit:
+        raise SolveNotConvergedError(
+            f"the Stokes solve did not converge: divergence residual {div_res:.2e} after {iterations} pressure "
+            f"iterations (needs < {limit:.0e}); the result is not a solution", div_residual=div_res,
+            iterations=iterations)
+

@@ -24,12 +24,13 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from ..fem.mapping import gradient
 from .assembly import (assemble_matrix, assemble_vector, divergence_local, load_local, pressure_mass_local,
                        viscous_local)
 from .bc import constrained_dofs
 from .discretisation import Discretisation
 from .linsolve import SingularSystemError, factorize, symmetric_matvec
+from .norms import data_velocity, divergence_scale
+from .modes import KERNEL_TOL, check_volume_conserved
 
 __all__ = ["solve_taylor_hood"]
 
@@ -40,9 +41,28 @@ def _pressure_mass(disc: Discretisation) -> sp.csr_matrix:
     return assemble_matrix(disc.pressure_dofs, pressure_mass_local(disc), disc.n_pressure_dofs)
 
 
+def _constant_mode(B: sp.csr_matrix, u0: np.ndarray, free: np.ndarray) -> list[dict]:
+    """The constant pressure's report (:func:`picfem.stokes.modes.mode_components`) where the free velocities
+    cannot see it (every normal velocity prescribed), else an empty list."""
+    ones = np.ones(B.shape[0])
+    work = (B.T @ ones)[free]
+    scale = np.linalg.norm((abs(B).T @ ones)[free])
+    if scale > 0 and np.linalg.norm(work) > KERNEL_TOL * scale:
+        return []
+    r0 = B @ u0
+    total = float((abs(B) @ np.abs(u0)).sum())
+    value = float(r0.sum())
+    return [{"mode": "constant", "value": value, "fraction": abs(value) / total if total > 0 else 0.0,
+             "removed_divergence": 0.0}]
+
+
 def solve_taylor_hood(disc: Discretisation, eta: np.ndarray, bcs, f_qp, *, solver: str, tol: float,
-                      pin_pressure: bool, one_off: bool = False):
-    """Velocity, cell pressure coefficients, divergence residual, refinement steps and timings (see ``solve_stokes``)."""
+                      one_off: bool = False):
+    """Velocity, pressure, divergence residual, refinement steps, timings and pressure modes (see ``solve_stokes``).
+
+    The constant pressure is held at zero in one unknown during the solve where the boundary
+    conditions cannot see it (the caller's normalisation fixes it afterwards).
+    """
     t0 = time.perf_counter()
     mesh = disc.mesh
     n = disc.n_velocity_dofs
@@ -68,8 +88,10 @@ def solve_taylor_hood(disc: Discretisation, eta: np.ndarray, bcs, f_qp, *, solve
     rhs_p = -(B @ u)
     del K_local
 
+    modes = _constant_mode(B, u, free)
+    check_volume_conserved(modes)
     keep_p = np.ones(n_pd, dtype=bool)
-    if pin_pressure:
+    if modes:
         keep_p[0] = False  # the constant goes to the normalisation
     B_f = B[keep_p][:, free]
     n_f, n_k = int(free.sum()), int(keep_p.sum())
@@ -108,16 +130,12 @@ def solve_taylor_hood(disc: Discretisation, eta: np.ndarray, bcs, f_qp, *, solve
     p_vec = np.zeros(n_pd)
     p_vec[keep_p] = x[n_f:]
 
-    # ||P div u|| / ||grad u||, P the L2 projection onto the continuous pressure space
+    # ||P div u|| / divergence_scale, P the L2 projection onto the continuous pressure space
     r_div = B @ u
     Mp = _pressure_mass(disc)
     from scipy.sparse.linalg import splu
 
     proj = splu(Mp.tocsc()).solve(r_div)
-    L = gradient(u[dofs].reshape(mesh.n_cells, -1, 2), disc.qp.dN)
-    grad_norm = np.sqrt(float(np.einsum("cq,cqij,cqij->", disc.qp.dV, L, L))) or 1.0
-    div_res = float(np.sqrt(max(float(r_div @ proj), 0.0)) / grad_norm)
-    if div_res >= max(tol, 1e-9):
-        log.warning("Q2-Q1 solve: divergence residual %.2e", div_res)
+    div_res = float(np.sqrt(max(float(r_div @ proj), 0.0)) / divergence_scale(disc, u, data_velocity(disc, fixed_val, f_qp, eta)))
     t2 = time.perf_counter()
-    return u, p_vec, div_res, steps, {"assemble": t1 - t0, "solve": t2 - t1, **timings}
+    return u, p_vec, div_res, steps, {"assemble": t1 - t0, "solve": t2 - t1, **timings}, modes
