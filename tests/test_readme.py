@@ -3,6 +3,10 @@
 import re
 from pathlib import Path
 
+import pytest
+
+from picfem.models import run_model
+
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
@@ -35,4 +39,8 @@ def test_a_model_of_your_own(tmp_path, monkeypatch, capsys):
 def test_one_model_one_call():
     ns = {}
     exec(compile(_block("The same from Python:"), "README.md", "exec"), ns)
-    assert 0 < ns["r"].summary["errors"]["rms"]["sxy"] < 0.2
+    # Gauss-Hm1 with SPR on Q2 SolCx, gamma 0.35, N = 37: 0.0921 (Direct with SPR: 0.155), as measured
+    err = ns["r"].summary["errors"]["rms"]["sxy"]
+    assert err == pytest.approx(0.0921, rel=0.02)
+    direct = run_model("solcx", element="Q2", n=37, param=0.35, viscosity="Direct", recovery="spr")
+    assert err < 0.7 * direct.summary["errors"]["rms"]["sxy"]

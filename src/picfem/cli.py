@@ -37,18 +37,41 @@ def dumps(obj) -> str:
     return json.dumps(_clean(obj), default=_json_default, indent=2)
 
 
-def _positive_int(text):
+def _whole(text, least: int):
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < least:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= {least}, got {text!r}")
     return v
+
+
+def _positive_int(text):
+    return _whole(text, 1)
+
+
+def _seed(text):
+    return _whole(text, 0)
 
 
 def _mesh_size(text):
     if "x" in text.lower():
         return text
     return _positive_int(text)
+
+
+def _particle_args(args) -> dict:
+    """``ppc``, ``layout``, ``seed`` with their defaults; a warning where they are given to a scheme without particles."""
+    from .viscosity import resolve_scheme
+
+    given = [f"--{k}" for k in ("ppc", "layout", "seed") if getattr(args, k) is not None]
+    spec, _ = resolve_scheme(args.viscosity)
+    if given and not spec.needs_particles:
+        logging.getLogger("picfem").warning("%s ignored: the %r scheme uses no particles", ", ".join(given),
+                                            args.viscosity)
+    return {"ppc": 32 if args.ppc is None else args.ppc, "layout": args.layout or "spacefiller",
+            "seed": 0 if args.seed is None else args.seed}
 
 
 def _scheme_options(args) -> dict:
@@ -132,13 +155,13 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheme-option", action="append", default=[], metavar="KEY=VALUE",
                    help="an option of the viscosity scheme, repeatable: integral=particles (Node: eq. 18 as a sum "
                         "over particles), weighting=particles (Element: weight by particle counts)")
-    p.add_argument("--ppc", type=_positive_int, default=32, help="particles per cell (default 32)")
-    p.add_argument("--layout", default="spacefiller",
+    p.add_argument("--ppc", type=_positive_int, default=None, help="particles per cell (default 32)")
+    p.add_argument("--layout", default=None,
                    help="particle layout: spacefiller (one Sobol sequence continued from cell to cell with random "
                         "skips, as Underworld2's), spacefiller-net (the same Sobol net in every cell), random, "
                         "regular; default spacefiller")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seeds the space filler's skips and the random layout (default 0)")
+    p.add_argument("--seed", type=_seed, default=None,
+                   help="seeds the space filler's skips and the random layout, a whole number >= 0 (default 0)")
     p.add_argument("--quadrature", type=_positive_int, default=None,
                    help="Gauss points per axis (default 3 Q1, 5 Q2 and Q2-Q1)")
     p.add_argument("--solver", default="auto", help="linear solver: auto, pardiso, cholmod, superlu")
@@ -223,9 +246,7 @@ def _run_from_args(args):
         interface=args.interface,
         viscosity=args.viscosity,
         recovery=args.recovery,
-        ppc=args.ppc,
-        layout=args.layout,
-        seed=args.seed,
+        **_particle_args(args),
         quadrature=args.quadrature,
         solver=args.solver,
         model_options=_model_options(args),
@@ -294,8 +315,7 @@ def cmd_evolve(args) -> int:
 
     try:
         res = evolve(args.model, element=args.element, n=args.n, param=value, model_options=opts,
-                     viscosity=args.viscosity, recovery=args.recovery, ppc=args.ppc, layout=args.layout,
-                     seed=args.seed, settings=settings, out=args.out, solver=args.solver,
+                     viscosity=args.viscosity, recovery=args.recovery, **_particle_args(args), settings=settings, out=args.out, solver=args.solver,
                      density=args.density_scheme, averaging=args.averaging,
                      pressure_normalisation=args.pressure_normalisation)
     except FAILURES as exc:

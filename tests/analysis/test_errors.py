@@ -23,11 +23,20 @@ def test_exact_solution_has_zero_error():
     assert e["max_normalised"]["sxy"] < 1e-9
 
 
-def test_errors_are_nonzero_when_wrong():
-    e = run_model("solcx", n=8, interface=0.5).summary["errors"]
-    for f in ("vx", "vy", "p", "sxx", "syy", "sxy"):
-        assert 1e-6 < e["rms"][f] < 0.5
-        assert e["max"][f] > 0 and 0 < e["max_normalised"][f] < 1.5
+def test_errors_fall_at_the_elements_rates_where_the_interface_is_a_cell_edge():
+    # SolCx, Q1, the jump on a cell edge, exact viscosity: velocity second order, pressure first, the
+    # nodally averaged stress 1.5 on this uniform mesh (measured 1.46 and 1.51 between successive N)
+    ns = np.array([8, 16, 32])
+    errs = [run_model("solcx", n=int(n), interface=0.5).summary["errors"] for n in ns]
+    expected = {"vx": 2.0, "vy": 2.0, "p": 1.0, "sxy": 1.5}
+    for f, order in expected.items():
+        rms = [e["rms"][f] for e in errs]
+        rate = -np.polyfit(np.log(ns), np.log(rms), 1)[0]
+        assert rate == pytest.approx(order, abs=0.2), (f, rms)
+    assert errs[-1]["rms"]["vx"] < 0.02 and errs[-1]["rms"]["sxy"] < 0.04
+    for e in errs:  # the maximum bounds the mean
+        for f in expected:
+            assert e["max_normalised"][f] >= e["rms"][f] * 0.5 > 0
 
 
 def test_per_side_measure_is_the_standard_one_where_the_mesh_follows_the_interface():

@@ -260,3 +260,63 @@ def test_recoveries_of_one_scheme_share_its_solve_and_its_error_rule(monkeypatch
     assert built == [True]  # the moved mesh's per-side rule, once for both recoveries
     assert nodal.solution is sides.solution and sides.summary["solve_shared"]
     assert nodal.summary["error_measure"] == sides.summary["error_measure"] == "per-side"
+
+
+def _leaky_box(element="Q1", n=8, interface=None, inflow=0.0):
+    """Two-layer Couette flow, periodic in x; the lid lets ``inflow`` in: a failed run where it is not zero."""
+    from picfem.analytic import Laminate
+    from picfem.models import define_model
+
+    exact = Laminate(0.0, [0.5], [1.0, 10.0], tau=1.0 / 0.55)
+    return define_model("leaky-box", n=n, element=element, periodic_x=True,
+                        boundary={"top": {"vx": 1.0, "vy": -inflow}, "bottom": "no-slip"},
+                        materials=exact.region, material_viscosity=exact.eta, exact=exact,
+                        parameters={"alpha": inflow})
+
+
+def test_a_failed_run_in_a_study_is_stored_counted_listed_and_left_out_of_the_tables(tmp_path, capsys):
+    from picfem.analysis.study import failed, succeeded, write_runs_csv
+    from picfem.models import register
+
+    def build(element="Q1", n=8, interface=None, alpha=0.0):
+        return _leaky_box(element, n, interface, inflow=alpha)
+
+    register("leaky-box", build, param="alpha", param_default=0.0)
+    cases = [Case("leaky-box", "Q1", n, a, "Element") for n in (4, 8, 16) for a in (0.0, 0.5)]
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        counts = run_cases(cases, store, workers=1)
+        summaries = store.summaries()
+    assert counts == {"total": 6, "skipped": 0, "ran": 6, "failed": 3}
+    bad = failed(summaries)
+    assert len(bad) == 3 and all(s["alpha"] == 0.5 and "net inflow" in s["failure"] for s in bad)
+    assert len(succeeded(summaries)) == 3
+    # the rate is made of the runs that converged only: three N, one member each
+    row = next(r for r in rates_table(summaries) if r["norm"] == "rms" and r["field"] == "vx")
+    assert [st["count"] for st in row["stats"].values()] == [1, 1, 1]
+    ok = {s["n"]: s["errors"]["rms"]["vx"] for s in succeeded(summaries)}
+    assert [st["mean"] for st in row["stats"].values()] == [ok[4], ok[8], ok[16]]
+    write_runs_csv(summaries, tmp_path / "runs.csv")
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "runs.csv")))
+    assert sorted(r["converged"] for r in rows) == ["False"] * 3 + ["True"] * 3
+    # resumed, the failures are not run again (they are results of their own: a failure)
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        assert run_cases(cases, store, workers=1)["skipped"] == 6
+
+
+def test_the_recorded_table_a1_has_228_of_264_rates_within_0_2_of_the_papers():
+    """The README's count, read off the recorded study (docs/table_a1) and the paper's table (picfem.data)."""
+    import csv
+    from pathlib import Path
+
+    from picfem.analysis.study import TABLE_COLUMNS, TABLE_METHODS, TABLE_MODELS
+
+    recorded = Path(__file__).resolve().parents[2] / "docs" / "table_a1" / "table_a1.csv"
+    paper = paper_table_a1()
+    ours = {(r["model"], r["method"], r["element"], r["norm"], r["field"]): float(r["rate"])
+            for r in csv.DictReader(open(recorded)) if r["paper_rate"]}
+    keys = [(m, v, e, n, f) for m in TABLE_MODELS for v in TABLE_METHODS for e, n, f in TABLE_COLUMNS]
+    assert len(keys) == 264 and set(keys) <= set(ours) and set(keys) <= set(paper)
+    close = sum(abs(ours[k] - paper[k]) <= 0.2 + 1e-9 for k in keys)
+    assert close == 228

@@ -60,7 +60,7 @@ def _stokes_matrix(model, element, n):
 @pardiso
 @pytest.mark.parametrize("model, element, n", [("solcx", "Q1", 48), ("solcx", "Q2", 24),
                                                ("simple-shear", "Q1", 48)])  # simple shear: periodic in x
-def test_the_dissection_fills_less_than_metis_and_solves_the_same(model, element, n):
+def test_the_dissection_fills_about_as_little_as_metis_and_solves_the_same(model, element, n):
     disc, free, A = _stokes_matrix(model, element, n)
     assert disc.mesh.periodic_x == (model == "simple-shear")
     order = disc.velocity_ordering(free)
@@ -71,8 +71,10 @@ def test_the_dissection_fills_less_than_metis_and_solves_the_same(model, element
     inverse = np.empty_like(order)
     inverse[order] = np.arange(len(order))
     wrong = factorize(A, "pardiso", upper=True, ordering=inverse)  # the order read the other way round
-    fill = {k: f._solver.get_iparm(18) for k, f in (("own", own), ("metis", metis), ("wrong", wrong))}
-    assert fill["own"] <= 1.2 * fill["metis"] and 3 * fill["own"] < fill["wrong"], fill
+    fill = {k: f.factor_entries for k, f in (("own", own), ("metis", metis), ("wrong", wrong))}
+    # measured: 0.94 of METIS's fill on Q1 (both models), 1.09 on Q2
+    assert fill["own"] <= (0.97 if element == "Q1" else 1.12) * fill["metis"], fill
+    assert 3 * fill["own"] < fill["wrong"], fill
     x1, x2 = own.solve(b), metis.solve(b)
     assert np.allclose(x1, x2, rtol=1e-9, atol=1e-12 * np.abs(x2).max())
 

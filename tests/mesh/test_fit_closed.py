@@ -55,11 +55,17 @@ def test_fitted_with_sides_makes_the_inclusions_worst_stress_converge(model):
     assert nodal["errors"]["max_normalised"]["sxy"] > 2 * err[-1]["errors"]["max_normalised"]["sxy"]
 
 
-def test_a_disc_a_cell_across_falls_back_or_keeps_both_materials():
-    # N = 17, Q2: the disc is 3.4 cells across; the fit may not lose it (it once gave every cell the matrix)
-    s = run_model("inclusion", element="Q2", n=17, param=0.1, viscosity="Fitted", recovery="sides").summary
-    if "fit" in s:
-        assert s["errors"]["max_normalised"]["sxy"] < 10
+def test_a_disc_a_few_cells_across_is_fitted_and_keeps_its_material():
+    # N = 17, Q2: the disc is 3.4 cells across; the fit may not lose it (it once gave every cell the matrix).
+    # Measured: 8 vertices moved, 4 cells left cut, the fitted disc 0.088 of the true 0.126 in area, max tau_xy
+    # 2.48 per side (Element: 0.97): the fit holds, but is poor this coarse.
+    r = run_model("inclusion", element="Q2", n=17, param=0.1, viscosity="Fitted", recovery="sides")
+    s = r.summary
+    assert "fit" in s and s["fit"]["vertices_moved"] > 0
+    eta, dV = r.solution.eta_qp, r.solution.disc.qp.dV
+    disc_area = float((dV * (eta == r.problem.exact.eta_c)).sum())
+    assert 0.6 < disc_area / (np.pi * r.problem.exact.r_c**2) < 1.1
+    assert s["errors"]["max_normalised"]["sxy"] < 3.0
 
 
 def test_a_large_loop_widens_its_band_rather_than_falling_back():

@@ -10,8 +10,31 @@ def test_estimate_grows_with_the_mesh_the_element_and_the_particles():
     assert a < estimate_peak_bytes(133 * 133, 1) < estimate_peak_bytes(1600 * 800, 1)
     assert estimate_peak_bytes(67 * 67, 1) < estimate_peak_bytes(67 * 67, 2)
     assert estimate_peak_bytes(133 * 133, 1) < estimate_peak_bytes(133 * 133, 1, ppc=32)
-    # the 1600 x 800 fault-network reference: within 1.5x of the 6.3-6.8 GB measured (benchmarks/bench_memory.py)
-    assert 4.5e9 < estimate_peak_bytes(1600 * 800, 1, n_unknowns=2 * 1601 * 801) < 10e9
+    # many particles per cell: the nearest-particle search's pairs of quadrature points and particles count
+    assert estimate_peak_bytes(33 * 33, 2, ppc=2000) > 1.5 * estimate_peak_bytes(33 * 33, 1, ppc=2000)
+
+
+def _recorded_peaks():
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "results" / "memory.json"
+    return json.loads(path.read_text())["cases"]
+
+
+@pytest.mark.parametrize("name", list(_recorded_peaks()))
+def test_the_estimate_is_within_1_5x_of_every_recorded_peak(name):
+    """benchmarks/bench_memory.py measured these peaks; today's estimate of the same runs must still match them."""
+    from picfem.cli import build_parser, _particle_args, _model_options
+    from picfem.models.run import prepare_run
+    from picfem.viscosity import resolve_scheme
+
+    args = build_parser().parse_args(name.split()[1:])
+    spec, _ = resolve_scheme(args.viscosity)
+    ctx = prepare_run(args.model, element=args.element, n=args.n, model_options=_model_options(args),
+                      particles=spec.needs_particles, **_particle_args(args))
+    peak = _recorded_peaks()[name]["peak_bytes"]
+    assert 1 / 1.5 <= ctx.memory_estimate / peak <= 1.5, (name, ctx.memory_estimate / 2**30, peak / 2**30)
 
 
 def test_a_run_that_would_not_fit_stops_before_building_and_force_overrides(monkeypatch, capsys):

@@ -90,15 +90,18 @@ def test_fault_network_cli_and_compare(tmp_path):
                           str(out / "reference")], check=True, capture_output=True)
     res = subprocess.run(cli + ["compare", str(out), "--reference", str(out / "reference"), "--json"],
                          check=True, capture_output=True, text=True)
-    runs = json.loads(res.stdout)["runs"]
+    runs = {r["run"]: r["difference"] for r in json.loads(res.stdout)["runs"]}
     assert len(runs) == 2
-    for r in runs:
-        d = r["difference"]
+    for d in runs.values():
         assert set(d) >= {"rms", "p50", "p99", "max", "rms_away_from_tips"}
         for f in ("sxy", "sII"):
             assert 0 < d["p50"][f] <= d["p99"][f] <= d["max"][f]
-            assert 0 < d["rms"][f] < 1e4
-    assert (out / "compare" / f"compare_{runs[0]['run']}_sII.png").exists()
+    # measured (MPa): RMS sII 87.5 with Direct, 40.4 with Gauss-Hm2; medians 51.0 and 15.0: the paper's lobes
+    # of Direct along the faults, which Gauss-Hm2 removes
+    direct, gauss = runs["fault-network_Q1_100x50_Direct_nodal"], runs["fault-network_Q1_100x50_Gauss-Hm2_nodal"]
+    assert direct["rms"]["sII"] == pytest.approx(87.5, rel=0.1) and gauss["rms"]["sII"] == pytest.approx(40.4, rel=0.1)
+    assert gauss["p50"]["sII"] < 0.5 * direct["p50"]["sII"]
+    assert (out / "compare" / "compare_fault-network_Q1_100x50_Direct_nodal_sII.png").exists()
     bad = subprocess.run(cli + ["run", "fault-network", "--faults", str(tmp_path / "missing.geojson")],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "cannot read fault file" in bad.stderr

@@ -23,21 +23,21 @@ def test_pardiso_reuses_the_analysis_of_a_pattern_and_stays_exact():
         A = _spd(30, seed, scale=10.0**seed)
         x = factorize(A, "pardiso").solve(b)
         assert np.linalg.norm(A @ x - b) <= 1e-12 * np.linalg.norm(b)
-    assert len(linsolve._ANALYSED) == 1
+    assert linsolve.kept_state()["kept_analyses"] == 1
     # more patterns than are kept: the oldest analysis is freed, answers stay right
-    for n in range(10, 10 + 2 * linsolve._ANALYSED_MAX):
+    for n in range(10, 10 + 2 * linsolve.ANALYSES_KEPT):
         A = _spd(n, 1)
         bn = np.ones(n * n)
         x = factorize(A, "pardiso").solve(bn)
         assert np.linalg.norm(A @ x - bn) <= 1e-12 * np.linalg.norm(bn)
-    assert len(linsolve._ANALYSED) == linsolve._ANALYSED_MAX
+    assert linsolve.kept_state()["kept_analyses"] == linsolve.ANALYSES_KEPT
     # two live factors of one pattern do not share a handle
     A1, A2 = _spd(12, 1), _spd(12, 2)
     f1, f2 = factorize(A1, "pardiso"), factorize(A2, "pardiso")
     b = np.ones(144)
     assert np.allclose(A1 @ f1.solve(b), b, atol=1e-12) and np.allclose(A2 @ f2.solve(b), b, atol=1e-12)
     linsolve.release_analyses()
-    assert not linsolve._ANALYSED
+    assert linsolve.kept_state()["kept_analyses"] == 0
 
 
 @pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
@@ -51,7 +51,7 @@ def test_pardiso_orders_a_one_off_by_minimum_degree_and_keeps_no_analysis():
     x1, x2 = once.solve(b), again.solve(b)
     assert np.linalg.norm(A @ x1 - b) <= 1e-12 * np.linalg.norm(b) and np.allclose(x1, x2, rtol=1e-12, atol=1e-14)
     del once, again
-    assert len(linsolve._ANALYSED) == 1  # the one-off's analysis was not kept
+    assert linsolve.kept_state()["kept_analyses"] == 1  # the one-off's analysis was not kept
     linsolve.release_analyses()
 
 
@@ -130,7 +130,7 @@ def test_pardiso_without_its_library_says_so_not_singular(monkeypatch):
     def no_library(*args, **kwargs):
         raise OSError("libmkl_rt.so: cannot open shared object file")
 
-    monkeypatch.setattr(linsolve, "_PARDISO_POOL", [])
+    linsolve.release_analyses(handles=True)
     monkeypatch.setattr(pypardiso, "PyPardisoSolver", no_library)
     with pytest.raises(OSError, match="MKL library could not be loaded.*--solver superlu"):
         factorize(_spd(5, 0), "pardiso")
@@ -155,12 +155,12 @@ def test_viscous_matrices_of_a_uniform_mesh_equal_the_cell_by_cell_ones(element)
 def test_warm_up_loads_pardiso_once_and_never_raises(monkeypatch):
     import pypardiso
 
-    monkeypatch.setattr(linsolve, "_PARDISO_POOL", [])
+    linsolve.release_analyses(handles=True)
     linsolve.warm_up("superlu")  # another back-end: nothing to load
-    assert linsolve._PARDISO_POOL == []
+    assert linsolve.kept_state() == {"blank_handles": 0, "kept_analyses": 0}
     linsolve.warm_up()
-    assert len(linsolve._PARDISO_POOL) == 1  # the handle goes back to the pool, its factor freed
-    monkeypatch.setattr(linsolve, "_PARDISO_POOL", [])
+    assert linsolve.kept_state() == {"blank_handles": 1, "kept_analyses": 0}  # the handle back, its factor freed
+    linsolve.release_analyses(handles=True)
 
     def no_library(*args, **kwargs):
         raise OSError("libmkl_rt.so: cannot open shared object file")
@@ -215,3 +215,44 @@ def test_a_single_run_keeps_numpy_blas_on_one_thread(monkeypatch):
     with threadpool_limits(limits={"openblas": 2}):
         with numpy_blas_on_one_thread():
             assert set(threads("openblas")) == {2}
+
+
+@pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
+def test_factorisations_from_several_threads_at_once_give_the_serial_answers():
+    from concurrent.futures import ThreadPoolExecutor
+
+    linsolve.release_analyses()
+    # two patterns, several matrices of each: threads take, keep and return analyses at once
+    mats = [_spd(20 + (i % 2), i, scale=1.0 + i) for i in range(12)]
+    rhs = [np.random.default_rng(i).normal(size=A.shape[0]) for i, A in enumerate(mats)]
+    serial = [factorize(A, "pardiso").solve(b) for A, b in zip(mats, rhs)]
+
+    def solve(i):
+        f = factorize(mats[i], "pardiso")
+        x = f.solve(rhs[i])
+        f.release()
+        return x
+
+    for _ in range(3):
+        with ThreadPoolExecutor(4) as pool:
+            threaded = list(pool.map(solve, range(len(mats))))
+        for A, b, x, y in zip(mats, rhs, threaded, serial):
+            assert np.linalg.norm(A @ x - b) <= 1e-12 * np.linalg.norm(b)
+            assert np.allclose(x, y, rtol=1e-10, atol=1e-13)
+    state = linsolve.kept_state()
+    assert state["kept_analyses"] <= linsolve.ANALYSES_KEPT
+    linsolve.release_analyses()
+
+
+def test_stokes_solves_from_several_threads_at_once_match_one_at_a_time():
+    from concurrent.futures import ThreadPoolExecutor
+
+    from picfem.models import run_model
+
+    cases = [("solcx", 0.1), ("solcx", 0.9), ("simple-shear", 0.35), ("simple-shear", 0.75)]
+    serial = [run_model(m, n=15, param=a).summary["errors"]["rms"] for m, a in cases]
+    with ThreadPoolExecutor(4) as pool:
+        threaded = list(pool.map(lambda c: run_model(c[0], n=15, param=c[1]).summary["errors"]["rms"], cases))
+    for s, t in zip(serial, threaded):
+        for k in ("vx", "sxy"):
+            assert abs(s[k] - t[k]) <= 1e-10 * abs(s[k])

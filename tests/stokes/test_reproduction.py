@@ -36,7 +36,11 @@ def test_q1_linear_velocity_variable_viscosity():
     mesh = box_mesh(6, 5, bounds=(0, 1.2, 0, 1), degree=1)
     disc, sol = _solve(mesh, vel, eta, force)
     assert np.abs(sol.node_velocity - vel(mesh.nodes)).max() < 1e-12
-    assert np.abs(sol.pressure).max() < 1e-10
+    # the pressure is exact (zero) up to the rounding of the augmented-Lagrangian multiplier, which carries
+    # the penalty (1e5 times the viscosity) times the rounding of the divergence: its scale, not 1e-10 of it
+    # (MKL's default rounding gave a 1.85e-10 checkerboard on another processor of the same kind)
+    tau_max = np.abs(sol.stress_qp()).max()
+    assert np.abs(sol.pressure).max() < 100 * np.finfo(float).eps * 1e5 * sol.eta_qp.max() * tau_max
     assert sol.div_residual < 1e-12
 
 

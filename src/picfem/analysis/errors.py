@@ -47,6 +47,8 @@ def column_max(a: np.ndarray) -> np.ndarray:
     array row by row (9 ms for 283k x 6 here), a wide one in long runs (0.7 ms as blocks of 64 rows)."""
     a = np.ascontiguousarray(a)
     n, k = a.shape
+    if n == 0:  # a part without points (every cell mixed, say): nothing to take the largest of
+        return np.full(k, -np.inf)
     m = n // 64 * 64
     if m == 0:
         return a.max(axis=0)

@@ -324,6 +324,8 @@ def run_cases(cases, store: ResultStore, *, workers: int | None = None, dask_sch
         ``{"total", "skipped", "ran", "failed"}`` counts (``failed``: of the runs made now, those whose
         solve failed; they are stored with ``converged: false`` and left out of every table).
     """
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers must be a whole number >= 1, got {workers!r}")
     have = store.keys()
     todo = [c for c in dict.fromkeys(cases) if c.key(__version__) not in have]
     skipped = len(set(cases)) - len(todo)

@@ -180,7 +180,7 @@ def _check_identity(path: Path, recorded: dict, now: dict) -> None:
                          "Differences: " + "; ".join(diff) + ". Choose another --out, or repeat the run's own options")
 
 
-def evolve(model, *, element="Q1", n=None, param=None, model_options=None, viscosity="Direct", recovery="nodal",
+def evolve(model, *, element=None, n=None, param=None, model_options=None, viscosity="Direct", recovery="nodal",
            ppc=32, layout="spacefiller", seed=0, settings: EvolveSettings | None = None, out=None,
            progress: bool | None = None, solver="auto", density: str = "Direct", averaging: str = "none",
            pressure_normalisation: str | None = None) -> dict:

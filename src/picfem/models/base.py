@@ -52,6 +52,9 @@ class Problem:
         Density of each material, where the model is driven by buoyancy.
     gravity : (2,) ndarray or None
         The gravity vector that goes with ``material_density``.
+    element : str or None
+        The element pair the model was defined with (``"Q1"``, ``"Q2"``, ``"Q2-Q1"``); ``None``: the
+        mesh's default pair for its degree (Q1 or Q2), or whatever pair of that degree a run asks for.
     """
 
     model: str
@@ -70,6 +73,7 @@ class Problem:
     viscosity_at: Callable[[np.ndarray], np.ndarray] | None = None
     material_density: np.ndarray | None = None
     gravity: np.ndarray | None = None
+    element: str | None = None
 
     def viscosity(self, xy) -> np.ndarray:
         """(n,) the model's viscosity at points (from its materials or its field)."""

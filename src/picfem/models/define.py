@@ -19,6 +19,7 @@ from ..fem.elements import element_by_name
 from ..mesh import box_mesh
 from ..mesh.structured import Mesh
 from ..stokes.bc import Dirichlet
+from ..stokes.discretisation import PAIRS
 from .base import ModelSpec, Problem, mesh_shape, register_model
 
 __all__ = ["define_model", "register", "SIDES"]
@@ -65,7 +66,7 @@ def define_model(
     *,
     box=(0.0, 1.0, 0.0, 1.0),
     n=33,
-    element: str = "Q1",
+    element: str | None = None,
     mesh: Mesh | None = None,
     periodic_x: bool = False,
     boundary: dict | None = None,
@@ -93,9 +94,13 @@ def define_model(
     box : (xmin, xmax, ymin, ymax)
     n : int, (int, int) or "NXxNY"
         Cells; an int means ``n x n``.
-    element : {"Q1", "Q2"}
+    element : {"Q1", "Q2", "Q2-Q1"}, optional
+        The element pair: Q1/dQ0, Q2/dPc1 or Q2-Q1 Taylor-Hood (continuous bilinear pressure);
+        ``"Q1"`` by default. The model runs with this pair; asking :func:`~picfem.models.run_model`
+        for another is an error.
     mesh : Mesh, optional
-        A mesh of the box made otherwise (graded, distorted); replaces ``n`` and ``element``.
+        A mesh of the box made otherwise (graded, distorted); replaces ``n``. With it, ``element``
+        must be a pair of the mesh's degree, or left out (then a run may choose any pair of it).
     periodic_x : bool
         Periodic in x (then ``left`` and ``right`` take no condition).
     boundary : dict
@@ -139,10 +144,16 @@ def define_model(
         viscosities (or both materials and a viscosity field), a viscosity that is not
         positive and finite, or density without gravity.
     """
+    if element is not None and element not in PAIRS:
+        raise ValueError(f"unknown element {element!r}; expected one of {list(PAIRS)}")
     if mesh is None:
+        element = element or "Q1"
         degree = element_by_name(element).degree
         nx, ny = mesh_shape(n, (1, 1)) if not isinstance(n, (int, np.integer)) else (int(n), int(n))
         mesh = box_mesh(nx, ny, bounds=box, degree=degree, periodic_x=periodic_x)
+    elif element is not None and PAIRS[element][0] != mesh.degree:
+        raise ValueError(f"element {element!r} needs a mesh of degree {PAIRS[element][0]}; the mesh given is of "
+                         f"degree {mesh.degree}")
     boundary = dict(boundary or {})
     bcs = _side_conditions(boundary, mesh.periodic_x)
     if (materials is None) == (viscosity is None):
@@ -195,7 +206,7 @@ def define_model(
                    normalise_pressure=normalise_pressure, units=dict(units or {}), tips=tips,
                    extra=dict(extra or {}), viscosity_at=viscosity_at,
                    material_density=None if material_density is None else np.asarray(material_density, dtype=float),
-                   gravity=g)
+                   gravity=g, element=element)
 
 
 def register(name: str, build: Callable, *, param: str | None = None, param_default: float | None = None,

@@ -50,20 +50,40 @@ def _rings(geom, label):
     for poly in polys or []:
         rings = []
         for ring in poly or []:
-            r = np.asarray(ring, dtype=float)
+            try:
+                r = np.asarray(ring, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"{label}: a ring must be a list of [x, y] numbers") from None
             if r.ndim != 2 or r.shape[1] < 2 or len(r) < 4 or not np.all(np.isfinite(r)):
                 raise ValueError(f"{label}: every ring needs at least 4 finite [x, y] positions (closed)")
+            if np.any(r[0, :2] != r[-1, :2]):
+                raise ValueError(f"{label}: a ring is not closed: its first position {r[0, :2].tolist()} differs "
+                                 f"from its last {r[-1, :2].tolist()} (GeoJSON repeats the first position at the end)")
             rings.append(r[:, :2])
         if not rings:
             raise ValueError(f"{label}: a polygon without rings")
+        _check_valid(rings, label)
         out.append(rings)
     if not out:
         raise ValueError(f"{label}: no polygon")
     return out
 
 
+def _check_valid(rings, label) -> None:
+    """Refuse a polygon that crosses itself, whose holes leave it, or that has no area (Shapely's validity)."""
+    import shapely
+    from shapely.validation import explain_validity
+
+    poly = shapely.Polygon(rings[0], rings[1:])
+    if not poly.is_valid:
+        raise ValueError(f"{label}: not a valid polygon ({explain_validity(poly)}): a ring crosses itself or "
+                         "another ring, or a hole lies outside its polygon")
+    if not poly.area > 0:
+        raise ValueError(f"{label}: the polygon has no area")
+
+
 def read_geometry(path) -> dict:
-    """Read a geometry file: ``{"features": [(rings, viscosity, density)], "background": ..., "box": ...}``.
+    """Read a geometry file: ``{"features": [(rings, viscosity, density)], "labels", "background", "box", ...}``.
 
     Raises
     ------
@@ -81,24 +101,40 @@ def read_geometry(path) -> dict:
     if not isinstance(data, dict) or data.get("type") != "FeatureCollection" or not data.get("features"):
         raise ValueError(f"geometry file {path}: expected a GeoJSON FeatureCollection with at least one feature")
     props = data.get("properties") or {}
-    features = []
+    features, labels = [], []
     for i, f in enumerate(data["features"]):
         fp = (f or {}).get("properties") or {}
         label = _label(i, fp)
+        labels.append(label)
         if "viscosity" not in fp:
             raise ValueError(f"{label}: needs a 'viscosity' property")
         eta = _positive(fp["viscosity"], f"{label}: viscosity")
         rho = fp.get("density")
         if rho is not None:
-            rho = float(rho)
+            try:
+                rho = float(rho)
+            except (TypeError, ValueError):
+                rho = float("nan")
             if not np.isfinite(rho):
                 raise ValueError(f"{label}: density must be finite, got {fp['density']!r}")
         features.append((_rings((f or {}).get("geometry"), label), eta, rho))
     box = props.get("box")
     if box is not None:
-        box = [float(b) for b in box]
-    return {"features": features, "background": props.get("background"),
-            "background_density": props.get("background_density"), "box": box}
+        try:
+            box = [float(b) for b in box]
+        except (TypeError, ValueError):
+            raise ValueError(f"geometry file {path}: 'box' must be [xmin, xmax, ymin, ymax], got {box!r}") from None
+    rho_bg = props.get("background_density")
+    if rho_bg is not None:
+        try:
+            rho_bg = float(rho_bg)
+        except (TypeError, ValueError):
+            rho_bg = float("nan")
+        if not np.isfinite(rho_bg):
+            raise ValueError(f"geometry file {path}: 'background_density' must be a finite number, "
+                             f"got {props.get('background_density')!r}")
+    return {"features": features, "labels": labels, "background": props.get("background"),
+            "background_density": rho_bg, "box": box}
 
 
 def _inside(rings, xy) -> np.ndarray:
@@ -179,8 +215,19 @@ def geometry_model(element: str = "Q1", n=None, interface=None, *, geometry=None
         if pts[:, 0].max() < xmin or pts[:, 0].min() > xmax or pts[:, 1].max() < ymin or pts[:, 1].min() > ymax:
             raise ValueError(f"feature {i} lies wholly outside the box {box}")
     table = [bg] + [eta for _, eta, _ in features]
-    densities = [g["background_density"] or 0.0] + [rho or 0.0 for _, _, rho in features]
     has_density = any(rho is not None for _, _, rho in features) or g["background_density"] is not None
+    if gravity is not None and not has_density:
+        raise ValueError("--gravity needs densities: give the features a 'density' property and the file a "
+                         "'background_density' (without densities gravity drives no flow)")
+    if has_density and gravity is not None:
+        if g["background_density"] is None:
+            raise ValueError("the features carry densities: give the file's properties a 'background_density' "
+                             "(the density outside every polygon); it is not taken to be zero")
+        unset = [g["labels"][i] for i, (_, _, rho) in enumerate(features) if rho is None]
+        if unset:
+            raise ValueError(f"{unset[0]}: has no 'density' while other features have one; give every feature a "
+                             "density under gravity")
+    densities = [g["background_density"] or 0.0] + [rho or 0.0 for _, _, rho in features]
 
     def materials(xy):
         xy = np.asarray(xy, dtype=float)
@@ -195,7 +242,8 @@ def geometry_model(element: str = "Q1", n=None, interface=None, *, geometry=None
     nx, ny = mesh_shape(n, (64, 64))
     return define_model("geometry", box=box, n=(nx, ny), element=element, boundary=sides, materials=materials,
                         material_viscosity=table, material_density=densities if has_density else None,
-                        gravity=gravity if has_density else None, parameters={"geometry": str(geometry)})
+                        gravity=gravity if has_density else None, parameters={"geometry": str(geometry)},
+                        extra={"features": g["labels"]})
 
 
 register_model(ModelSpec("geometry", geometry_model, None, None,

@@ -122,7 +122,7 @@ class RunContext:
         return self._errors
 
 
-def prepare_run(model, *, element: str = "Q1", n=None, param: float | None = None,
+def prepare_run(model, *, element: str | None = None, n=None, param: float | None = None,
                 interface: float | None = None, ppc: int = 32, layout: str = "spacefiller", seed: int = 0,
                 quadrature: int | None = None, error_rule: ErrorRule | None = None,
                 model_options: dict | None = None, discretisations: dict | None = None,
@@ -137,20 +137,31 @@ def prepare_run(model, *, element: str = "Q1", n=None, param: float | None = Non
 
     Raises
     ------
+    ValueError
+        For particles per cell that are not a whole number >= 1, an unknown layout or a negative seed.
     MemoryError
         When the estimated peak memory exceeds the memory available.
     """
+    check_particle_options(ppc, layout, seed)
     if isinstance(model, Problem):
         if n is not None or param is not None or interface is not None or model_options:
             raise ValueError("a model given as a Problem carries its own mesh and parameters: "
                              "pass neither n, param, interface nor model options")
         problem = model
     else:
-        problem = build_problem(model, element=element, n=n, param=param, interface=interface,
+        # a first estimate from the cells asked for, before the mesh is made: a mesh too big to run is
+        # refused before it takes the memory (the estimate of the mesh as built follows below)
+        shape = _requested_shape(model, element or "Q1", n)
+        if shape is not None:
+            degree = PAIRS[element or "Q1"][0] if (element or "Q1") in PAIRS else 1
+            q0 = quadrature or DEFAULT_QUADRATURE[degree]
+            check_memory(estimate_peak_bytes(shape[0] * shape[1], degree, n_qp=q0 * q0, ppc=ppc if particles else 0),
+                         what=f"{model} on {shape[0]} x {shape[1]} {'Q1' if degree == 1 else 'Q2'} cells", force=force)
+        problem = build_problem(model, element=element or "Q1", n=n, param=param, interface=interface,
                                 **(model_options or {}))
     mesh = problem.mesh
     q = quadrature or DEFAULT_QUADRATURE[mesh.degree]
-    pair = pair_name(element, mesh.degree)
+    pair = element_pair(problem, element)
     # Q2-Q1 factorises the pressure too: about one unknown per cell corner
     n_unknowns = 2 * mesh.n_dof_nodes + (mesh.n_dof_nodes // 4 if PAIRS[pair][1] == "Q1" else 0)
     estimate = estimate_peak_bytes(mesh.n_cells, mesh.degree, n_qp=q * q, ppc=ppc if particles else 0,
@@ -169,6 +180,78 @@ def prepare_run(model, *, element: str = "Q1", n=None, param: float | None = Non
     return RunContext(problem, disc, ppc, layout, seed, error_rule or ErrorRule(), estimate)
 
 
+def check_particle_options(ppc, layout, seed) -> None:
+    """Refuse particles per cell below 1 (or not whole), an unknown layout and a seed that is not a whole number >= 0."""
+    from ..particles.layouts import LAYOUTS
+
+    if isinstance(ppc, bool) or not isinstance(ppc, (int, np.integer)) or ppc < 1:
+        raise ValueError(f"particles per cell (ppc) must be a whole number >= 1, got {ppc!r}")
+    if layout not in LAYOUTS:
+        raise ValueError(f"unknown particle layout {layout!r}; expected one of {list(LAYOUTS)}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"the seed must be a whole number >= 0, got {seed!r}")
+
+
+def check_features_resolved(problem: Problem, disc, swarm=None) -> None:
+    """Refuse a geometry whose feature (``problem.extra["features"]``, material 1, 2, ...) no particle sees.
+
+    Without particles (the ``exact`` scheme) the quadrature points are what must see it.
+    """
+    names = problem.extra.get("features")
+    if not names:
+        return
+    if swarm is not None:
+        material, what = swarm.material, "particle"
+    else:
+        material, what = np.asarray(problem.material_at(disc.qp.x.reshape(-1, 2)), dtype=np.int64), "quadrature point"
+    seen = np.bincount(material, minlength=len(names) + 1)
+    for k, name in enumerate(names, start=1):
+        if seen[k] == 0:
+            dx, dy = problem.mesh.cell_size
+            more = "more cells or particles per cell (--ppc)" if swarm is not None else "more cells"
+            raise ValueError(f"{name} holds no {what}: it is thinner than the {what}s resolve (cells of "
+                             f"{dx:.3g} x {dy:.3g}), lies outside the box, or later features paint over it; "
+                             f"use {more}, or leave it out")
+
+
+def _requested_shape(model: str, element: str, n) -> tuple[int, int] | None:
+    """The ``(nx, ny)`` cells that ``n`` asks of a named model, as its builder will read it (``None``: unknown)."""
+    from .base import mesh_shape
+
+    spec = get_model(model)
+    default = spec.default_n.get(element, spec.default_n.get("Q1"))
+    if default is None:
+        return None
+    default = tuple(default) if isinstance(default, (tuple, list)) else (int(default), int(default))
+    try:
+        return mesh_shape(n, default)
+    except (ValueError, TypeError):
+        return None  # the builder says what is wrong with it
+
+
+def element_pair(problem: Problem, element: str | None) -> str:
+    """The element pair a run of ``problem`` uses: the one asked for, which must agree with the model's.
+
+    Raises
+    ------
+    ValueError
+        For an unknown pair, one that conflicts with the pair the model was defined with, or one
+        whose velocity degree is not the mesh's.
+    """
+    if element is not None and element not in PAIRS:
+        raise ValueError(f"unknown element {element!r}; expected one of {list(PAIRS)}")
+    own = problem.element
+    if element is None:
+        return own or pair_name(None, problem.mesh.degree)
+    if own is not None and own != element:
+        raise ValueError(f"model {problem.model!r} was defined with element {own!r}, and the run asks for "
+                         f"{element!r}: define the model with element={element!r}, or leave the run's element out")
+    if PAIRS[element][0] != problem.mesh.degree:
+        raise ValueError(f"element {element!r} needs a mesh of degree {PAIRS[element][0]}; model "
+                         f"{problem.model!r} has a mesh of degree {problem.mesh.degree}")
+    return element
+
+
 def _mesh_key(mesh, quadrature) -> tuple:
     import hashlib
 
@@ -180,7 +263,7 @@ def _mesh_key(mesh, quadrature) -> tuple:
 def run_model(
     model,
     *,
-    element: str = "Q1",
+    element: str | None = None,
     n: int | None = None,
     param: float | None = None,
     interface: float | None = None,
@@ -208,9 +291,11 @@ def run_model(
         ``fault-network``, ``geometry`` or one of your own: see
         :func:`picfem.models.model_names`), or a model defined with
         :func:`picfem.models.define_model`.
-    element : {"Q1", "Q2", "Q2-Q1"}
+    element : {"Q1", "Q2", "Q2-Q1"}, optional
         The element pair: Q1/dQ0, Q2/dPc1 (the paper's) or Q2-Q1 Taylor-Hood
-        (continuous bilinear pressure, ASPECT's default).
+        (continuous bilinear pressure, ASPECT's default). ``Q1`` for a named model by
+        default; a Problem runs with the pair it was defined with, and asking for another
+        is an error.
     n : int, optional
         Cells per side; 33 (Q1) or 17 (Q2, Q2-Q1) by default.
     param : float, optional
@@ -414,6 +499,7 @@ def run_recoveries(ctx: RunContext, *, viscosity: str = "exact", recoveries=("no
             evaluate = aside(build)
         _ = disc.qp
         swarm = ctx.swarm() if spec_v.needs_particles else None
+        check_features_resolved(problem, disc, swarm)
         fit = None
         if spec_v.moves_mesh:  # Fitted: the solve's mesh follows the particles' interface
             if "fit" in (scheme_options or {}):

@@ -70,4 +70,8 @@ def constrained_dofs(mesh: Mesh, bcs) -> tuple[np.ndarray, np.ndarray]:
             raise ValueError(f"boundary velocity on {bc.boundary!r} must be finite")
         value[2 * mesh.node_dof[nodes] + bc.component] = v
     dofs = np.nonzero(np.isfinite(value))[0]
+    if len(dofs) == n:
+        nx, ny = mesh.shape
+        raise ValueError(f"the boundary conditions prescribe every velocity unknown of the {nx} x {ny} mesh: there "
+                         "is nothing to solve; use more cells")
     return dofs, value[dofs]

@@ -13,6 +13,7 @@ import importlib.util
 import logging
 import os
 import sys
+import threading
 import time
 from typing import Callable, Protocol
 
@@ -22,17 +23,23 @@ import scipy.sparse as sp
 from .errors import SingularSystemError
 
 __all__ = ["Factor", "factorize", "symmetric_matvec", "available_solvers", "SOLVERS", "PREFERENCE",
-           "SingularSystemError", "release_analyses", "warm_up"]
+           "SingularSystemError", "release_analyses", "kept_state", "warm_up", "ANALYSES_KEPT"]
 
 log = logging.getLogger(__name__)
 
 
 class Factor(Protocol):
-    """A factorised matrix; ``timings`` holds the seconds of its ``analyse`` and ``factorise`` phases."""
+    """A factorised matrix; ``timings`` holds the seconds of its ``analyse`` and ``factorise`` phases.
+
+    ``release()`` frees the factor (a PARDISO handle keeps its analysis for the next matrix of the
+    same pattern); a factor is also released when it is collected.
+    """
 
     timings: dict
 
     def solve(self, b: np.ndarray) -> np.ndarray: ...
+
+    def release(self) -> None: ...
 
 
 _PARDISO_POOL: list = []  # blank solver handles
@@ -41,7 +48,13 @@ _PARDISO_POOL: list = []  # blank solver handles
 # pattern (one per scheme and ensemble member), and the analysis is the
 # larger part of a factorisation (PARDISO phase 11 is ~2x phase 22 here).
 _ANALYSED: dict = {}
-_ANALYSED_MAX = 4
+ANALYSES_KEPT = 4  #: how many patterns' analyses are kept at most (the oldest goes first)
+_ANALYSED_MAX = ANALYSES_KEPT
+# The pool and the kept analyses are shared by every thread of the process (a single run factorises on
+# one thread while its error rule's thread warms MKL up; a user may solve from several): every read and
+# change of either holds this lock. A handle taken out belongs to one factor, and no lock is held while
+# PARDISO works on it.
+_STATE_LOCK = threading.Lock()
 # Patterns this large are analysed afresh each time: holding their analysis
 # would hold gigabytes.
 _REUSE_MAX_NNZ = 5_000_000
@@ -98,7 +111,8 @@ class _Pardiso:
         # the matrix's own index arrays, zero-based (iparm 35): pypardiso would make 1-based copies at every call
         self._ia = np.ascontiguousarray(self._A.indptr, dtype=np.int32)
         self._ja = np.ascontiguousarray(self._A.indices, dtype=np.int32)
-        self._solver = _ANALYSED.pop(self._key, None)
+        with _STATE_LOCK:
+            self._solver = _ANALYSED.pop(self._key, None)
         self.timings = {"analyse": 0.0, "factorise": 0.0}
         try:
             t0 = time.perf_counter()
@@ -112,6 +126,7 @@ class _Pardiso:
             t1 = time.perf_counter()
             self._phase(22)
             self.timings = {"analyse": t1 - t0, "factorise": time.perf_counter() - t1}
+            self.factor_entries = int(self._solver.get_iparm(18))  # the factor's nonzeros, as PARDISO reports them
             log.debug("PARDISO: %d unknowns, %d factor entries, peak %.0f MB (analysis), %.0f MB (factor)",
                       self._A.shape[0], self._solver.get_iparm(18), self._solver.get_iparm(15) / 1024,
                       (self._solver.get_iparm(16) + self._solver.get_iparm(17)) / 1024)
@@ -158,7 +173,13 @@ class _Pardiso:
         return x
 
     def solve(self, b):
+        if self._solver is None:
+            raise RuntimeError("this factor has been released")
         return self._phase(33, np.asarray(b, dtype=float))
+
+    def release(self) -> None:
+        """Free the numeric factor now; the analysis is kept for the next matrix of this pattern."""
+        self._release(keep=True)
 
     def _release(self, keep: bool):
         solver, self._solver = self._solver, None
@@ -166,14 +187,23 @@ class _Pardiso:
             return
         if keep and self._key is not None:
             solver.free_memory(everything=False)  # the numeric factor goes; the analysis stays
-            _ANALYSED[self._key] = solver
-            while len(_ANALYSED) > _ANALYSED_MAX:  # the oldest pattern goes first
-                old = _ANALYSED.pop(next(iter(_ANALYSED)))
-                old.free_memory(everything=True)
-                _PARDISO_POOL.append(old)
+            with _STATE_LOCK:
+                if self._key in _ANALYSED:  # another thread kept this pattern's analysis meanwhile
+                    spare = solver
+                else:
+                    _ANALYSED[self._key] = solver
+                    spare = None
+                old = []
+                while len(_ANALYSED) > _ANALYSED_MAX:  # the oldest pattern goes first
+                    old.append(_ANALYSED.pop(next(iter(_ANALYSED))))
+            for h in old + ([spare] if spare is not None else []):
+                h.free_memory(everything=True)
+            with _STATE_LOCK:
+                _PARDISO_POOL.extend(old + ([spare] if spare is not None else []))
         else:
             solver.free_memory(everything=True)
-            _PARDISO_POOL.append(solver)
+            with _STATE_LOCK:
+                _PARDISO_POOL.append(solver)
 
     def __del__(self):
         try:
@@ -186,7 +216,10 @@ def _blank_pardiso(mtype: int = 2):
     _point_pypardiso_at_mkl()
     from pypardiso import PyPardisoSolver
 
-    solver = _PARDISO_POOL.pop() if _PARDISO_POOL else PyPardisoSolver(mtype=mtype)
+    with _STATE_LOCK:
+        solver = _PARDISO_POOL.pop() if _PARDISO_POOL else None
+    if solver is None:
+        solver = PyPardisoSolver(mtype=mtype)
     solver.set_matrix_type(mtype)  # 2: real symmetric positive definite; -2: real symmetric indefinite
     # Our own parameters instead of PARDISO's defaults, which refine every
     # solve twice (three times the cost of a back-solve); the Stokes solve
@@ -205,12 +238,25 @@ def _blank_pardiso(mtype: int = 2):
     return solver
 
 
-def release_analyses() -> None:
-    """Free every kept symbolic analysis (the pool of blank handles stays)."""
-    while _ANALYSED:
-        _, solver = _ANALYSED.popitem()
+def release_analyses(*, handles: bool = False) -> None:
+    """Free every kept symbolic analysis; ``handles``: drop the pool of blank handles too (the next
+    factorisation then makes a new one, loading MKL's solver afresh)."""
+    with _STATE_LOCK:
+        kept = list(_ANALYSED.values())
+        _ANALYSED.clear()
+    for solver in kept:
         solver.free_memory(everything=True)
-        _PARDISO_POOL.append(solver)
+    with _STATE_LOCK:
+        _PARDISO_POOL.extend(kept)
+        if handles:
+            _PARDISO_POOL.clear()
+
+
+def kept_state() -> dict:
+    """``{"blank_handles", "kept_analyses"}``: how many PARDISO handles the process holds, and how many
+    of them keep an analysis (for tests and diagnostics)."""
+    with _STATE_LOCK:
+        return {"blank_handles": len(_PARDISO_POOL), "kept_analyses": len(_ANALYSED)}
 
 
 class _Cholmod:
@@ -230,6 +276,9 @@ class _Cholmod:
         self._solver.solve(b, x)
         return x
 
+    def release(self) -> None:
+        self._solver = None
+
 
 class _SuperLU:
     def __init__(self, A: sp.csr_matrix):
@@ -242,6 +291,9 @@ class _SuperLU:
 
     def solve(self, b):
         return self._lu.solve(np.asarray(b, dtype=float))
+
+    def release(self) -> None:
+        self._lu = None
 
 
 SOLVERS: dict[str, tuple[str | None, Callable]] = {

@@ -421,7 +421,8 @@ def solve_stokes(
         prev_mom = mom
     it = total_it
     factor_timings = factor.timings
-    del factor  # the factor is the largest thing in memory: gone before anything else is made
+    factor.release()  # the factor is the largest thing in memory: gone before anything else is made
+    del factor
     _check_converged(div_res, tol, it)
     for mode, entry, part in zip(modes, mode_report, mode_parts):
         entry["removed_divergence"] = float(np.sqrt(max(float(np.einsum("cm,cm->", part, Mp_apply(part))), 0.0)))

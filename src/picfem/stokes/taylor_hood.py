@@ -124,6 +124,7 @@ def solve_taylor_hood(disc: Discretisation, eta: np.ndarray, bcs, f_qp, *, solve
             f"the saddle-point solve left a relative residual of {rel:.2e}; the Stokes system is singular - "
             "are enough velocities prescribed?")
     timings = dict(factor.timings)
+    factor.release()
     del factor
 
     u[free] = x[:n_f]

@@ -8,7 +8,9 @@ from .registry import SchemeSpec, register_scheme
 
 __all__ = ["direct", "nearest_particle_in_cell"]
 
-_BLOCK = 4096  # cells per block, to bound the (cells, qp, particles) distance array
+#: Cells per block of the nearest-particle search, to bound its (cells, qp, particles) distance array.
+NEAREST_BLOCK_CELLS = 4096
+_BLOCK = NEAREST_BLOCK_CELLS
 
 
 def nearest_particle_in_cell(disc, swarm) -> np.ndarray:
