@@ -37,6 +37,19 @@ def _positive(value, what):
     return v
 
 
+def _finite_or_none(value, what):
+    """``value`` as a float, ``None`` left as it is; anything else not a finite number is an error."""
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not np.isfinite(v):
+        raise ValueError(f"{what} must be a finite number, got {value!r}")
+    return v
+
+
 def _rings(geom, label):
     kind = geom.get("type") if isinstance(geom, dict) else None
     coords = geom.get("coordinates") if isinstance(geom, dict) else None
@@ -109,14 +122,7 @@ def read_geometry(path) -> dict:
         if "viscosity" not in fp:
             raise ValueError(f"{label}: needs a 'viscosity' property")
         eta = _positive(fp["viscosity"], f"{label}: viscosity")
-        rho = fp.get("density")
-        if rho is not None:
-            try:
-                rho = float(rho)
-            except (TypeError, ValueError):
-                rho = float("nan")
-            if not np.isfinite(rho):
-                raise ValueError(f"{label}: density must be finite, got {fp['density']!r}")
+        rho = _finite_or_none(fp.get("density"), f"{label}: density")
         features.append((_rings((f or {}).get("geometry"), label), eta, rho))
     box = props.get("box")
     if box is not None:
@@ -124,15 +130,7 @@ def read_geometry(path) -> dict:
             box = [float(b) for b in box]
         except (TypeError, ValueError):
             raise ValueError(f"geometry file {path}: 'box' must be [xmin, xmax, ymin, ymax], got {box!r}") from None
-    rho_bg = props.get("background_density")
-    if rho_bg is not None:
-        try:
-            rho_bg = float(rho_bg)
-        except (TypeError, ValueError):
-            rho_bg = float("nan")
-        if not np.isfinite(rho_bg):
-            raise ValueError(f"geometry file {path}: 'background_density' must be a finite number, "
-                             f"got {props.get('background_density')!r}")
+    rho_bg = _finite_or_none(props.get("background_density"), f"geometry file {path}: 'background_density'")
     return {"features": features, "labels": labels, "background": props.get("background"),
             "background_density": rho_bg, "box": box}
 
