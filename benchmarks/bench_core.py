@@ -24,9 +24,10 @@ from picfem.models import build_problem, run_model
 from picfem.particles import make_swarm
 from picfem.recovery import recover
 from picfem.stokes import discretise, solve_stokes
-from picfem.analysis.errors import ErrorEvaluator, compute_errors
+from picfem.measures.errors import ErrorEvaluator, compute_errors
 from picfem.particles.layouts import layout_points
-from picfem.stokes.assembly import assemble_matrix, viscous_local
+from picfem.fem.sparse import assemble_matrix
+from picfem.stokes.assembly import viscous_local
 from picfem.viscosity import project_viscosity
 
 REPEAT = 5

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from _util import machine, write
 
-from picfem.analysis.rates import convergence_rate
+from picfem.measures.rates import convergence_rate
 from picfem.models import run_model
 
 FIELDS = ("vx", "vy", "p", "sxx", "syy", "sxy")

@@ -18,7 +18,8 @@ from _util import machine, write
 from picfem.models import build_problem
 from picfem.stokes import available_solvers, discretise, factorize
 from picfem.stokes import linsolve
-from picfem.stokes.assembly import assemble_matrix, divergence_local, pressure_mass_local, viscous_local
+from picfem.fem.sparse import assemble_matrix
+from picfem.stokes.assembly import divergence_local, pressure_mass_local, viscous_local
 from picfem.stokes.bc import constrained_dofs
 
 SIZES = [132, 283, 566]  # about 35k, 160k and 640k velocity unknowns

@@ -43,7 +43,7 @@ def test_per_side_measure_is_the_standard_one_where_the_mesh_follows_the_interfa
     # SolCx with the jump on a cell edge: every cell holds one region, so the per-side measure's rule points see
     # the same exact values as the standard measure's; only the nodes differ (they are measured cell by cell,
     # each side against its own limit, where the standard measure takes x >= x_c's side at the interface)
-    from picfem.analysis.errors import ErrorEvaluator
+    from picfem.measures.errors import ErrorEvaluator
     from picfem.models import run_model
     from picfem.recovery import recover
 
@@ -63,7 +63,7 @@ def test_per_side_measure_is_the_standard_one_where_the_mesh_follows_the_interfa
 
 
 def test_exact_fields_in_blocks_equal_the_fields_at_once():
-    from picfem.analysis import errors
+    from picfem.measures import errors
     from picfem.analytic.solcx import SolCx
 
     exact = SolCx(1.0, 1e6, 0.5)
@@ -75,7 +75,7 @@ def test_exact_fields_in_blocks_equal_the_fields_at_once():
 
 @pytest.mark.parametrize("n, k", [(1, 6), (63, 6), (64, 6), (1000, 6), (283024, 6), (777, 3)])
 def test_column_max_is_the_maximum_of_each_column(n, k):
-    from picfem.analysis.errors import column_max
+    from picfem.measures.errors import column_max
 
     a = np.random.default_rng(n).normal(size=(n, k))
     assert np.array_equal(column_max(a), a.max(axis=0))

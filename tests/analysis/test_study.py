@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from picfem import __version__
-from picfem.analysis.rates import convergence_rate
+from picfem.measures.rates import convergence_rate
 from picfem.analysis.store import Case, ResultStore, StoreError
 from picfem.analysis.study import (
     paper_table_a1, rates_table, run_cases, table_a1_cases, table_a1_rows, write_table_a1,
@@ -244,7 +244,7 @@ def test_a_single_run_builds_its_error_rule_aside_and_leaves_no_thread():
 
 
 def test_recoveries_of_one_scheme_share_its_solve_and_its_error_rule(monkeypatch):
-    from picfem.analysis import errors as E
+    from picfem.measures import errors as E
     from picfem.models import run as R
 
     built = []

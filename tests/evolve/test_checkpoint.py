@@ -42,7 +42,7 @@ def test_the_command_line_refuses_another_runs_checkpoint(tmp_path, capsys):
 
 
 def test_a_failed_time_step_stops_the_evolution_and_keeps_its_last_checkpoint(tmp_path, monkeypatch):
-    import picfem.stokes.solve as solve
+    import picfem.models.pipeline as solve  # where the pipeline looks the solve up
 
     before = _rt(tmp_path, steps=2)
     ck = (tmp_path / "checkpoint.npz").read_bytes()

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from picfem.analysis.rates import convergence_rate
+from picfem.measures.rates import convergence_rate
 from picfem.mesh.fit import fit_mesh_to_particles
 from picfem.models import run_model
 from picfem.models.run import prepare_run

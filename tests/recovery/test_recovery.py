@@ -87,7 +87,7 @@ def test_sides_recovery_keeps_each_materials_stress_apart():
     # SolCx with the jump on a cell edge and the exact viscosity: each side's cells are of one viscosity.
     # tau_xx jumps there (a factor of the contrast); averaged per side, the interface nodes carry each side's
     # value, and the maximum error (measured per side) converges, where plain nodal averaging's does not
-    from picfem.analysis.errors import ErrorEvaluator
+    from picfem.measures.errors import ErrorEvaluator
     from picfem.models import run_model
     from picfem.recovery.sides import cell_sides, node_mean
 

@@ -66,7 +66,7 @@ def test_pardiso_empty_row_is_singular():
 def test_matrix_pattern_assembles_the_free_block_and_its_triangle():
     from picfem.models import build_problem
     from picfem.stokes import discretise
-    from picfem.stokes.assembly import assemble_kept, assemble_matrix, matrix_pattern
+    from picfem.fem.sparse import assemble_kept, assemble_matrix, matrix_pattern
 
     disc = discretise(build_problem("simple-shear", element="Q2", n=5).mesh)  # periodic: shared nodes
     dofs, n = disc.velocity_dofs, disc.n_velocity_dofs

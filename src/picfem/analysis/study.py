@@ -23,7 +23,7 @@ from importlib import resources
 from .. import __version__
 from ..fem.elements import ELEMENTS
 from ._files import atomic_open
-from .rates import convergence_rate, ensemble_stats
+from ..measures.rates import convergence_rate, ensemble_stats
 from .store import Case, ResultStore
 
 __all__ = [
@@ -511,7 +511,7 @@ def write_rates_table(rows, out_dir, *, name: str, title: str, models, note: str
 
 def write_runs_csv(summaries, path) -> None:
     """Every run's parameters and errors, one row each."""
-    from .errors import FIELDS
+    from ..measures.errors import FIELDS
 
     cols = ["model", "element", "n", "param", "interface", "viscosity", "recovery", "ppc", "layout", "seed",
             "n_dofs", "n_mixed_cells", "div_residual"]

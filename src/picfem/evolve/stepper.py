@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..mesh.locate import locate_inside
-from ..particles.swarm import Swarm, _sorted_swarm
+from ..particles.swarm import Swarm, swarm_from_located
 from .advect import INTEGRATORS, VelocityField, advect
 from .population import control_population, material_areas
 
@@ -91,7 +91,7 @@ class EvolveSettings:
 
 def _swarm(mesh, positions, material, viscosity, table, located=None) -> Swarm:
     cell, local = located if located is not None else locate_inside(mesh, positions)
-    return _sorted_swarm(mesh, positions, cell, local, material, table, viscosity)
+    return swarm_from_located(mesh, positions, cell, local, material, table, viscosity)
 
 
 def _density_qp(disc, problem, swarm, scheme: str = "Direct", fit=None):
@@ -212,23 +212,24 @@ def evolve(model, *, element=None, n=None, param=None, model_options=None, visco
     dict
         ``history`` (one dict per step), ``out``, ``resumed_from`` (a step, or ``None``), ``seconds``.
     """
-    from ..models.run import _check_names, _fit_to_particles, prepare_run, pressure_normalisation_for
-    from ..models.run import FAILURES
-    from ..stokes import solve_stokes
+    from ..models.pipeline import Pipeline, check_names
+    from ..models.run import FAILURES, prepare_run
     from ..stokes.errors import SolveNotConvergedError
-    from ..viscosity import project_viscosity, resolve_scheme
-    from ..viscosity.averaging import average_viscosity
+    from ..viscosity import resolve_scheme
 
     settings = settings or EvolveSettings()
     settings.check(ppc)
     spec, _ = resolve_scheme(viscosity)
     if not spec.needs_particles:
         raise ValueError(f"evolve moves particles: choose a particle scheme, not {viscosity!r}")
-    _check_names(viscosity, recovery, averaging)
+    check_names(viscosity, recovery, averaging)
     ctx = prepare_run(model, element=element, n=n, param=param, ppc=ppc, layout=layout, seed=seed,
                       model_options=model_options)
     problem, disc, mesh = ctx.problem, ctx.disc, ctx.problem.mesh
-    how = pressure_normalisation_for(problem, pressure_normalisation)
+    # a time step is a run's solve: the same pipeline, with the step's swarm and the densities it carries
+    pipe = Pipeline(ctx, viscosity=viscosity, averaging=averaging, solver=solver,
+                    pressure_normalisation=pressure_normalisation)
+    how = pipe.how
     dspec, _ = resolve_scheme(density)
     if not dspec.needs_particles:
         raise ValueError(f"the density scheme must use particles, not {density!r}")
@@ -294,23 +295,16 @@ def evolve(model, *, element=None, n=None, param=None, model_options=None, visco
         swarm = _swarm(mesh, positions, material, pvisc, table, located)
         swarm.require_every_cell("evolve")
         # Fitted solves on the mesh moved onto this step's interface; everything else on the mesh itself
-        s_problem, s_disc, s_swarm, fit = problem, disc, swarm, None
-        if spec.moves_mesh:
-            s_problem, s_disc, s_swarm, _, fit = _fit_to_particles(ctx, problem, disc, swarm, None)
-        eta = project_viscosity(viscosity, s_disc, s_problem, s_swarm, **({"fit": fit} if spec.moves_mesh else {}))
-        if averaging != "none":
-            eta = average_viscosity(eta, s_disc, averaging)
+        placement = pipe.place(swarm)
+        s_problem, s_disc, s_swarm, fit = placement.problem, placement.disc, placement.swarm, placement.fit
+        f_qp = None  # the model's own body force, where it has one
         if problem.material_density is not None and problem.gravity is not None:
             rho_qp = _density_qp(s_disc, s_problem, s_swarm, density, fit)
             # buoyancy relative to the lightest material: the same flow, without a hydrostatic load that a
             # moved mesh's discrete pressure cannot balance exactly (the pressure is then the dynamic one)
             f_qp = (rho_qp - rho_ref)[:, :, None] * problem.gravity[None, None, :]
-        elif problem.body_force is not None:
-            f_qp = problem.body_force(s_disc.qp.x.reshape(-1, 2)).reshape(mesh.n_cells, s_disc.n_qp, 2)
-        else:
-            f_qp = None
         try:
-            sol = solve_stokes(s_disc, eta, problem.bcs, body_force_qp=f_qp, solver=solver, normalise_pressure=how)
+            sol = pipe.solve(placement, body_force_qp=f_qp).solution
         except FAILURES as exc:
             kept = "" if out_dir is None or not (out_dir / CHECKPOINT).exists() else \
                 f"; the last checkpoint in {out_dir} is kept as it was"

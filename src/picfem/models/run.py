@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import functools
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -12,16 +11,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import __version__
-from ..analysis.errors import ErrorEvaluator, ErrorRule
+from ..measures.errors import ErrorEvaluator, ErrorRule
 from ..recovery import recover
-from ..stokes import discretise, solve_stokes
+from ..stokes import discretise
 from ..stokes.discretisation import DEFAULT_QUADRATURE, PAIRS, pair_name
 from ..stokes.errors import SolveNotConvergedError
 from ..stokes.linsolve import warm_up
 from ..stokes.modes import IncompatibleBoundaryError
 from .memory import check_memory, estimate_peak_bytes
-from ..viscosity import project_viscosity, resolve_scheme
 from .base import ENSEMBLE_PARAMETERS, Problem, get_model
+from .pipeline import Pipeline, check_names
 
 __all__ = ["RunResult", "RunContext", "run_model", "build_problem", "prepare_run", "run_prepared",
            "run_recoveries", "FAILURES"]
@@ -337,7 +336,7 @@ def run_model(
         When the estimated peak memory exceeds the memory available (and not ``force``).
     """
     t0 = time.perf_counter()
-    spec = _check_names(viscosity, recovery, averaging)
+    spec = check_names(viscosity, recovery, averaging)
     with numpy_blas_on_one_thread():
         ctx = prepare_run(model, element=element, n=n, param=param, interface=interface, ppc=ppc, layout=layout,
                           seed=seed, quadrature=quadrature, error_rule=error_rule, model_options=model_options,
@@ -366,86 +365,6 @@ def numpy_blas_on_one_thread():
         yield
 
 
-def _check_names(viscosity, recovery, averaging="none"):
-    from ..recovery import recovery_names
-    from ..viscosity.averaging import AVERAGING
-
-    spec, _ = resolve_scheme(viscosity)
-    if recovery not in recovery_names():
-        raise ValueError(f"unknown recovery {recovery!r}; expected one of {recovery_names()}")
-    if averaging not in AVERAGING:
-        raise ValueError(f"unknown averaging {averaging!r}; expected one of {list(AVERAGING)}")
-    return spec
-
-
-def pressure_normalisation_for(problem: Problem, how: str | None) -> str | bool:
-    """The solve's normalisation: ``how`` (default ``volume``) where the model leaves a constant free, else ``False``.
-
-    Raises
-    ------
-    ValueError
-        For an unknown name, or a normalisation asked of a model whose boundaries fix the pressure.
-    """
-    from ..stokes.pressure import NORMALISATIONS
-
-    if how is not None and how not in NORMALISATIONS:
-        raise ValueError(f"unknown pressure normalisation {how!r}; expected one of {list(NORMALISATIONS)}")
-    if not problem.normalise_pressure:
-        if how is not None:
-            raise ValueError(f"model {problem.model!r} fixes the pressure through its boundaries: "
-                             f"there is no constant for pressure normalisation {how!r} to fix")
-        return False
-    return how or "volume"
-
-
-def _fit_to_particles(ctx, problem, disc, swarm, evaluator, *, sigma=None):
-    """The problem, discretisation, swarm and error rule on the mesh fitted to the swarm's interface, and the fit.
-
-    ``evaluator`` is a callable that builds the error rule of the unmoved mesh (``None`` where nothing
-    is measured, as in a time step); what comes back builds the moved mesh's. No mixed cell (the mesh
-    follows the interface already): the unmoved mesh. More than two materials: a logged warning, and
-    the unmoved mesh (``Fitted`` is then ``Direct``).
-    """
-    import dataclasses
-    import logging
-
-    from ..mesh.fit import InterfaceFitError, fit_mesh_to_particles
-    from ..particles.swarm import relocate_swarm
-
-    if sigma is not None:
-        try:
-            sigma = float(sigma)
-        except ValueError:
-            sigma = float("nan")
-        if not (np.isfinite(sigma) and sigma > 0):
-            raise ValueError(f"Fitted's sigma (the smoothing width, in cells) must be a positive number, got {sigma!r}")
-    if not swarm.mixed_cells().any():  # the mesh follows the interface already: nothing to move
-        return problem, disc, swarm, evaluator, None
-    try:
-        area = disc.qp.dV.sum(axis=1)  # each particle stands for its cell's area over its cell's particles
-        weights = (area / np.maximum(swarm.counts, 1))[swarm.cell]
-        fit = fit_mesh_to_particles(problem.mesh, swarm.positions, swarm.material, weights=weights, cell=swarm.cell,
-                                    sigma=sigma)
-    except InterfaceFitError as exc:
-        logging.getLogger(__name__).warning("%s: Fitted falls back to Direct on the unmoved mesh", exc)
-        return problem, disc, swarm, evaluator, None
-    if fit.n_moved == 0:  # mixed cells, yet nothing could move: Direct on the unmoved mesh
-        logging.getLogger(__name__).warning(
-            "Fitted moved no node although %d cell(s) mix materials (an interface thinner than its smoothing, "
-            "or a fit that would fold a cell): Fitted falls back to Direct on the unmoved mesh",
-            int(swarm.mixed_cells().sum()))
-        return problem, disc, swarm, evaluator, None
-    mesh = fit.mesh
-    disc = disc.on_moved_mesh(mesh)
-    swarm = relocate_swarm(swarm, mesh)
-    problem = dataclasses.replace(problem, mesh=mesh)
-    if evaluator is not None and problem.exact is not None:  # the error rule on the moved mesh, per side
-        regions = fit.cell_material if getattr(problem.exact, "has_regions", False) else None
-        evaluator = functools.partial(ErrorEvaluator, mesh, problem.exact, ctx.error_rule,
-                                      refine=problem.viscosity_at is None, cell_region=regions)
-    return problem, disc, swarm, evaluator, fit
-
-
 def run_prepared(ctx: RunContext, *, viscosity: str = "exact", recovery: str = "nodal", solver: str = "auto",
                  scheme_options: dict | None = None, averaging: str = "none",
                  pressure_normalisation: str | None = None, started: float | None = None,
@@ -469,16 +388,19 @@ def run_recoveries(ctx: RunContext, *, viscosity: str = "exact", recoveries=("no
     """One scheme on a prepared model instance, its solution recovered each way in ``recoveries``.
 
     The solution does not depend on the recovery: the particles' projection (or the mesh's fit) and
-    the solve are done once and shared; the first result carries their timings, the others zeros
-    there and ``"solve_shared": true``. Arguments as for :func:`run_prepared`.
+    the solve are done once and shared (one :class:`~picfem.models.pipeline.Pipeline` solve); the first
+    result carries their timings, the others zeros there and ``"solve_shared": true``. Arguments as for
+    :func:`run_prepared`.
     """
     recoveries = list(recoveries)
     if not recoveries:
         raise ValueError("run_recoveries needs at least one recovery")
     t0 = time.perf_counter() if started is None else started
-    spec_v = [_check_names(viscosity, r, averaging) for r in recoveries][0]
-    problem, disc = ctx.problem, ctx.disc
-    how = pressure_normalisation_for(problem, pressure_normalisation)
+    for r in recoveries:
+        check_names(viscosity, r, averaging)
+    pipe = Pipeline(ctx, viscosity=viscosity, scheme_options=scheme_options, averaging=averaging, solver=solver,
+                    pressure_normalisation=pressure_normalisation, one_off=single)
+    problem = ctx.problem
     pool, done = None, False
 
     def aside(build):
@@ -491,28 +413,21 @@ def run_recoveries(ctx: RunContext, *, viscosity: str = "exact", recoveries=("no
 
     try:
         evaluate = ctx.error_evaluator
-        if single and not spec_v.moves_mesh and ctx._errors is None and problem.exact is not None:
+        if single and not pipe.moves_mesh and ctx._errors is None and problem.exact is not None:
             def build():
                 warm_up(solver)  # MKL's kernels load here, not in the solve's first factorisation
                 return ctx.error_evaluator()
 
             evaluate = aside(build)
-        _ = disc.qp
-        swarm = ctx.swarm() if spec_v.needs_particles else None
-        check_features_resolved(problem, disc, swarm)
-        fit = None
-        if spec_v.moves_mesh:  # Fitted: the solve's mesh follows the particles' interface
-            if "fit" in (scheme_options or {}):
-                raise ValueError(f"viscosity scheme {viscosity!r} has no option 'fit'; its options: ['sigma']")
-            sigma = (scheme_options or {}).get("sigma")
-            problem, disc, swarm, evaluate, fit = _fit_to_particles(ctx, problem, disc, swarm, evaluate,
-                                                                    sigma=sigma)
-            scheme_options = {**(scheme_options or {}), "fit": fit}
-            if single and fit is not None and problem.exact is not None:
+        _ = ctx.disc.qp
+        swarm = ctx.swarm() if pipe.needs_particles else None
+        check_features_resolved(problem, ctx.disc, swarm)
+        placement = pipe.place(swarm)  # Fitted: the solve's mesh follows the particles' interface
+        if placement.fit is not None:
+            evaluate = placement.error_evaluator(ctx)
+            if single and problem.exact is not None:
                 evaluate = aside(evaluate)
-        results = _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, viscosity=viscosity,
-                             recoveries=recoveries, solver=solver, scheme_options=scheme_options,
-                             averaging=averaging, how=how, one_off=single)
+        results = _solve_recover_measure(ctx, pipe, placement, evaluate, t0, recoveries)
         done = True
         return results
     finally:
@@ -520,45 +435,35 @@ def run_recoveries(ctx: RunContext, *, viscosity: str = "exact", recoveries=("no
             pool.shutdown(wait=done, cancel_futures=True)
 
 
-def _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, *, viscosity, recoveries, solver, scheme_options,
-               averaging, how, one_off):
-    from ..viscosity.averaging import average_viscosity
+def _identity(ctx, pipe, placement, recovery) -> dict:
+    """What names a run, in every report of it, failed or not."""
+    problem, disc, swarm = placement.problem, placement.disc, placement.swarm
+    return {
+        "model": problem.model,
+        "element": disc.element_name,
+        "n": int(problem.mesh.shape[0]),
+        **({"reference": True} if problem.parameters.get("reference") else {}),
+        "shape": list(problem.mesh.shape),
+        **{k: float(v) for k, v in problem.parameters.items() if k in ENSEMBLE_PARAMETERS + ("contrast", "B")},
+        "interface": problem.interface,
+        "viscosity": pipe.viscosity,
+        "averaging": pipe.averaging,
+        "recovery": recovery,
+        "pressure_normalisation": pipe.how or None,
+        "quadrature": int(round(np.sqrt(disc.n_qp))),
+        "n_dofs": int(disc.n_dofs),
+        "ppc": ctx.ppc if swarm is not None else None,
+        "layout": ctx.layout if swarm is not None else None,
+        "seed": ctx.seed if swarm is not None else None,
+    }
 
+
+def _solve_recover_measure(ctx, pipe, placement, evaluate, t0, recoveries) -> list[RunResult]:
     t1 = time.perf_counter()
-    eta_qp = project_viscosity(viscosity, disc, problem, swarm, **(scheme_options or {}))
-    if averaging != "none":
-        eta_qp = average_viscosity(eta_qp, disc, averaging)
-    t2 = time.perf_counter()
-    f_qp = None
-    if problem.body_force is not None:
-        f_qp = problem.body_force(disc.qp.x.reshape(-1, 2)).reshape(disc.mesh.n_cells, disc.n_qp, 2)
-    ppc, layout, seed = ctx.ppc, ctx.layout, ctx.seed
-
-    def identity(recovery):  # what names the run, in every report of it, failed or not
-        return {
-            "model": problem.model,
-            "element": disc.element_name,
-            "n": int(problem.mesh.shape[0]),
-            **({"reference": True} if problem.parameters.get("reference") else {}),
-            "shape": list(problem.mesh.shape),
-            **{k: float(v) for k, v in problem.parameters.items() if k in ENSEMBLE_PARAMETERS + ("contrast", "B")},
-            "interface": problem.interface,
-            "viscosity": viscosity,
-            "averaging": averaging,
-            "recovery": recovery,
-            "pressure_normalisation": how or None,
-            "quadrature": int(round(np.sqrt(disc.n_qp))),
-            "n_dofs": int(disc.n_dofs),
-            "ppc": ppc if swarm is not None else None,
-            "layout": layout if swarm is not None else None,
-            "seed": seed if swarm is not None else None,
-        }
-
     try:
-        sol = solve_stokes(disc, eta_qp, problem.bcs, body_force_qp=f_qp, solver=solver, normalise_pressure=how,
-                           one_off=one_off)
+        solved = pipe.solve(placement)
     except FAILURES as exc:
-        exc.summaries = [{**identity(r), "converged": False, "failure": str(exc),
+        exc.summaries = [{**_identity(ctx, pipe, placement, r), "converged": False, "failure": str(exc),
                           "div_residual": getattr(exc, "div_residual", None),
                           "solver_iterations": getattr(exc, "iterations", None), "errors": None,
                           "timings": {"total": time.perf_counter() - t0}, "version": __version__}
@@ -566,13 +471,8 @@ def _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, *, viscosity, recov
         exc.summary = exc.summaries[0]
         raise
     t3 = time.perf_counter()
-
-    if fit is not None:  # the cells the interface still crosses
-        mixed = int(len(fit.cut_cells))
-    elif swarm is not None:
-        mixed = int(swarm.mixed_cells().sum())
-    else:  # cells whose quadrature points see more than one viscosity
-        mixed = int(np.count_nonzero(eta_qp.min(axis=1) != eta_qp.max(axis=1)))
+    sol, fit, swarm, problem = solved.solution, placement.fit, placement.swarm, placement.problem
+    mixed = solved.n_mixed_cells
     results = []
     for i, recovery in enumerate(recoveries):
         first = i == 0
@@ -584,7 +484,7 @@ def _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, *, viscosity, recov
         errors = None if evaluator is None else evaluator(sol, stress)
         t5 = time.perf_counter()
         summary = {
-            **identity(recovery),
+            **_identity(ctx, pipe, placement, recovery),
             "converged": True,
             "div_residual": sol.div_residual,
             "solver_iterations": sol.iterations,
@@ -601,7 +501,7 @@ def _run_steps(ctx, problem, disc, swarm, fit, evaluate, t0, *, viscosity, recov
             **({} if first else {"solve_shared": True}),
             "timings": {
                 "setup": t1 - t0 if first else 0.0,
-                "project": t2 - t1 if first else 0.0,
+                "project": solved.timings["project"] if first else 0.0,
                 "assemble": sol.timings["assemble"] if first else 0.0,
                 "solve": sol.timings["solve"] if first else 0.0,
                 "analyse": sol.timings.get("analyse", 0.0) if first else 0.0,

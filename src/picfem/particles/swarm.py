@@ -12,7 +12,8 @@ from ..mesh.locate import inverse_map, locate_points
 from ..mesh.structured import Mesh
 from .layouts import layout_points
 
-__all__ = ["Swarm", "make_swarm", "swarm_from_positions", "relocate_swarm", "check_material_viscosity"]
+__all__ = ["Swarm", "make_swarm", "swarm_from_positions", "relocate_swarm", "check_material_viscosity",
+           "swarm_from_located"]
 
 
 def check_material_viscosity(table) -> np.ndarray:
@@ -119,7 +120,18 @@ class Swarm:
             )
 
 
-def _sorted_swarm(mesh, positions, cell, local, material, table, particle_viscosity=None) -> Swarm:
+def swarm_from_located(mesh, positions, cell, local, material, table, particle_viscosity=None) -> Swarm:
+    """A swarm of particles already located in ``mesh`` (``cell``, ``local``), sorted by cell as a Swarm keeps them.
+
+    Parameters
+    ----------
+    positions, local : (n_p, 2) ndarray
+    cell, material : (n_p,) ndarray of int
+    table : (n_materials,) ndarray
+        Each material's viscosity.
+    particle_viscosity : (n_p,) ndarray, optional
+        A viscosity per particle (models with a viscosity field).
+    """
     order = np.argsort(cell, kind="stable")
     return Swarm(mesh, positions[order], cell[order], local[order], material[order], table,
                  None if particle_viscosity is None else particle_viscosity[order])
@@ -142,7 +154,7 @@ def relocate_swarm(swarm: Swarm, mesh: Mesh) -> Swarm:
         rest = idx[~inside]
         if len(rest):
             cell[rest], local[rest] = locate_points(mesh, swarm.positions[rest])
-    return _sorted_swarm(mesh, swarm.positions, cell, local, swarm.material, swarm.material_viscosity,
+    return swarm_from_located(mesh, swarm.positions, cell, local, swarm.material, swarm.material_viscosity,
                          swarm.particle_viscosity)
 
 
@@ -163,7 +175,7 @@ def swarm_from_positions(mesh: Mesh, positions, material, material_viscosity) ->
     if len(material) and (material.min() < 0 or material.max() >= len(table)):
         raise ValueError(f"material indices must lie in 0..{len(table) - 1}")
     cell, local = locate_points(mesh, positions)
-    return _sorted_swarm(mesh, positions, cell, local, material, table)
+    return swarm_from_located(mesh, positions, cell, local, material, table)
 
 
 def make_swarm(problem, *, ppc: int = 32, layout: str = "spacefiller", seed: int = 0) -> Swarm:

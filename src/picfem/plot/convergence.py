@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.rates import convergence_rate
+from ..measures.rates import convergence_rate
 from . import save_figure
 
 __all__ = ["plot_convergence", "FIELD_LABELS"]

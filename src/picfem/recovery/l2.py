@@ -25,7 +25,8 @@ def l2_project_values(disc, values_qp: np.ndarray, *, solver: str = "auto") -> n
     -------
     (n_dof_nodes, k) ndarray
     """
-    from ..stokes.assembly import assemble_matrix, cell_moments
+    from ..fem.sparse import assemble_matrix
+    from ..stokes.assembly import cell_moments
     from ..stokes.linsolve import factorize
 
     nodes = disc.mesh.cell_dof_nodes

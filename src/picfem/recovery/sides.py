@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .base import register, stress_components_qp
-from .nodal import nodal_average_values
+from ..fem.nodal import nodal_average_values
 
 if TYPE_CHECKING:
     from ..stokes.solve import StokesSolution

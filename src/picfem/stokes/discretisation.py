@@ -154,12 +154,12 @@ class Discretisation:
         return {}
 
     def velocity_pattern(self, free: np.ndarray):
-        """The :class:`~picfem.stokes.assembly.MatrixPattern` of the free velocity block (upper triangle).
+        """The :class:`~picfem.fem.sparse.MatrixPattern` of the free velocity block (upper triangle).
 
         Kept for the last few sets of free unknowns, so that runs on one
         discretisation assemble with one ``bincount``.
         """
-        from .assembly import matrix_pattern
+        from ..fem.sparse import matrix_pattern
 
         key = _free_key(free)
         pattern = self._patterns.pop(key, None)
@@ -176,7 +176,7 @@ class Discretisation:
         solve), summed at once without building a pattern: the same matrix and structure either way.
         """
         if one_off and _free_key(free) not in self._patterns:
-            from .assembly import assemble_kept
+            from ..fem.sparse import assemble_kept
 
             return assemble_kept(self.velocity_dofs, local, self.n_velocity_dofs, free, upper=True)
         return self.velocity_pattern(free).assemble(local)

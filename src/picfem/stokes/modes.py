@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .assembly import assemble_vector
+from ..fem.sparse import assemble_vector
 
 __all__ = ["PressureMode", "find_pressure_modes", "mode_components", "check_volume_conserved",
            "IncompatibleBoundaryError", "KERNEL_TOL", "FLUX_TOL"]

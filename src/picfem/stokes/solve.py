@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..fem.mapping import gradient, jacobian
+from ..fem.sparse import assemble_vector
 from .assembly import (
-    assemble_vector,
     divergence_local,
     load_local,
     pressure_mass_local,

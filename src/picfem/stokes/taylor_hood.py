@@ -24,8 +24,8 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from .assembly import (assemble_matrix, assemble_vector, divergence_local, load_local, pressure_mass_local,
-                       viscous_local)
+from ..fem.sparse import assemble_matrix, assemble_vector
+from .assembly import divergence_local, load_local, pressure_mass_local, viscous_local
 from .bc import constrained_dofs
 from .discretisation import Discretisation
 from .linsolve import SingularSystemError, factorize, symmetric_matvec

@@ -18,7 +18,7 @@ import logging
 
 import numpy as np
 
-from ..recovery.nodal import nodal_average_values
+from ..fem.nodal import nodal_average_values
 from .direct import direct
 from .registry import SchemeSpec, register_scheme
 

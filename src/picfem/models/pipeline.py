@@ -1,0 +1,269 @@
+"""One solve, step by step: the pipeline that a single run, a study and every time step of an evolution share.
+
+    prepare (RunContext)  ->  place (Fitted moves the mesh onto the particles' interface)
+                          ->  project (the scheme's viscosity at the quadrature points, averaged)
+                          ->  solve   ->  recover  ->  measure
+
+:class:`Pipeline` holds what one scheme needs (its name and options, the averaging, the solver and
+the pressure normalisation) and does the first three steps; :func:`picfem.models.run_recoveries`
+recovers and measures what it solved, :func:`picfem.evolve.evolve` adds what time adds (advection,
+population control, history, checkpoints) around the same :meth:`Pipeline.solve`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..measures.errors import ErrorEvaluator
+from ..stokes import solve_stokes
+from ..viscosity import project_viscosity, resolve_scheme
+from ..viscosity.averaging import average_viscosity
+from .base import Problem
+
+__all__ = ["Pipeline", "Placement", "Solved", "check_names", "pressure_normalisation_for"]
+
+log = logging.getLogger(__name__)
+
+
+def check_names(viscosity: str, recovery: str = "nodal", averaging: str = "none"):
+    """The viscosity scheme's spec, after checking the scheme, recovery and averaging names.
+
+    Raises
+    ------
+    ValueError
+        For a name that is none of the known ones (listing them).
+    """
+    from ..recovery import recovery_names
+    from ..viscosity.averaging import AVERAGING
+
+    spec, _ = resolve_scheme(viscosity)
+    if recovery not in recovery_names():
+        raise ValueError(f"unknown recovery {recovery!r}; expected one of {recovery_names()}")
+    if averaging not in AVERAGING:
+        raise ValueError(f"unknown averaging {averaging!r}; expected one of {list(AVERAGING)}")
+    return spec
+
+
+def pressure_normalisation_for(problem: Problem, how: str | None) -> str | bool:
+    """The solve's normalisation: ``how`` (default ``volume``) where the model leaves a constant free, else ``False``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name, or a normalisation asked of a model whose boundaries fix the pressure.
+    """
+    from ..stokes.pressure import NORMALISATIONS
+
+    if how is not None and how not in NORMALISATIONS:
+        raise ValueError(f"unknown pressure normalisation {how!r}; expected one of {list(NORMALISATIONS)}")
+    if not problem.normalise_pressure:
+        if how is not None:
+            raise ValueError(f"model {problem.model!r} fixes the pressure through its boundaries: "
+                             f"there is no constant for pressure normalisation {how!r} to fix")
+        return False
+    return how or "volume"
+
+
+def _check_sigma(sigma):
+    if sigma is None:
+        return None
+    try:
+        sigma = float(sigma)
+    except ValueError:
+        sigma = float("nan")
+    if not (np.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"Fitted's sigma (the smoothing width, in cells) must be a positive number, got {sigma!r}")
+    return sigma
+
+
+@dataclass(eq=False)
+class Placement:
+    """Where a scheme solves: the problem, discretisation and swarm on the mesh it solves on.
+
+    Attributes
+    ----------
+    problem : Problem
+        On the moved mesh where ``Fitted`` moved it, else the model's own.
+    disc : Discretisation
+    swarm : Swarm or None
+        Located in that mesh (``None`` for a scheme without particles).
+    fit : MeshFit or None
+        The mesh's fit to the particles' interface (``Fitted`` only, and only where it moved a node).
+    """
+
+    problem: Problem
+    disc: object
+    swarm: object
+    fit: object = None
+
+    def error_evaluator(self, ctx):
+        """A callable building the error rule of the mesh solved on (``None`` without an exact solution).
+
+        On the unmoved mesh it is the context's (built once, shared by the runs of one instance); on a
+        fitted mesh each point is measured against its own side's formula where the exact solution has
+        material regions.
+        """
+        if self.fit is None:
+            return ctx.error_evaluator
+        problem = self.problem
+        if problem.exact is None:
+            return lambda: None
+        regions = self.fit.cell_material if getattr(problem.exact, "has_regions", False) else None
+        return functools.partial(ErrorEvaluator, problem.mesh, problem.exact, ctx.error_rule,
+                                 refine=problem.viscosity_at is None, cell_region=regions)
+
+
+@dataclass(eq=False)
+class Solved:
+    """What one solve made: a run's, or a time step's.
+
+    Attributes
+    ----------
+    placement : Placement
+    eta_qp : (n_cells, n_qp) ndarray
+        The viscosity the solve used.
+    solution : StokesSolution
+    timings : dict
+        Seconds: ``project`` (the scheme and its averaging), and the solve's own.
+    """
+
+    placement: Placement
+    eta_qp: np.ndarray
+    solution: object
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def n_mixed_cells(self) -> int:
+        """Cells the interface still crosses: left cut by the fit, mixing particles, or seeing two viscosities."""
+        pl = self.placement
+        if pl.fit is not None:
+            return int(len(pl.fit.cut_cells))
+        if pl.swarm is not None:
+            return int(pl.swarm.mixed_cells().sum())
+        return int(np.count_nonzero(self.eta_qp.min(axis=1) != self.eta_qp.max(axis=1)))
+
+
+class Pipeline:
+    """One viscosity scheme, with its options, on one prepared model instance (a :class:`RunContext`).
+
+    Parameters
+    ----------
+    ctx : RunContext
+    viscosity : str
+        The pre-processing scheme, by the paper's name.
+    scheme_options : dict, optional
+        The scheme's options (``sigma`` for Fitted, ...).
+    averaging : str
+        Cell-wise averaging of the scheme's viscosity (ASPECT's material averaging).
+    solver : str
+        Linear solver back-end.
+    pressure_normalisation : str, optional
+        As for :func:`picfem.models.run_model`.
+    one_off : bool
+        The only solve on this discretisation (a single run): assembled and factorised the quicker way.
+    """
+
+    def __init__(self, ctx, *, viscosity: str = "exact", scheme_options: dict | None = None,
+                 averaging: str = "none", solver: str = "auto", pressure_normalisation: str | None = None,
+                 one_off: bool = False):
+        self.ctx = ctx
+        self.viscosity = viscosity
+        self.spec = check_names(viscosity, averaging=averaging)
+        self.averaging = averaging
+        self.solver = solver
+        self.one_off = one_off
+        self.how = pressure_normalisation_for(ctx.problem, pressure_normalisation)
+        options = dict(scheme_options or {})
+        if self.spec.moves_mesh:
+            if "fit" in options:
+                raise ValueError(f"viscosity scheme {viscosity!r} has no option 'fit'; its options: ['sigma']")
+            self.sigma = _check_sigma(options.get("sigma"))
+        self.scheme_options = options
+
+    @property
+    def moves_mesh(self) -> bool:
+        return self.spec.moves_mesh
+
+    @property
+    def needs_particles(self) -> bool:
+        return self.spec.needs_particles
+
+    def place(self, swarm=None) -> Placement:
+        """Where this scheme solves: the model's mesh, or for ``Fitted`` the mesh moved onto ``swarm``'s interface.
+
+        ``swarm`` defaults to the context's (made on first use) where the scheme needs particles.
+        """
+        ctx = self.ctx
+        if swarm is None and self.spec.needs_particles:
+            swarm = ctx.swarm()
+        placement = Placement(ctx.problem, ctx.disc, swarm)
+        if self.spec.moves_mesh:
+            placement = _fit_to_particles(placement, sigma=self.sigma)
+        return placement
+
+    def body_force_qp(self, placement: Placement) -> np.ndarray | None:
+        """``f`` at the quadrature points of the mesh solved on, from the model's geometry."""
+        problem, disc = placement.problem, placement.disc
+        if problem.body_force is None:
+            return None
+        return problem.body_force(disc.qp.x.reshape(-1, 2)).reshape(disc.mesh.n_cells, disc.n_qp, 2)
+
+    def project(self, placement: Placement) -> np.ndarray:
+        """The scheme's viscosity at the quadrature points of the placement, averaged as asked."""
+        options = {**self.scheme_options, "fit": placement.fit} if self.spec.moves_mesh else self.scheme_options
+        eta_qp = project_viscosity(self.viscosity, placement.disc, placement.problem, placement.swarm, **options)
+        if self.averaging != "none":
+            eta_qp = average_viscosity(eta_qp, placement.disc, self.averaging)
+        return eta_qp
+
+    def solve(self, placement: Placement, *, body_force_qp=None) -> Solved:
+        """Project and solve on ``placement``; ``body_force_qp`` replaces the model's own (a time step's densities).
+
+        Raises
+        ------
+        SolveNotConvergedError, IncompatibleBoundaryError
+            When the solve fails (see :data:`picfem.models.run.FAILURES`).
+        """
+        t0 = time.perf_counter()
+        eta_qp = self.project(placement)
+        t1 = time.perf_counter()
+        f_qp = self.body_force_qp(placement) if body_force_qp is None else body_force_qp
+        sol = solve_stokes(placement.disc, eta_qp, placement.problem.bcs, body_force_qp=f_qp, solver=self.solver,
+                           normalise_pressure=self.how, one_off=self.one_off)
+        return Solved(placement, eta_qp, sol, {"project": t1 - t0, **sol.timings})
+
+
+def _fit_to_particles(placement: Placement, *, sigma=None) -> Placement:
+    """The placement on the mesh fitted to the swarm's interface.
+
+    No mixed cell (the mesh follows the interface already): the unmoved mesh. A fit that fails, or that
+    moves no node: a logged warning, and the unmoved mesh (``Fitted`` is then ``Direct``).
+    """
+    from ..mesh.fit import InterfaceFitError, fit_mesh_to_particles
+    from ..particles.swarm import relocate_swarm
+
+    problem, disc, swarm = placement.problem, placement.disc, placement.swarm
+    if not swarm.mixed_cells().any():  # the mesh follows the interface already: nothing to move
+        return placement
+    try:
+        area = disc.qp.dV.sum(axis=1)  # each particle stands for its cell's area over its cell's particles
+        weights = (area / np.maximum(swarm.counts, 1))[swarm.cell]
+        fit = fit_mesh_to_particles(problem.mesh, swarm.positions, swarm.material, weights=weights, cell=swarm.cell,
+                                    sigma=sigma)
+    except InterfaceFitError as exc:
+        log.warning("%s: Fitted falls back to Direct on the unmoved mesh", exc)
+        return placement
+    if fit.n_moved == 0:  # mixed cells, yet nothing could move: Direct on the unmoved mesh
+        log.warning("Fitted moved no node although %d cell(s) mix materials (an interface thinner than its smoothing, "
+                    "or a fit that would fold a cell): Fitted falls back to Direct on the unmoved mesh",
+                    int(swarm.mixed_cells().sum()))
+        return placement
+    mesh = fit.mesh
+    return Placement(dataclasses.replace(problem, mesh=mesh), disc.on_moved_mesh(mesh), relocate_swarm(swarm, mesh),
+                     fit)
