@@ -108,7 +108,7 @@ def test_a_one_off_assembly_builds_no_pattern_and_gives_the_same_matrix():
 
 def test_matrix_free_residuals_give_the_same_solution(monkeypatch):
     from picfem.models import run_model
-    from picfem.stokes import solve as S
+    from picfem.stokes import augmented as S
     from picfem.stokes.assembly import viscous_apply, viscous_local
 
     a = run_model("solcx", element="Q2", n=6, param=0.35, viscosity="Direct")

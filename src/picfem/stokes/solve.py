@@ -1,54 +1,32 @@
-"""The Stokes solve: augmented Lagrangian with one direct factorisation (Q1, Q2).
+"""The Stokes solve: its inputs checked, the element pair's solver called, the pressure normalised.
 
-Q2-Q1's continuous pressure is solved as a saddle point instead
-(:mod:`picfem.stokes.taylor_hood`). The pressure spaces of Q1 and Q2 (dQ0, dPc1) are discontinuous, so the penalty term
-``lambda B^T M_p^{-1} B`` is assembled cell by cell (``lambda`` proportional
-to each cell's viscosity). The augmented system has the same saddle point as
-the original one. One factorisation of ``A = K + lambda B^T M_p^{-1} B``
-serves a conjugate-gradient iteration on the pressure Schur complement
-``B A^{-1} B^T``, preconditioned by ``lambda M_p^{-1}`` (the iterated-penalty
-update, accelerated), which drives the divergence to rounding: the answer is
-the exact discrete saddle point, with no penalty error left.
+Q1/dQ0 and Q2/dPc1 (discontinuous pressure) are solved by an augmented Lagrangian with one direct
+factorisation (:mod:`picfem.stokes.augmented`): the answer is the exact discrete saddle point, with no
+penalty error left. Q2-Q1's continuous pressure is solved as a saddle point
+(:mod:`picfem.stokes.taylor_hood`). Either way a solve that does not reach its tolerance raises.
 """
 
 from __future__ import annotations
 
-import logging
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..fem.mapping import gradient, jacobian
-from ..fem.sparse import assemble_vector
-from .assembly import (
-    divergence_local,
-    load_local,
-    pressure_mass_local,
-    viscous_apply,
-    viscous_local,
-)
-from .bc import constrained_dofs
+from ..fem.mapping import gradient
+from .augmented import solve_augmented
 from .discretisation import Discretisation
 from .errors import SolveNotConvergedError
-from .linsolve import SingularSystemError, factorize, symmetric_matvec
-from .norms import data_velocity, divergence_scale
-from .modes import check_volume_conserved, find_pressure_modes, mode_components
 from .pressure import NORMALISATIONS, pressure_mean
 from .pressure import normalise_pressure as normalise
 from .taylor_hood import solve_taylor_hood
 
 __all__ = ["StokesSolution", "solve_stokes", "check_viscosity", "CONVERGED_DIVERGENCE"]
 
-log = logging.getLogger(__name__)
 
 #: A solve whose relative divergence residual stays at or above this (or the ``tol`` asked for, if larger) has
 #: failed: :class:`~picfem.stokes.errors.SolveNotConvergedError`, never a result.
 CONVERGED_DIVERGENCE = 1e-9
-
-#: Cell matrices up to this size are kept for the residuals (above it, K u is applied cell by cell).
-KEEP_CELL_MATRICES_BYTES = 256 * 2**20
-
 
 def check_viscosity(eta_qp: np.ndarray, shape: tuple[int, int], name: str = "eta_qp") -> np.ndarray:
     """Return ``eta_qp`` as a float array after checking its shape and values.
@@ -69,22 +47,6 @@ def check_viscosity(eta_qp: np.ndarray, shape: tuple[int, int], name: str = "eta
             f"first {eta[c, q]!r} at cell {c}, quadrature point {q}"
         )
     return eta
-
-
-def _aspect_ratio(disc: Discretisation) -> np.ndarray:
-    """(n_cells,) ratio of the longer to the shorter side, from the Jacobian at the quadrature points.
-
-    The inf-sup constant of thin cells is small, so the penalty there grows
-    with the aspect ratio to keep the pressure iteration short.
-    """
-    mesh = disc.mesh
-    coords = mesh.cell_coords[:1] if mesh.uniform_cells else mesh.cell_coords  # translates: one cell says it
-    J = jacobian(coords, mesh.element.gradients(disc.quadrature.points))
-    # singular values of 2 x 2 matrices: s1^2 + s2^2 = |J|_F^2, s1 s2 = |det J|
-    fro = (J**2).sum(axis=(-1, -2))
-    det = np.abs(J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0])
-    s1_sq = 0.5 * (fro + np.sqrt(np.maximum(fro**2 - 4 * det**2, 0.0)))
-    return np.broadcast_to((s1_sq / det).max(axis=1), (mesh.n_cells,))
 
 
 @dataclass
@@ -259,192 +221,13 @@ def solve_stokes(
         return StokesSolution(disc=disc, velocity=u.reshape(-1, 2), pressure=p, eta_qp=eta, div_residual=div_res,
                               iterations=steps, timings=timings, pressure_nodes=p_nodes, pressure_modes=modes)
 
-    dofs = disc.velocity_dofs
-    n = disc.n_velocity_dofs
-    A_local = viscous_local(disc, eta)
-    # the unpenalised cell matrices, for the residuals; on big meshes they are
-    # gigabytes, and K u is applied cell by cell from the strain rate instead
-    K = A_local.copy() if A_local.nbytes <= KEEP_CELL_MATRICES_BYTES else None
-    B = divergence_local(disc)
-    Mp = pressure_mass_local(disc)
-    Mp_inv = np.linalg.inv(Mp)
-    lam = penalty * eta.max(axis=1) * _aspect_ratio(disc)
-    F = np.zeros(n) if f_qp is None else assemble_vector(dofs, load_local(disc, f_qp), n)
-
-    fixed, fixed_val = constrained_dofs(mesh, bcs)
-    free = np.ones(n, dtype=bool)
-    free[fixed] = False
-    modes = find_pressure_modes(disc, B, free)
-    # the upper triangle of the free block, through the pattern kept on disc
-    penalty_local = B.transpose(0, 2, 1) @ (Mp_inv @ B)
-    penalty_local *= lam[:, None, None]
-    A_local += penalty_local
-    del penalty_local
-    A_ff = disc.assemble_velocity(free, A_local, one_off=one_off)
-    del A_local
-    t1 = time.perf_counter()
-
-    try:
-        factor = factorize(A_ff, solver, upper=True, one_off=one_off, ordering=disc.velocity_ordering(free))
-    except SingularSystemError as exc:
-        raise SingularSystemError(f"{exc}; the Stokes system is singular - are enough velocities prescribed?") from exc
-
-    def scatter(local):  # cell vectors (c, m) -> global velocity vector
-        return assemble_vector(dofs, local, n)
-
-    def Bu(uvec):  # (c, n_p): -int q div u per cell
-        return (B @ uvec[dofs][:, :, None])[:, :, 0]
-
-    def Bt(q):  # B^T q on the free unknowns
-        return scatter((q[:, None, :] @ B)[:, 0, :])[free]
-
-    def Mp_apply(r):
-        return (Mp_inv @ r[:, :, None])[:, :, 0]
-
-    checked = []
-
-    def back_solve(rhs):
-        x = factor.solve(rhs)
-        if not np.all(np.isfinite(x)):
-            raise SingularSystemError(
-                "the linear solve returned non-finite values; the Stokes system is singular - "
-                "are enough velocities prescribed?"
-            )
-        if not checked:  # a singular matrix factorises, but its solve leaves a large residual
-            rel = np.linalg.norm(symmetric_matvec(A_ff, x) - rhs) / max(np.linalg.norm(rhs), 1e-300)
-            if not rel < 1e-6:
-                raise SingularSystemError(
-                    f"the linear solve left a relative residual of {rel:.2e}; the Stokes system is "
-                    "singular or too ill-conditioned - are enough velocities prescribed?"
-                )
-            checked.append(rel)
-        return x
-
-    def correction(r_mom, r_div, stop):
-        """Solve K du + B^T dp = r_mom, B du = -r_div on the free unknowns.
-
-        Conjugate gradients on the Schur complement S = B A^-1 B^T of the
-        augmented system, preconditioned by lam M_p^-1: the iterated-penalty
-        update accelerated, one back-solve per iteration. ``stop(du)`` says
-        whether the divergence is small enough.
-        """
-        du = np.zeros(n)
-        du[free] = back_solve(r_mom - Bt(lam[:, None] * Mp_apply(r_div)))
-        dp = np.zeros_like(r_div)
-        r = Bu(du) + r_div  # continuity residual of du; CG drives it to zero
-        z = lam[:, None] * Mp_apply(r)
-        d = z.copy()
-        rz = float(np.einsum("cm,cm->", r, z))
-        it, since_best, restarts = 0, 0, 0
-        done, best = stop(du)
-        while not done and it < max_iterations and restarts < 4:
-            it += 1
-            w = np.zeros(n)
-            w[free] = back_solve(Bt(d))  # A^-1 B^T d
-            q = Bu(w)  # S d
-            dq = float(np.einsum("cm,cm->", d, q))
-            if dq <= 0:
-                break  # what is left lies in the null space of S
-            alpha = rz / dq
-            dp += alpha * d
-            du -= alpha * w
-            r -= alpha * q
-            done, res = stop(du)
-            log.debug("Stokes CG iteration %d: divergence residual %.3e", it, res)
-            best, since_best = (res, 0) if res < 0.5 * best else (best, since_best + 1)
-            z = lam[:, None] * Mp_apply(r)
-            rz_new = float(np.einsum("cm,cm->", r, z))
-            if since_best >= 25:
-                # rounding has cost the directions their conjugacy: restart from the
-                # true residual, a few times at most
-                r = Bu(du) + r_div
-                z = lam[:, None] * Mp_apply(r)
-                rz_new = float(np.einsum("cm,cm->", r, z))
-                d, since_best, restarts = z.copy(), 0, restarts + 1
-            else:
-                d = z + (rz_new / rz) * d
-            rz = rz_new
-        # A du + B^T dp = rhs means K du + B^T (dp + W rho) = r_mom exactly, rho the
-        # continuity residual: the multiplier that goes with du is dp + W rho
-        dp += lam[:, None] * Mp_apply(Bu(du) + r_div)
-        return du, dp, it
-
-    u = np.zeros(n)
-    u[fixed] = fixed_val
-    p = np.zeros((n_cells, disc.n_p))
-    # the divergence the modes make unreachable is the target instead of zero (B u = d)
-    d, mode_report, mode_parts = mode_components(modes, Bu(u), Mp, (np.abs(B) @ np.abs(u[dofs])[:, :, None])[:, :, 0])
-    check_volume_conserved(mode_report)
-
-    def Bu_target(uvec):
-        return Bu(uvec) - d
-
-    def momentum_residual():  # F - K u - B^T p, free unknowns, with the unpenalised K
-        Ku = viscous_apply(disc, eta, u[dofs]) if K is None else (K @ u[dofs][:, :, None])[:, :, 0]
-        return (F - scatter(Ku + (p[:, None, :] @ B)[:, 0, :]))[free]
-
-    grad_norm = None
-
-    def divergence(uvec):  # (below tol?, ||P div u|| / divergence_scale), the scale fixed by the first call
-        nonlocal grad_norm
-        if grad_norm is None:
-            grad_norm = divergence_scale(disc, uvec, data_velocity(disc, fixed_val, f_qp, eta))
-        r = Bu_target(uvec)
-        res = np.sqrt(max(float(np.einsum("cm,cm->", r, Mp_apply(r))), 0.0)) / grad_norm
-        return res < tol, res
-
-    def stop_from(u0):
-        return lambda du: divergence(u0 + du)
-
-    div_res = np.inf
-    total_it = 0
-    prev_mom = np.inf
-    # outer iterative refinement on the true saddle-point residuals recovers the
-    # digits that the penalty's conditioning costs each inner solve; it stops
-    # below 1e-12, about this system's rounding floor (a few 1e-13 on SolCx),
-    # or once a round gains less than a factor 10
-    r_mom = momentum_residual()
-    scale = max(np.linalg.norm(F[free]), np.linalg.norm(r_mom), 1e-300)  # one scale, so that rounds compare
-    for outer in range(4):
-        r_div = Bu_target(u)
-        stop = stop_from(u.copy())
-        du, dp, it = correction(r_mom, r_div, stop)
-        total_it += it
-        u += du
-        p += dp
-        _, div_res = divergence(u)
-        r_mom = momentum_residual()  # the next round's right-hand side
-        mom = np.linalg.norm(r_mom) / scale
-        log.debug("Stokes refinement %d: momentum residual %.2e, divergence residual %.2e", outer, mom, div_res)
-        if div_res < max(tol, 1e-12) and (mom < 1e-12 or mom > 0.1 * prev_mom):
-            break
-        prev_mom = mom
-    it = total_it
-    factor_timings = factor.timings
-    factor.release()  # the factor is the largest thing in memory: gone before anything else is made
-    del factor
-    _check_converged(div_res, tol, it)
-    for mode, entry, part in zip(modes, mode_report, mode_parts):
-        entry["removed_divergence"] = float(np.sqrt(max(float(np.einsum("cm,cm->", part, Mp_apply(part))), 0.0)))
-        entry["removed_divergence"] /= grad_norm
-        if mode.name != "constant":  # the pressure along it is arbitrary: the one orthogonal to it is reported
-            Mq = (Mp @ mode.q[:, :, None])[:, :, 0]
-            p = p - (float(np.einsum("cm,cm->", p, Mq)) / float(np.einsum("cm,cm->", mode.q, Mq))) * mode.q
-            log.info("Stokes: the %s pressure mode's share of the boundary data (%.2e) removed", mode.name,
-                     entry["fraction"])
+    u, p, div_res, it, timings, mode_report = solve_augmented(
+        disc, eta, bcs, f_qp, solver=solver, penalty=penalty, tol=tol, max_iterations=max_iterations,
+        one_off=one_off, started=t0, check_converged=_check_converged)
     if how:
         p = normalise(disc, p, how)
-    t2 = time.perf_counter()
-    return StokesSolution(
-        disc=disc,
-        velocity=u.reshape(-1, 2),
-        pressure=p,
-        eta_qp=eta,
-        div_residual=float(div_res),
-        iterations=it,
-        timings={"assemble": t1 - t0, "solve": t2 - t1, **factor_timings},
-        pressure_modes=mode_report,
-    )
+    return StokesSolution(disc=disc, velocity=u.reshape(-1, 2), pressure=p, eta_qp=eta, div_residual=float(div_res),
+                          iterations=it, timings=timings, pressure_modes=mode_report)
 
 
 def _check_converged(div_res: float, tol: float, iterations: int) -> None:
