@@ -85,35 +85,30 @@ def _scheme_options(args) -> dict:
 
 
 def _model_options(args) -> dict:
-    opts = {}
-    if getattr(args, "reference", False):
-        if args.model != "shear-zone":
-            raise ValueError("--reference applies to the shear-zone model only")
-        opts["reference"] = True
-    if getattr(args, "faults", None):
-        if args.model != "fault-network":
-            raise ValueError("--faults applies to the fault-network model only")
-        opts["faults"] = args.faults
-    if getattr(args, "contrast", None) is not None:
-        if not args.model.startswith("inclusion"):
-            raise ValueError("--contrast applies to the inclusion models only")
-        opts["contrast"] = args.contrast
-    geo = {"geometry": args.geometry, "box": args.box, "background": args.background,
-           "gravity": args.gravity} if hasattr(args, "geometry") else {}
-    sides = {s: getattr(args, f"bc_{s}") for s in ("left", "right", "bottom", "top")
-             if getattr(args, f"bc_{s}", None) is not None}
-    given = [k for k, v in geo.items() if v is not None] + [f"bc-{s}" for s in sides]
-    if given and args.model != "geometry":
-        raise ValueError(f"--{given[0]} applies to the geometry model only")
-    if args.model == "geometry":
-        opts.update({k: v for k, v in geo.items() if v is not None})
-        if sides:
-            opts["boundary"] = sides
-    for flag, key in (("solkz_B", "B"), ("solkz_kz", "k_z")):
-        if getattr(args, flag, None) is not None:
-            if args.model != "solkz":
-                raise ValueError(f"--{flag.replace('_', '-')} applies to the solkz model only")
-            opts[key] = getattr(args, flag)
+    """The model's own options from the command line, as its registry entry names them (``ModelSpec.options``).
+
+    An option that another model takes but this one does not is an error naming the models it applies to.
+    """
+    from .models.base import MODELS, get_model
+
+    spec = get_model(args.model)
+    takers: dict = {}
+    for other in MODELS.values():
+        for dest in other.options:
+            takers.setdefault(dest, []).append(other.name)
+    opts: dict = {}
+    for dest, models in takers.items():
+        value = getattr(args, dest, None)
+        if value is None or value is False:
+            continue
+        if dest not in spec.options:
+            flag = "--" + dest.replace("_", "-")
+            raise ValueError(f"{flag} applies to the {', '.join(models)} model{'s' if len(models) > 1 else ''} only")
+        outer, _, inner = spec.options[dest].partition(".")
+        if inner:
+            opts.setdefault(outer, {})[inner] = value
+        else:
+            opts[outer] = value
     return opts
 
 
@@ -307,10 +302,6 @@ def cmd_evolve(args) -> int:
                               integrator=args.integrator, min_ppc=args.min_ppc, max_ppc=args.max_ppc,
                               every=args.every, checkpoint_every=args.checkpoint_every, max_dt=args.max_dt)
     opts = _model_options(args)
-    if args.viscosity_ratio is not None:
-        if args.model != "rayleigh-taylor":
-            raise ValueError("--viscosity-ratio applies to the rayleigh-taylor model only")
-        opts["viscosity_ratio"] = args.viscosity_ratio
     from .models.run import FAILURES
 
     try:
@@ -581,6 +572,7 @@ def cmd_study_reference(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``picfem`` command's parser: ``run``, ``evolve``, ``schemes``, ``study``, ``compare`` and ``plot``."""
     from . import __version__
 
     parser = argparse.ArgumentParser(
@@ -590,9 +582,23 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"picfem {__version__}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="log more (-v info, -vv debug)")
     sub = parser.add_subparsers(dest="command", required=True)
+    _add_run_parser(sub)
+    _add_evolve_parser(sub)
+    p = sub.add_parser("schemes", help="list the viscosity and stress-recovery schemes")
+    p.set_defaults(func=cmd_schemes)
+    _add_study_parsers(sub)
+    _add_compare_parser(sub)
+    _add_plot_parsers(sub)
+    return parser
+
+
+def _add_run_parser(sub) -> None:
     p = sub.add_parser("run", help="run one model and report its errors")
     _add_run_args(p)
     p.set_defaults(func=cmd_run)
+
+
+def _add_evolve_parser(sub) -> None:
     p = sub.add_parser("evolve", help="run a model forward in time: advect particles, buoyancy, checkpoints")
     _add_run_args(p)
     p.set_defaults(viscosity="Direct")
@@ -614,31 +620,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--viscosity-ratio", type=float, default=None,
                    help="rayleigh-taylor: the upper layer's viscosity over the lower's (default 1)")
     p.set_defaults(func=cmd_evolve)
-    p = sub.add_parser("schemes", help="list the viscosity and stress-recovery schemes")
-    p.set_defaults(func=cmd_schemes)
 
+
+def _add_table_args(p, *, recovery_help: str) -> None:
+    """The options table-a1 and beyond share, besides the study's own."""
+    p.add_argument("--elements", type=_csv_list, default=None,
+                   help="element pairs, comma-separated: Q1, Q2, Q2-Q1 (default Q1,Q2, the paper's)")
+    p.add_argument("--averaging", default="none",
+                   help="cell-wise viscosity averaging applied to every method (default none; see picfem run --help)")
+    p.add_argument("--methods", type=_csv_list, default=None, help="viscosity schemes (default: the 11 of Table A1)")
+    p.add_argument("--recovery", default="nodal", help=recovery_help)
+    p.add_argument("--ppc", type=_positive_int, default=32, help="particles per cell (default 32)")
+
+
+def _add_study_parsers(sub) -> None:
     study = sub.add_parser("study", help="ensemble convergence studies (resumable, parallel)")
     ssub = study.add_subparsers(dest="study", required=True)
     p = ssub.add_parser("table-a1", help="the paper's Table A1: every model, element and method")
     _add_study_args(p)
     p.add_argument("--models", type=_csv_list, default=None, help="models, comma-separated (default: all three)")
-    p.add_argument("--elements", type=_csv_list, default=None,
-                   help="element pairs, comma-separated: Q1, Q2, Q2-Q1 (default Q1,Q2, the paper's)")
-    p.add_argument("--averaging", default="none",
-                   help="cell-wise viscosity averaging applied to every method (default none; see picfem run --help)")
-    p.add_argument("--methods", type=_csv_list, default=None, help="viscosity schemes (default: the 11 of Table A1)")
-    p.add_argument("--recovery", default="nodal", help="stress recovery (default nodal, as in Table A1)")
-    p.add_argument("--ppc", type=_positive_int, default=32, help="particles per cell (default 32)")
+    _add_table_args(p, recovery_help="stress recovery (default nodal, as in Table A1)")
     p.set_defaults(func=cmd_study_table)
     p = ssub.add_parser("beyond", help="Table A1's methods on the strong and weak inclusion and SolKz")
     _add_study_args(p)
-    p.add_argument("--elements", type=_csv_list, default=None,
-                   help="element pairs, comma-separated: Q1, Q2, Q2-Q1 (default Q1,Q2, the paper's)")
-    p.add_argument("--averaging", default="none",
-                   help="cell-wise viscosity averaging applied to every method (default none; see picfem run --help)")
-    p.add_argument("--methods", type=_csv_list, default=None, help="viscosity schemes (default: the 11 of Table A1)")
-    p.add_argument("--recovery", default="nodal", help="stress recovery (default nodal)")
-    p.add_argument("--ppc", type=_positive_int, default=32, help="particles per cell (default 32)")
+    _add_table_args(p, recovery_help="stress recovery (default nodal)")
     p.set_defaults(func=cmd_study_beyond)
     p = ssub.add_parser("convergence", help="one model's convergence for chosen schemes")
     p.add_argument("model")
@@ -653,7 +658,6 @@ def build_parser() -> argparse.ArgumentParser:
         p = ssub.add_parser(name, help=text)
         _add_study_args(p)
         p.set_defaults(func=cmd_study_named)
-
     for name, text in (("fault-network", "Direct, Node, Element, Gauss-Hm2, Fitted at 400x200 and Direct at 800x400 "
                                           "against a 1600x800 reference (paper Fig. 17)"),
                        ("shear-zone", "Direct, Node, Element, Gauss-Hm2, Fitted against the aligned, refined "
@@ -668,6 +672,8 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--faults", default=None, help="GeoJSON fault traces (default: the shipped example)")
         p.set_defaults(func=cmd_study_reference)
 
+
+def _add_compare_parser(sub) -> None:
     p = sub.add_parser("compare", help="differences of runs from a reference run (maps, histograms, numbers)")
     p.add_argument("results", help="folder of runs written by 'picfem run ... --out'")
     p.add_argument("--reference", required=True, help="the reference's folder (one run) or its .json file")
@@ -678,6 +684,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-figures", action="store_true")
     p.set_defaults(func=cmd_compare)
 
+
+def _add_plot_parsers(sub) -> None:
     plot = sub.add_parser("plot", help="figures from a result store or a single run")
     psub = plot.add_subparsers(dest="plot", required=True)
     p = psub.add_parser("convergence", help="mean error against h with ensemble ranges (Fig. 3-5 style)")
@@ -696,7 +704,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--strain-rates", action="store_true", help="add the exact strain-rate components (Fig. 13)")
     p.add_argument("--output", default=None, help="file stem (.png and .svg are written)")
     p.set_defaults(func=cmd_plot_error_map)
-    return parser
 
 
 def main(argv=None) -> int:

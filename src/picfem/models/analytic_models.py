@@ -221,8 +221,11 @@ def inclusion_weak(element: str = "Q1", n: int = 33, delta: float | None = 0.5, 
 
 
 register_model(ModelSpec("inclusion", inclusion, "delta", 0.5,
-                         "circular inclusion in pure shear, strong: contrast 1e3 (--contrast)", _DEFAULT_N))
+                         "circular inclusion in pure shear, strong: contrast 1e3 (--contrast)", _DEFAULT_N,
+                         {"contrast": "contrast"}))
 register_model(ModelSpec("inclusion-weak", inclusion_weak, "delta", 0.5,
-                         "circular inclusion in pure shear, weak: contrast 1e-3 (--contrast)", _DEFAULT_N))
+                         "circular inclusion in pure shear, weak: contrast 1e-3 (--contrast)", _DEFAULT_N,
+                         {"contrast": "contrast"}))
 register_model(ModelSpec("solkz", solkz, None, None,
-                         "SolKz: smooth viscosity exp(2By), contrast 1e6, free slip (no interface)", _DEFAULT_N))
+                         "SolKz: smooth viscosity exp(2By), contrast 1e6, free slip (no interface)", _DEFAULT_N,
+                         {"solkz_B": "B", "solkz_kz": "k_z"}))

@@ -98,6 +98,10 @@ class ModelSpec:
     description : str
     default_n : dict
         Default ``n`` per element.
+    options : dict
+        The model's own command-line options: the option's name as argparse keeps it (``contrast``,
+        ``bc_left``) to the builder's keyword (``contrast``; ``boundary.left`` for an entry of a dict).
+        Every other model's option given to this model is an error.
     """
 
     name: str
@@ -106,6 +110,7 @@ class ModelSpec:
     param_default: float | None
     description: str
     default_n: dict
+    options: dict = field(default_factory=dict)
 
 
 MODELS: dict[str, ModelSpec] = {}

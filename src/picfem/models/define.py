@@ -210,7 +210,7 @@ def define_model(
 
 
 def register(name: str, build: Callable, *, param: str | None = None, param_default: float | None = None,
-             description: str = "", default_n=None) -> ModelSpec:
+             description: str = "", default_n=None, options: dict | None = None) -> ModelSpec:
     """Give a model a name, for ``picfem run NAME``, :func:`~picfem.models.run_model` and the studies.
 
     Parameters
@@ -222,6 +222,9 @@ def register(name: str, build: Callable, *, param: str | None = None, param_defa
         The name of its ensemble parameter, if it has one.
     default_n : dict, optional
         Default ``n`` per element, e.g. ``{"Q1": 33, "Q2": 17}``.
+    options : dict, optional
+        Command-line options the model takes from those ``picfem run`` knows (see
+        :class:`~picfem.models.base.ModelSpec`).
     """
     return register_model(ModelSpec(name, build, param, param_default, description,
-                                    default_n or {"Q1": 33, "Q2": 17}))
+                                    default_n or {"Q1": 33, "Q2": 17}, dict(options or {})))

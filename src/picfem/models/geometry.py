@@ -246,4 +246,6 @@ def geometry_model(element: str = "Q1", n=None, interface=None, *, geometry=None
 
 register_model(ModelSpec("geometry", geometry_model, None, None,
                          "your own geometry: GeoJSON polygons of viscosity in a box (--geometry FILE)",
-                         {"Q1": (64, 64), "Q2": (32, 32)}))
+                         {"Q1": (64, 64), "Q2": (32, 32)},
+                         {"geometry": "geometry", "box": "box", "background": "background", "gravity": "gravity",
+                          **{f"bc_{side}": f"boundary.{side}" for side in SIDES}}))

@@ -143,7 +143,8 @@ def fault_network(element: str = "Q1", n=None, interface=None, *, faults=None, *
 
 
 register_model(ModelSpec("shear-zone", shear_zone, None, None,
-                         "thin weak zone at 10 degrees in an 80 x 20 km box (paper 4.2.1)", {"Q1": (300, 150)}))
+                         "thin weak zone at 10 degrees in an 80 x 20 km box (paper 4.2.1)", {"Q1": (300, 150)},
+                         {"reference": "reference"}))
 register_model(ModelSpec("fault-network", fault_network, None, None,
                          "San Andreas and Garlock faults in a 1110 x 484 km plate (paper 4.2.2)",
-                         {"Q1": (400, 200)}))
+                         {"Q1": (400, 200)}, {"faults": "faults"}))

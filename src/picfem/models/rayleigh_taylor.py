@@ -46,4 +46,4 @@ def rayleigh_taylor(element: str = "Q1", n=64, interface=None, *, viscosity_rati
 
 register_model(ModelSpec("rayleigh-taylor", rayleigh_taylor, None, None,
                          "van Keken et al. (1997) Rayleigh-Taylor instability, 0.9142 x 1 (for picfem evolve)",
-                         {"Q1": 64, "Q2": 32}))
+                         {"Q1": 64, "Q2": 32}, {"viscosity_ratio": "viscosity_ratio"}))
