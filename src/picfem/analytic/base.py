@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 
 __all__ = ["ExactSolution", "as_points"]
@@ -23,7 +21,11 @@ class ExactSolution:
     """An exact Stokes solution, vectorised over points ``(n, 2)``.
 
     Subclasses provide ``velocity``, ``pressure``, ``strain_rate`` and
-    ``viscosity``; the deviatoric stress follows as ``2 eta edot``.
+    ``viscosity``; the deviatoric stress follows as ``2 eta edot``. Each takes
+    ``region`` (n,) int, optional: evaluate every point with the formula of that
+    material region instead of its own (the region's solution extended across the
+    interface), for solutions with :attr:`has_regions`; :meth:`regions_of` gives
+    the regions a method uses.
     """
 
     bounds: tuple[float, float, float, float]
@@ -31,16 +33,16 @@ class ExactSolution:
     #: be evaluated on the other side of the interface too (``fields(xy, region=...)``).
     has_regions: bool = False
 
-    def velocity(self, xy) -> np.ndarray:  # (n, 2)
+    def velocity(self, xy, region=None) -> np.ndarray:  # (n, 2)
         raise NotImplementedError
 
-    def pressure(self, xy) -> np.ndarray:  # (n,)
+    def pressure(self, xy, region=None) -> np.ndarray:  # (n,)
         raise NotImplementedError
 
-    def strain_rate(self, xy) -> np.ndarray:  # (n, 2, 2)
+    def strain_rate(self, xy, region=None) -> np.ndarray:  # (n, 2, 2)
         raise NotImplementedError
 
-    def viscosity(self, xy) -> np.ndarray:  # (n,)
+    def viscosity(self, xy, region=None) -> np.ndarray:  # (n,)
         raise NotImplementedError
 
     def body_force(self, xy) -> np.ndarray:  # (n, 2)
@@ -49,30 +51,38 @@ class ExactSolution:
     def region(self, xy) -> np.ndarray:  # (n,) int: the material region (the model's material index) of each point
         raise NotImplementedError(f"{type(self).__name__} has no material regions")
 
-    def fields(self, xy, region=None) -> np.ndarray:
-        """(n, 6) ``vx, vy, p, tau_xx, tau_yy, tau_xy`` at points.
+    def regions_of(self, xy, region=None) -> np.ndarray:
+        """(n,) int: each point's own material region, or ``region`` where it is given.
 
-        ``region`` (n,) int, optional: evaluate each point with the formula of that
-        material region instead of its own (the region's solution extended
-        across the interface); for solutions with :attr:`has_regions`.
+        Raises
+        ------
+        ValueError
+            For a ``region`` given to a solution without material regions, or of another length.
         """
-        if region is not None:
-            return self._in_regions(region).fields(xy)
-        xy = as_points(xy)
-        v = self.velocity(xy)
-        s = self.stress(xy)
-        return np.column_stack([v[:, 0], v[:, 1], self.pressure(xy), s[:, 0, 0], s[:, 1, 1], s[:, 0, 1]])
-
-    def _in_regions(self, region) -> "ExactSolution":
-        """A copy whose :meth:`region` answers ``region`` (n,) for the next points it is asked about."""
+        if region is None:
+            return self.region(xy)
         if not self.has_regions:
             raise ValueError(f"{type(self).__name__} has no material regions to evaluate fields in")
-        forced = copy.copy(self)
         given = np.asarray(region, dtype=np.int64)
-        forced.region = lambda _xy: given  # every method asks region() of the same points
-        return forced
+        if given.shape != (len(as_points(xy)),):
+            raise ValueError(f"region must give one region per point, {len(as_points(xy))}, got shape {given.shape}")
+        return given
 
-    def stress(self, xy) -> np.ndarray:
+    def no_regions(self, region) -> None:
+        """For a solution without material regions (a smooth field): a ``region`` given is an error."""
+        if region is not None:
+            raise ValueError(f"{type(self).__name__} has no material regions to evaluate fields in")
+
+    def fields(self, xy, region=None) -> np.ndarray:
+        """(n, 6) ``vx, vy, p, tau_xx, tau_yy, tau_xy`` at points (each in its ``region`` where given)."""
+        xy = as_points(xy)
+        if region is not None:
+            region = self.regions_of(xy, region)
+        v = self.velocity(xy, region)
+        s = self.stress(xy, region)
+        return np.column_stack([v[:, 0], v[:, 1], self.pressure(xy, region), s[:, 0, 0], s[:, 1, 1], s[:, 0, 1]])
+
+    def stress(self, xy, region=None) -> np.ndarray:
         """(n, 2, 2) deviatoric stress ``tau = 2 eta edot``."""
         xy = as_points(xy)
-        return 2.0 * self.viscosity(xy)[:, None, None] * self.strain_rate(xy)
+        return 2.0 * self.viscosity(xy, region)[:, None, None] * self.strain_rate(xy, region)

@@ -93,10 +93,10 @@ class Inclusion(ExactSolution):
     def _inner_rate(self):
         return 2.0 * self.eta_m / (self.eta_m + self.eta_c) * self.eps
 
-    def velocity(self, xy):
+    def velocity(self, xy, region=None):
         z = self._z(xy)
         out = np.empty((len(z), 2))
-        ins = self.region(xy) == 1
+        ins = self.regions_of(xy, region) == 1
         zi = z[ins]
         e_in = self._inner_rate()
         out[ins, 0], out[ins, 1] = e_in * zi.real, -e_in * zi.imag
@@ -109,10 +109,10 @@ class Inclusion(ExactSolution):
         out[~ins, 0], out[~ins, 1] = w.real, w.imag
         return out
 
-    def pressure(self, xy):
+    def pressure(self, xy, region=None):
         z = self._z(xy)
         p = np.zeros(len(z))
-        out = self.region(xy) != 1
+        out = self.regions_of(xy, region) != 1
         p[out] = -2.0 * (2 * self.eps * self.A * self.r_c**2 / z[out] ** 2).real
         return p - self.p_mean
 
@@ -123,10 +123,10 @@ class Inclusion(ExactSolution):
         dpsi = -2 * e * (self.eta_m - 3 * A * r2 * r2 / z**4)
         return -z * np.conj(d2phi) - np.conj(dpsi)
 
-    def strain_rate(self, xy):
+    def strain_rate(self, xy, region=None):
         z = self._z(xy)
         out = np.zeros((len(z), 2, 2))
-        ins = self.region(xy) == 1
+        ins = self.regions_of(xy, region) == 1
         e_in = self._inner_rate()
         out[ins, 0, 0], out[ins, 1, 1] = e_in, -e_in
         t = self._stress_complex(z[~ins]) / (2 * self.eta_m)
@@ -134,8 +134,8 @@ class Inclusion(ExactSolution):
         out[~ins, 0, 1] = out[~ins, 1, 0] = t.imag
         return out
 
-    def viscosity(self, xy):
-        return np.where(self.region(xy) == 1, self.eta_c, self.eta_m)
+    def viscosity(self, xy, region=None):
+        return np.where(self.regions_of(xy, region) == 1, self.eta_c, self.eta_m)
 
     def _box_mean_pressure(self, box, n_gauss: int = 64) -> float:
         xmin, xmax, ymin, ymax = map(float, box)

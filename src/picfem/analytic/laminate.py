@@ -82,21 +82,21 @@ class Laminate(ExactSolution):
         zeta = (as_points(xy) - self.origin) @ self.n
         return np.searchsorted(self.offsets, zeta, side="right").astype(np.int64)
 
-    def viscosity(self, xy):
-        return self.eta[self.region(xy)]
+    def viscosity(self, xy, region=None):
+        return self.eta[self.regions_of(xy, region)]
 
-    def velocity(self, xy):
+    def velocity(self, xy, region=None):
         rel = as_points(xy) - self.origin
         xi, zeta = rel @ self.t, rel @ self.n
-        k = self.region(xy)
+        k = self.regions_of(xy, region)
         along = self.e * xi + self.tau * zeta / self.eta[k] + self._c[k]
         return along[:, None] * self.t + (-self.e * zeta)[:, None] * self.n
 
-    def pressure(self, xy):
-        return self.P - 2.0 * self.eta[self.region(xy)] * self.e
+    def pressure(self, xy, region=None):
+        return self.P - 2.0 * self.eta[self.regions_of(xy, region)] * self.e
 
-    def strain_rate(self, xy):
-        k = self.region(xy)
+    def strain_rate(self, xy, region=None):
+        k = self.regions_of(xy, region)
         t, n = self.t, self.n
         stretch = self.e * (np.outer(t, t) - np.outer(n, n))
         shear = 0.5 * (np.outer(t, n) + np.outer(n, t))

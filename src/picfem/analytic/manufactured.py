@@ -23,18 +23,22 @@ class Manufactured(ExactSolution):
     def __init__(self, eta: float = 1.0):
         self.eta = float(eta)
 
-    def viscosity(self, xy):
+    def viscosity(self, xy, region=None):
+        self.no_regions(region)
         return np.full(len(as_points(xy)), self.eta)
 
-    def velocity(self, xy):
+    def velocity(self, xy, region=None):
+        self.no_regions(region)
         x, y = as_points(xy).T
         return np.column_stack([np.sin(PI * x) * np.cos(PI * y), -np.cos(PI * x) * np.sin(PI * y)])
 
-    def pressure(self, xy):
+    def pressure(self, xy, region=None):
+        self.no_regions(region)
         x, y = as_points(xy).T
         return np.cos(PI * x) * np.cos(PI * y)
 
-    def strain_rate(self, xy):
+    def strain_rate(self, xy, region=None):
+        self.no_regions(region)
         x, y = as_points(xy).T
         e = np.zeros((len(x), 2, 2))
         exx = PI * np.cos(PI * x) * np.cos(PI * y)

@@ -56,25 +56,25 @@ class SimpleShear(ExactSolution):
         """1 above the interface (the model's material 1), 0 below."""
         return (as_points(xy)[:, 1] > self.y_i).astype(np.int64)
 
-    def viscosity(self, xy):
-        return np.where(self.region(xy) == 1, self.eta_top, self.eta_bottom)
+    def viscosity(self, xy, region=None):
+        return np.where(self.regions_of(xy, region) == 1, self.eta_top, self.eta_bottom)
 
-    def velocity(self, xy):
+    def velocity(self, xy, region=None):
         y = as_points(xy)[:, 1]
         vx = np.where(
-            self.region(xy) == 1,
+            self.regions_of(xy, region) == 1,
             self.v0 - self.tau / self.eta_top * (1.0 - y),
             -self.v0 + self.tau / self.eta_bottom * (1.0 + y),
         )
         return np.column_stack([vx, np.zeros_like(vx)])
 
-    def pressure(self, xy):
+    def pressure(self, xy, region=None):
         return np.zeros(len(as_points(xy)))
 
-    def strain_rate(self, xy):
+    def strain_rate(self, xy, region=None):
         xy = as_points(xy)
         e = np.zeros((len(xy), 2, 2))
-        exy = 0.5 * self.tau / self.viscosity(xy)
+        exy = 0.5 * self.tau / self.viscosity(xy, region)
         e[:, 0, 1] = exy
         e[:, 1, 0] = exy
         return e

@@ -133,11 +133,9 @@ class SolCx(ExactSolution):
         return out[:kmax]
 
     def fields(self, xy, region=None):
-        if region is not None:
-            return self._in_regions(region).fields(xy)
         xy = as_points(xy)
         x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
-        side = (self.region(xy) == 1).astype(np.intp)  # 1 right of the interface
+        side = (self.regions_of(xy, region) == 1).astype(np.intp)  # 1 right of the interface
         cos_x = np.cos(PI * x)
         P0, P1, P2, P3 = self._Psi_all(xy, right=side, trig=(np.sin(PI * x), cos_x))
         eta = np.take(np.array([self.eta_a, self.eta_b]), side)
@@ -151,8 +149,8 @@ class SolCx(ExactSolution):
         out[:, 5] = -eta * sy * (P2 + PI**2 * P0)
         return out
 
-    def viscosity(self, xy):
-        return np.where(self.region(xy) == 1, self.eta_b, self.eta_a)
+    def viscosity(self, xy, region=None):
+        return np.where(self.regions_of(xy, region) == 1, self.eta_b, self.eta_a)
 
     def body_force(self, xy):
         xy = as_points(xy)
@@ -160,24 +158,24 @@ class SolCx(ExactSolution):
         f[:, 1] = np.sin(PI * xy[:, 1]) * np.cos(PI * xy[:, 0])
         return f
 
-    def velocity(self, xy):
+    def velocity(self, xy, region=None):
         xy = as_points(xy)
         y = xy[:, 1]
-        P0, P1 = self._Psi_all(xy, 2)
+        P0, P1 = self._Psi_all(xy, 2, right=self.regions_of(xy, region) == 1)
         return np.column_stack([PI * np.cos(PI * y) * P0, -np.sin(PI * y) * P1])
 
-    def pressure(self, xy):
+    def pressure(self, xy, region=None):
         xy = as_points(xy)
         x, y = xy[:, 0], xy[:, 1]
-        eta = self.viscosity(xy)
-        _, P1, _, P3 = self._Psi_all(xy)
+        eta = self.viscosity(xy, region)
+        _, P1, _, P3 = self._Psi_all(xy, right=self.regions_of(xy, region) == 1)
         return np.cos(PI * y) * (eta * (P3 - PI**2 * P1) - np.cos(PI * x)) / PI
 
-    def strain_rate(self, xy):
+    def strain_rate(self, xy, region=None):
         xy = as_points(xy)
         y = xy[:, 1]
         e = np.empty((len(xy), 2, 2))
-        P0, P1, P2 = self._Psi_all(xy, 3)
+        P0, P1, P2 = self._Psi_all(xy, 3, right=self.regions_of(xy, region) == 1)
         exx = PI * np.cos(PI * y) * P1
         exy = -0.5 * np.sin(PI * y) * (P2 + PI**2 * P0)
         e[:, 0, 0] = exx

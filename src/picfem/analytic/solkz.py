@@ -127,7 +127,8 @@ class SolKz(ExactSolution):
             return eta * g
         return eta * (2 * self.B * g + self.psi(y, 3) + self.k**2 * self.psi(y, 1))
 
-    def viscosity(self, xy):
+    def viscosity(self, xy, region=None):
+        self.no_regions(region)
         return np.exp(2 * self.B * as_points(xy)[:, 1])
 
     def body_force(self, xy):
@@ -136,12 +137,14 @@ class SolKz(ExactSolution):
         f[:, 1] = self.sigma * np.sin(self.k_z * xy[:, 1]) * np.cos(self.k * xy[:, 0])
         return f
 
-    def velocity(self, xy):
+    def velocity(self, xy, region=None):
+        self.no_regions(region)
         xy = as_points(xy)
         x, y = xy[:, 0], xy[:, 1]
         return np.column_stack([self.psi(y, 1) * np.sin(self.k * x), -self.k * self.psi(y, 0) * np.cos(self.k * x)])
 
-    def pressure(self, xy):
+    def pressure(self, xy, region=None):
+        self.no_regions(region)
         xy = as_points(xy)
         x, y = xy[:, 0], xy[:, 1]
         eta = np.exp(2 * self.B * y)
@@ -149,8 +152,7 @@ class SolKz(ExactSolution):
 
     def fields(self, xy, region=None):
         """(n, 6) ``vx, vy, p, tau_xx, tau_yy, tau_xy``, with the exponentials of Psi computed once."""
-        if region is not None:
-            return self._in_regions(region).fields(xy)  # a smooth field has no regions: a clear error
+        self.no_regions(region)
         xy = as_points(xy)
         x, y = xy[:, 0], xy[:, 1]
         E = np.exp(np.outer(y, self.roots))
@@ -176,7 +178,8 @@ class SolKz(ExactSolution):
         out[:, 5] = eta * g * sk
         return out
 
-    def strain_rate(self, xy):
+    def strain_rate(self, xy, region=None):
+        self.no_regions(region)
         xy = as_points(xy)
         x, y = xy[:, 0], xy[:, 1]
         e = np.empty((len(xy), 2, 2))
