@@ -89,7 +89,8 @@ def test_sides_recovery_keeps_each_materials_stress_apart():
     # value, and the maximum error (measured per side) converges, where plain nodal averaging's does not
     from picfem.measures.errors import ErrorEvaluator
     from picfem.models import run_model
-    from picfem.recovery.sides import cell_sides, node_mean
+    from picfem.recovery import StressField
+    from picfem.recovery.sides import cell_sides
 
     errs = {"nodal": [], "sides": []}
     ns = (16, 32, 64)
@@ -108,7 +109,10 @@ def test_sides_recovery_keeps_each_materials_stress_apart():
         far = np.abs(mesh.cell_centres[:, 0] - 0.5) > 2.0 / n
         one = recover(sol, "nodal")
         assert np.allclose(two[far], one[mesh.cell_dof_nodes[far]])
-        assert node_mean(two, mesh).shape == one.shape
+        field = StressField(two, mesh)
+        assert field.two_valued and field.at_dof_nodes().shape == one.shape
+        assert np.allclose(field.at_dof_nodes()[mesh.cell_dof_nodes[far]], two[far])  # one value where sides agree
+        assert np.array_equal(StressField(one, mesh).at_cell_nodes(), one[mesh.cell_dof_nodes])
     rate = lambda e: np.polyfit(np.log(1.0 / np.array(ns)), np.log(e), 1)[0]  # noqa: E731
     assert rate(errs["sides"]) > 0.8
     assert rate(errs["nodal"]) < 0.3 and errs["nodal"][-1] > 5 * errs["sides"][-1]

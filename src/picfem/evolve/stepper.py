@@ -381,13 +381,14 @@ def _velocity_at_nodes(mesh, sol) -> np.ndarray:
 def _write_fields(problem, sol, swarm, recovery, out_dir: Path, step: int, t: float) -> None:
     from ..io import write_run
     from ..models.run import RunResult
-    from ..recovery import recover
+    from ..recovery import StressField, recover
 
     stress = recover(sol, recovery)
     summary = {"model": problem.model, "element": sol.disc.element_name, "n": int(problem.mesh.shape[0]),
                "shape": list(problem.mesh.shape),
                "viscosity": "evolve", "recovery": recovery, "time": t, "step": step}
-    result = RunResult(summary=summary, problem=problem, solution=sol, stress_nodes=stress, swarm=swarm)
+    result = RunResult(summary=summary, problem=problem, solution=sol, stress=StressField.of(stress, sol.disc.mesh),
+                       swarm=swarm)
     write_run(result, out_dir / "fields", stem=f"step_{step:06d}")
 
 

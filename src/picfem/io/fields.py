@@ -101,14 +101,12 @@ def write_run(result, out_dir, *, stem: str | None = None, particles: bool = Tru
     cell_type = "quad" if mesh.degree == 1 else "quad9"
     eta_cell = (sol.eta_qp * sol.disc.qp.dV).sum(1) / sol.disc.qp.dV.sum(1)
     cell_data = {"viscosity": [eta_cell], "pressure": [sol.cell_pressure() * factor]}
-    if result.stress_nodes is not None:
-        from ..recovery.sides import node_mean
-
-        sn = node_mean(result.stress_nodes, mesh)[mesh.node_dof] * factor
+    if result.stress is not None:
+        sn = result.stress.at_mesh_nodes() * factor
         point_data["stress"] = _tensor9(sn)
         point_data["stress_II"] = second_invariant(sn)
-        if result.stress_nodes.ndim == 3:  # two-valued on the interface: each cell's own side, as cell data
-            sc = result.stress_nodes.mean(axis=1) * factor
+        if result.stress.two_valued:  # two-valued on the interface: each cell's own side, as cell data
+            sc = result.stress.at_cell_nodes().mean(axis=1) * factor
             cell_data["stress_side"] = [_tensor9(sc)]
             cell_data["stress_II_side"] = [second_invariant(sc)]
     p_nodes = sol.nodal_pressure()
@@ -129,7 +127,7 @@ def write_run(result, out_dir, *, stem: str | None = None, particles: bool = Tru
         st = ex.stress(mesh.nodes)
         es = np.column_stack([st[:, 0, 0], st[:, 1, 1], st[:, 0, 1]]) * factor
         point_data["exact_stress"] = _tensor9(es)
-        if result.stress_nodes is not None:
+        if result.stress is not None:
             for k, name in enumerate(("sxx", "syy", "sxy")):
                 point_data[f"error_{name}"] = np.abs(sn[:, k] - es[:, k])
     fields = meshio.Mesh(points, [(cell_type, mesh.cells)], point_data=point_data, cell_data=cell_data)

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..fem.mapping import cell_values, gradient
 from ..fem.quadrature import composite_rule
+from ..recovery.field import StressField
 from ..stokes.solve import StokesSolution
 
 __all__ = ["FIELDS", "ErrorRule", "ErrorEvaluator", "compute_errors", "numerical_fields", "exact_fields"]
@@ -70,20 +71,21 @@ def exact_fields(exact, xy: np.ndarray, region: np.ndarray | None = None) -> np.
     return out
 
 
-def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_points: np.ndarray, cv=None):
+def numerical_fields(sol: StokesSolution, stress: StressField | None, cells: np.ndarray, ref_points: np.ndarray,
+                     cv=None):
     """Numerical fields at the same reference points of the given cells.
 
     Parameters
     ----------
     sol : StokesSolution
-    stress_nodes : (n_dof_nodes, 3) or (n_cells, n_cell_nodes, 3) ndarray, or None
+    stress : StressField or None
         Recovered nodal stress (per cell where it is two-valued on an
         interface, as the ``sides`` recovery's); ``None`` for the raw stress
         ``2 eta edot`` with ``eta`` from the nearest quadrature point of the cell.
     cells : (n,) ndarray of int
     ref_points : (n_pts, 2) ndarray
     cv : CellValues, optional
-        The mapped rule on ``cells`` (with gradients where ``stress_nodes`` is
+        The mapped rule on ``cells`` (with gradients where ``stress`` is
         ``None``), when the caller has it already.
 
     Returns
@@ -93,15 +95,15 @@ def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_p
     """
     disc = sol.disc
     mesh = disc.mesh
-    if cv is None or (stress_nodes is None and cv.dN is None):
-        cv = cell_values(mesh.cell_coords[cells], mesh.element, ref_points, gradients=stress_nodes is None)
+    if cv is None or (stress is None and cv.dN is None):
+        cv = cell_values(mesh.cell_coords[cells], mesh.element, ref_points, gradients=stress is None)
     dofn = mesh.cell_dof_nodes[cells]
     out = np.empty((len(cells), len(ref_points), 6))
     cell_vel = np.take(sol.velocity, dofn, axis=0)
     np.matmul(cv.N[None], cell_vel, out=out[..., :2])
     psi = disc.pressure_basis_at(ref_points, cv.x, cells)
     np.matmul(psi, sol.pressure[cells][:, :, None], out=out[..., 2:3])
-    if stress_nodes is None:
+    if stress is None:
         L = gradient(cell_vel, cv.dN)
         nearest = np.argmin(((ref_points[:, None, :] - disc.quadrature.points[None]) ** 2).sum(-1), axis=1)
         eta = sol.eta_qp[cells][:, nearest]
@@ -109,7 +111,7 @@ def numerical_fields(sol: StokesSolution, stress_nodes, cells: np.ndarray, ref_p
         out[..., 4] = 2 * eta * L[..., 1, 1]
         out[..., 5] = eta * (L[..., 0, 1] + L[..., 1, 0])
     else:
-        nodal = stress_nodes[cells] if stress_nodes.ndim == 3 else np.take(stress_nodes, dofn, axis=0)
+        nodal = stress.at_cell_nodes(cells)
         np.matmul(cv.N[None], nodal, out=out[..., 3:])
     return cv, out
 
@@ -193,8 +195,11 @@ class ErrorEvaluator:
         self._ana_norms = [(w @ (ana * ana), column_max(np.abs(ana))) for _, _, _, w, ana, _ in self._parts]
         self._ana_cell_nodes = None  # each cell's nodes, by its region: built when first needed
 
-    def __call__(self, sol: StokesSolution, stress_nodes) -> dict:
+    def __call__(self, sol: StokesSolution, stress) -> dict:
         """RMS and maximum errors of ``vx, vy, p, tau_xx, tau_yy, tau_xy``.
+
+        ``stress``: the recovered :class:`~picfem.recovery.StressField` (or its values), ``None`` for the raw
+        quadrature-point stress.
 
         Returns
         -------
@@ -211,6 +216,7 @@ class ErrorEvaluator:
         mesh = self.mesh
         if sol.disc.mesh.n_cells != mesh.n_cells:
             raise ValueError("the solution lives on another mesh than this error rule")
+        stress = StressField.of(stress, sol.disc.mesh)
         err2 = np.zeros(6)
         ana2 = np.zeros(6)
         emax = np.zeros(6)
@@ -219,7 +225,7 @@ class ErrorEvaluator:
         for (cells, points, cv, w, ana, role), (ana_sq, ana_max) in zip(self._parts, self._ana_norms):
             if len(cells) == 0:
                 continue
-            _, num = numerical_fields(sol, stress_nodes, cells, points, cv)
+            _, num = numerical_fields(sol, stress, cells, points, cv)
             d = num.reshape(-1, 6)  # a fresh array: the error in place (its sign goes in the squares and |.|)
             d -= ana
             sq = w @ (d * d)  # int err^2 per field
@@ -236,21 +242,21 @@ class ErrorEvaluator:
 
         # nodes: velocity and recovered stress (pressure lives in cells); cell by cell where measured per side
         # or where the stress is two-valued
-        if self.cell_region is not None or (stress_nodes is not None and stress_nodes.ndim == 3):
+        if self.cell_region is not None or (stress is not None and stress.two_valued):
             if self._ana_cell_nodes is None:
                 self._ana_cell_nodes = self._exact_at(np.arange(mesh.n_cells), mesh.cell_coords)
             ana_n = self._ana_cell_nodes
             dofn = mesh.cell_dof_nodes.ravel()
             num_n = np.full_like(ana_n, np.nan)
             num_n[:, :2] = sol.velocity[dofn]
-            if stress_nodes is not None:
-                num_n[:, 3:] = stress_nodes.reshape(-1, 3) if stress_nodes.ndim == 3 else stress_nodes[dofn]
+            if stress is not None:
+                num_n[:, 3:] = stress.at_cell_nodes().reshape(-1, 3)
         else:
             ana_n = self._ana_nodes
             num_n = np.full_like(ana_n, np.nan)
             num_n[:, :2] = sol.velocity[mesh.node_dof]
-            if stress_nodes is not None:
-                num_n[:, 3:] = stress_nodes[mesh.node_dof]
+            if stress is not None:
+                num_n[:, 3:] = stress.at_mesh_nodes()
         dn = np.abs(ana_n - num_n)
         has = ~np.isnan(dn[0])
         emax[has] = np.maximum(emax[has], column_max(dn[:, has]))
@@ -269,10 +275,10 @@ class ErrorEvaluator:
         return out
 
 
-def compute_errors(sol: StokesSolution, exact, stress_nodes, *, rule: ErrorRule = ErrorRule(),
+def compute_errors(sol: StokesSolution, exact, stress, *, rule: ErrorRule = ErrorRule(),
                    refine: bool = True, cell_region=None) -> dict:
     """RMS and maximum errors of ``vx, vy, p, tau_xx, tau_yy, tau_xy`` (see :class:`ErrorEvaluator`)."""
-    return ErrorEvaluator(sol.disc.mesh, exact, rule, refine=refine, cell_region=cell_region)(sol, stress_nodes)
+    return ErrorEvaluator(sol.disc.mesh, exact, rule, refine=refine, cell_region=cell_region)(sol, stress)
 
 
 def _subset(cv, keep):

@@ -12,7 +12,7 @@ import numpy as np
 
 from .. import __version__
 from ..measures.errors import ErrorEvaluator, ErrorRule
-from ..recovery import recover
+from ..recovery import StressField, recover
 from ..stokes import discretise
 from ..stokes.discretisation import DEFAULT_QUADRATURE, PAIRS, pair_name
 from ..stokes.errors import SolveNotConvergedError
@@ -40,18 +40,23 @@ class RunResult:
         The JSON-ready report (``picfem run ... --json`` prints it).
     problem : Problem
     solution : StokesSolution
-    stress_nodes : (n_dof_nodes, 3) ndarray, (n_cells, n_cell_nodes, 3) ndarray or None
-        Recovered ``[tau_xx, tau_yy, tau_xy]``: per cell for ``recovery="sides"`` (two-valued on
-        an interface); ``None`` for ``recovery="none"``.
+    stress : StressField or None
+        Recovered ``[tau_xx, tau_yy, tau_xy]`` (:class:`~picfem.recovery.StressField`): per node, or per
+        cell's node for ``recovery="sides"`` (two-valued on an interface); ``None`` for ``recovery="none"``.
     swarm : Swarm or None
     """
 
     summary: dict
     problem: object
     solution: object
-    stress_nodes: np.ndarray | None
+    stress: StressField | None
     swarm: object = None
     extra: dict = field(default_factory=dict)
+
+    @property
+    def stress_nodes(self) -> np.ndarray | None:
+        """The recovered stress's values: ``(n_dof_nodes, 3)``, or ``(n_cells, n_cell_nodes, 3)`` per side."""
+        return None if self.stress is None else self.stress.values
 
 
 def build_problem(model: str, *, element: str = "Q1", n=None, param: float | None = None,
@@ -477,7 +482,7 @@ def _solve_recover_measure(ctx, pipe, placement, evaluate, t0, recoveries) -> li
     for i, recovery in enumerate(recoveries):
         first = i == 0
         t3 = t3 if first else time.perf_counter()
-        stress = recover(sol, recovery)
+        stress = StressField.of(recover(sol, recovery), sol.disc.mesh)
         t4 = time.perf_counter()
         if first:  # built (or waited for) once: the later recoveries use the same rule
             evaluator = evaluate()
@@ -512,5 +517,5 @@ def _solve_recover_measure(ctx, pipe, placement, evaluate, t0, recoveries) -> li
             },
             "version": __version__,
         }
-        results.append(RunResult(summary=summary, problem=problem, solution=sol, stress_nodes=stress, swarm=swarm))
+        results.append(RunResult(summary=summary, problem=problem, solution=sol, stress=stress, swarm=swarm))
     return results

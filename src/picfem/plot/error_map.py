@@ -48,11 +48,11 @@ def error_fields(result, field):
         ex = np.linalg.norm(exact.velocity(mesh.nodes), axis=1)
         return np.abs(num - ex) / max(ex.max(), 1e-300), "nodes"
     k = {"sxx": 0, "syy": 1, "sxy": 2}[field]
-    if result.stress_nodes is None:
+    if result.stress is None:
         raise ValueError("the error map of a stress needs a recovered nodal stress; use --recovery nodal, l2, spr or sides")
-    if result.stress_nodes.ndim == 3:  # two-valued (sides): each cell's corners against its own region's exact
+    if result.stress.two_valued:  # two-valued (sides): each cell's corners against its own region's exact
         return _cell_node_errors(result, k), "cell-nodes"
-    num = result.stress_nodes[mesh.node_dof, k]
+    num = result.stress.at_mesh_nodes()[:, k]
     s = exact.stress(mesh.nodes)
     ex = s[:, [0, 1, 0][k], [0, 1, 1][k]]
     scale = np.abs(ex).max()
@@ -77,7 +77,7 @@ def _cell_node_errors(result, k):
     scale = np.abs(ex).max()
     if scale <= 1e-14:
         scale = np.abs(exact.fields(xy)[:, 3:]).max()
-    return np.abs(result.stress_nodes[:, :4, k].reshape(-1) - ex) / max(scale, 1e-300)
+    return np.abs(result.stress.at_cell_nodes()[:, :4, k].reshape(-1) - ex) / max(scale, 1e-300)
 
 
 def plot_error_map(result, path_stem, *, fields=("sxy",), strain_rates=False, title=None, window=None):

@@ -22,7 +22,7 @@ from ..fem.nodal import nodal_average_values
 if TYPE_CHECKING:
     from ..stokes.solve import StokesSolution
 
-__all__ = ["cell_sides", "nodal_average_sides", "node_mean"]
+__all__ = ["cell_sides", "nodal_average_sides"]
 
 
 def cell_sides(eta_qp: np.ndarray) -> np.ndarray:
@@ -45,18 +45,3 @@ def nodal_average_sides(sol: StokesSolution) -> np.ndarray:
     _, slot = np.unique(key, return_inverse=True)  # one slot per (node, side)
     slot = slot.reshape(nodes.shape)
     return nodal_average_values(sol.disc, stress_components_qp(sol), slots=slot)[slot]
-
-
-def node_mean(stress: np.ndarray, mesh) -> np.ndarray:
-    """A nodal stress ``(n_dof_nodes, 3)`` from either form: a per-cell one is averaged over each node's cells.
-
-    For output that holds one value per node (ParaView's point data, the error maps); a two-valued field loses
-    its jump there, and its per-side values go out as cell data beside it.
-    """
-    if stress.ndim == 2:
-        return stress
-    nodes = mesh.cell_dof_nodes.ravel()
-    count = np.bincount(nodes, minlength=mesh.n_dof_nodes)
-    flat = stress.reshape(-1, 3)
-    return np.stack([np.bincount(nodes, weights=flat[:, k], minlength=mesh.n_dof_nodes) for k in range(3)],
-                    axis=-1) / np.maximum(count, 1)[:, None]
