@@ -217,7 +217,7 @@ def inclusion_weak(element: str = "Q1", n: int = 33, delta: float | None = 0.5, 
                    contrast: float = 1e-3):
     """The weak inclusion: :func:`inclusion` with a contrast of 1e-3 by default."""
     problem = inclusion(element=element, n=n, delta=delta, interface=interface, contrast=contrast)
-    return dataclasses.replace(problem, model="inclusion-weak")
+    return dataclasses.replace(problem, info=dataclasses.replace(problem.info, model="inclusion-weak"))
 
 
 register_model(ModelSpec("inclusion", inclusion, "delta", 0.5,

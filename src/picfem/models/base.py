@@ -13,38 +13,59 @@ from ..mesh.structured import Mesh
 #: The models' ensemble parameters, as they appear in reports.
 ENSEMBLE_PARAMETERS = ("alpha", "beta", "gamma", "delta")
 
-__all__ = ["ENSEMBLE_PARAMETERS", "Problem", "ModelSpec", "MODELS", "register_model", "get_model", "model_names", "check_n", "mesh_shape"]
+__all__ = ["ENSEMBLE_PARAMETERS", "Problem", "ModelInfo", "ModelSpec", "MODELS", "register_model", "get_model", "model_names", "check_n", "mesh_shape"]
 
 
 @dataclass(frozen=True, eq=False)
-class Problem:
-    """One instance of a model, ready to solve.
+class ModelInfo:
+    """What names and reports a model instance: nothing here changes its solution.
 
     Attributes
     ----------
     model : str
         The model's name, as in the CLI.
+    exact : ExactSolution or None
+        The exact solution, for error measures.
+    interface : float or None
+        Interface position (``y_i`` or ``x_c``), where the model has one.
+    parameters : dict
+        The parameters that define this instance (for reports and stores).
+    units : dict
+        Units of a physical model (``stress_factor`` converts stress to ``stress``).
+    tips : (k, 2) ndarray or None
+        Fault tips, where a model has faults.
+    extra : dict
+        Model-specific objects (fault traces, a geometry's feature names).
+    """
+
+    model: str
+    exact: ExactSolution | None = None
+    interface: float | None = None
+    parameters: dict = field(default_factory=dict)
+    units: dict = field(default_factory=dict)
+    tips: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """One instance of a model, ready to solve: the physics, and (in ``info``) what only reports need.
+
+    Attributes
+    ----------
     mesh : Mesh
     bcs : tuple of Dirichlet
     material_viscosity : (n_materials,) ndarray
         Viscosity of each material index.
     material_at : callable
         ``(n, 2) points -> (n,) int`` material index from the model's geometry.
-    exact : ExactSolution or None
+    info : ModelInfo
+        Name, exact solution, interface, parameters, units, fault tips and model-specific objects;
+        read through the properties of the same names (``problem.model``, ``problem.exact``, ...).
     body_force : callable or None
         ``(n, 2) points -> (n, 2)`` force per unit volume.
-    interface : float or None
-        Interface position (``y_i`` or ``x_c``), where the model has one.
-    parameters : dict
-        The parameters that define this instance (for reports and stores).
     normalise_pressure : bool
         Shift the pressure to zero mean.
-    units : dict
-        Units of a physical model (``stress_factor`` converts stress to ``stress``).
-    tips : (k, 2) ndarray or None
-        Fault tips, where a model has faults.
-    extra : dict
-        Model-specific objects (fault traces).
     viscosity_at : callable or None
         ``(n, 2) points -> (n,)`` viscosity field, for models without materials
         (particles then carry the viscosity of their own position).
@@ -57,23 +78,45 @@ class Problem:
         mesh's default pair for its degree (Q1 or Q2), or whatever pair of that degree a run asks for.
     """
 
-    model: str
     mesh: Mesh
     bcs: tuple
     material_viscosity: np.ndarray
     material_at: Callable[[np.ndarray], np.ndarray]
-    exact: ExactSolution | None = None
+    info: ModelInfo
     body_force: Callable | None = None
-    interface: float | None = None
-    parameters: dict = field(default_factory=dict)
     normalise_pressure: bool = True
-    units: dict = field(default_factory=dict)
-    tips: np.ndarray | None = None
-    extra: dict = field(default_factory=dict)
     viscosity_at: Callable[[np.ndarray], np.ndarray] | None = None
     material_density: np.ndarray | None = None
     gravity: np.ndarray | None = None
     element: str | None = None
+
+    @property
+    def model(self) -> str:
+        return self.info.model
+
+    @property
+    def exact(self) -> ExactSolution | None:
+        return self.info.exact
+
+    @property
+    def interface(self) -> float | None:
+        return self.info.interface
+
+    @property
+    def parameters(self) -> dict:
+        return self.info.parameters
+
+    @property
+    def units(self) -> dict:
+        return self.info.units
+
+    @property
+    def tips(self) -> np.ndarray | None:
+        return self.info.tips
+
+    @property
+    def extra(self) -> dict:
+        return self.info.extra
 
     def viscosity(self, xy) -> np.ndarray:
         """(n,) the model's viscosity at points (from its materials or its field)."""

@@ -20,7 +20,7 @@ from ..mesh import box_mesh
 from ..mesh.structured import Mesh
 from ..stokes.bc import Dirichlet
 from ..stokes.discretisation import PAIRS
-from .base import ModelSpec, Problem, mesh_shape, register_model
+from .base import ModelInfo, ModelSpec, Problem, mesh_shape, register_model
 
 __all__ = ["define_model", "register", "SIDES"]
 
@@ -144,69 +144,80 @@ def define_model(
         viscosities (or both materials and a viscosity field), a viscosity that is not
         positive and finite, or density without gravity.
     """
+    mesh, element = _box_or_mesh(mesh, element, n, box, periodic_x)
+    bcs = _side_conditions(dict(boundary or {}), mesh.periodic_x)
+    table, material_at, viscosity_at = _materials(materials, material_viscosity, viscosity)
+    body_force, g = _forcing(material_at, table, material_density, density, gravity, body_force)
+    if normalise_pressure is None:  # where every normal velocity is fixed (or periodic), only up to a constant
+        fixed = {d.boundary for d in bcs if d.component == _NORMAL[d.boundary]}
+        sides = {"bottom", "top"} if mesh.periodic_x else set(SIDES)
+        normalise_pressure = sides <= fixed
+    info = ModelInfo(model=name, exact=exact, interface=interface, parameters=dict(parameters or {}),
+                     units=dict(units or {}), tips=tips, extra=dict(extra or {}))
+    return Problem(mesh=mesh, bcs=bcs, material_viscosity=table, material_at=material_at, info=info,
+                   body_force=body_force, normalise_pressure=normalise_pressure, viscosity_at=viscosity_at,
+                   material_density=None if material_density is None else np.asarray(material_density, dtype=float),
+                   gravity=g, element=element)
+
+
+def _box_or_mesh(mesh, element, n, box, periodic_x):
+    """The model's mesh (made from the box and ``n``, or the one given) and its element pair."""
     if element is not None and element not in PAIRS:
         raise ValueError(f"unknown element {element!r}; expected one of {list(PAIRS)}")
     if mesh is None:
         element = element or "Q1"
         degree = element_by_name(element).degree
         nx, ny = mesh_shape(n, (1, 1)) if not isinstance(n, (int, np.integer)) else (int(n), int(n))
-        mesh = box_mesh(nx, ny, bounds=box, degree=degree, periodic_x=periodic_x)
-    elif element is not None and PAIRS[element][0] != mesh.degree:
+        return box_mesh(nx, ny, bounds=box, degree=degree, periodic_x=periodic_x), element
+    if element is not None and PAIRS[element][0] != mesh.degree:
         raise ValueError(f"element {element!r} needs a mesh of degree {PAIRS[element][0]}; the mesh given is of "
                          f"degree {mesh.degree}")
-    boundary = dict(boundary or {})
-    bcs = _side_conditions(boundary, mesh.periodic_x)
+    return mesh, element
+
+
+def _materials(materials, material_viscosity, viscosity):
+    """``(table, material_at, viscosity_at)``: materials with a viscosity each, or one material and a field."""
     if (materials is None) == (viscosity is None):
         raise ValueError("a model needs either materials (with material_viscosity) or a viscosity field, not both")
-    if materials is not None:
-        if material_viscosity is None:
-            raise ValueError("materials need material_viscosity, one value per material")
-        table = np.asarray(material_viscosity, dtype=float)
-        bad = ~(np.isfinite(table) & (table > 0))
-        if table.ndim != 1 or len(table) == 0 or bad.any():
-            raise ValueError(f"material_viscosity must be positive and finite values, one per material; got {table!r}")
-        material_at = materials
-        viscosity_at = None
-    else:
-        table = np.array([1.0])
-        viscosity_at = viscosity
-
-        def material_at(xy):
+    if viscosity is not None:
+        def one_material(xy):
             return np.zeros(len(xy), dtype=np.int64)
 
+        return np.array([1.0]), one_material, viscosity
+    if material_viscosity is None:
+        raise ValueError("materials need material_viscosity, one value per material")
+    table = np.asarray(material_viscosity, dtype=float)
+    bad = ~(np.isfinite(table) & (table > 0))
+    if table.ndim != 1 or len(table) == 0 or bad.any():
+        raise ValueError(f"material_viscosity must be positive and finite values, one per material; got {table!r}")
+    return table, materials, None
+
+
+def _forcing(material_at, table, material_density, density, gravity, body_force):
+    """``(body_force, gravity)``: densities under gravity as ``rho g``, or the body force given."""
     if (material_density is not None or density is not None) and gravity is None:
         raise ValueError("densities need gravity, e.g. gravity=(0, -10)")
-    if gravity is not None and (material_density is not None or density is not None):
-        if body_force is not None:
-            raise ValueError("give densities under gravity or a body force, not both")
-        g = np.asarray(gravity, dtype=float)
-        if g.shape != (2,) or not np.all(np.isfinite(g)):
-            raise ValueError(f"gravity must be two finite numbers, got {gravity!r}")
-        if density is not None:
-            rho_at = density
-        else:
-            rho_table = np.asarray(material_density, dtype=float)
-            if rho_table.shape != table.shape or not np.all(np.isfinite(rho_table)):
-                raise ValueError("material_density must hold one finite value per material")
-
-            def rho_at(xy):
-                return rho_table[material_at(xy)]
-
-        def body_force(xy):
-            return np.asarray(rho_at(xy), dtype=float)[:, None] * g[None, :]
+    if gravity is None or (material_density is None and density is None):
+        return body_force, None
+    if body_force is not None:
+        raise ValueError("give densities under gravity or a body force, not both")
+    g = np.asarray(gravity, dtype=float)
+    if g.shape != (2,) or not np.all(np.isfinite(g)):
+        raise ValueError(f"gravity must be two finite numbers, got {gravity!r}")
+    if density is not None:
+        rho_at = density
     else:
-        g = None
+        rho_table = np.asarray(material_density, dtype=float)
+        if rho_table.shape != table.shape or not np.all(np.isfinite(rho_table)):
+            raise ValueError("material_density must hold one finite value per material")
 
-    if normalise_pressure is None:
-        fixed = {d.boundary for d in bcs if d.component == _NORMAL[d.boundary]}
-        sides = {"bottom", "top"} if mesh.periodic_x else set(SIDES)
-        normalise_pressure = sides <= fixed
-    return Problem(model=name, mesh=mesh, bcs=bcs, material_viscosity=table, material_at=material_at,
-                   exact=exact, body_force=body_force, interface=interface, parameters=dict(parameters or {}),
-                   normalise_pressure=normalise_pressure, units=dict(units or {}), tips=tips,
-                   extra=dict(extra or {}), viscosity_at=viscosity_at,
-                   material_density=None if material_density is None else np.asarray(material_density, dtype=float),
-                   gravity=g, element=element)
+        def rho_at(xy):
+            return rho_table[material_at(xy)]
+
+    def rho_g(xy):
+        return np.asarray(rho_at(xy), dtype=float)[:, None] * g[None, :]
+
+    return rho_g, g
 
 
 def register(name: str, build: Callable, *, param: str | None = None, param_default: float | None = None,
