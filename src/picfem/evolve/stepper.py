@@ -212,24 +212,17 @@ def evolve(model, *, element=None, n=None, param=None, model_options=None, visco
     dict
         ``history`` (one dict per step), ``out``, ``resumed_from`` (a step, or ``None``), ``seconds``.
     """
-    from ..models.pipeline import Pipeline, check_names
-    from ..models.run import FAILURES, prepare_run
-    from ..stokes.errors import SolveNotConvergedError
+    evolution = _Evolution(model, element=element, n=n, param=param, model_options=model_options,
+                           viscosity=viscosity, recovery=recovery, ppc=ppc, layout=layout, seed=seed,
+                           settings=settings or EvolveSettings(), out=out, solver=solver, density=density,
+                           averaging=averaging, pressure_normalisation=pressure_normalisation)
+    return evolution.run(progress if progress is not None else sys.stderr.isatty())
+
+
+def _check_densities(problem, density: str) -> None:
+    """Densities finite and not negative; positive where the density scheme averages them."""
     from ..viscosity import resolve_scheme
 
-    settings = settings or EvolveSettings()
-    settings.check(ppc)
-    spec, _ = resolve_scheme(viscosity)
-    if not spec.needs_particles:
-        raise ValueError(f"evolve moves particles: choose a particle scheme, not {viscosity!r}")
-    check_names(viscosity, recovery, averaging)
-    ctx = prepare_run(model, element=element, n=n, param=param, ppc=ppc, layout=layout, seed=seed,
-                      model_options=model_options)
-    problem, disc, mesh = ctx.problem, ctx.disc, ctx.problem.mesh
-    # a time step is a run's solve: the same pipeline, with the step's swarm and the densities it carries
-    pipe = Pipeline(ctx, viscosity=viscosity, averaging=averaging, solver=solver,
-                    pressure_normalisation=pressure_normalisation)
-    how = pipe.how
     dspec, _ = resolve_scheme(density)
     if not dspec.needs_particles:
         raise ValueError(f"the density scheme must use particles, not {density!r}")
@@ -240,128 +233,190 @@ def evolve(model, *, element=None, n=None, param=None, model_options=None, visco
         if density != "Direct" and np.any(rho <= 0):
             raise ValueError(f"density scheme {density!r} averages densities: they must be positive, got "
                              f"{rho.tolist()}")
-    table = problem.material_viscosity
-    n_mat = len(table)
-    rho_ref = float(np.min(problem.material_density)) if problem.material_density is not None else 0.0
-    cell_area = disc.qp.dV.sum(axis=1)
-    area = float(cell_area.sum())
-    h = min(mesh.cell_size)
 
-    out_dir = Path(out) if out is not None else None
-    history: list[dict] = []
-    resumed = None
-    identity = _identity(problem, disc, viscosity=viscosity, recovery=recovery, ppc=ppc, layout=layout, seed=seed,
-                         settings=settings, density=density, averaging=averaging, how=how,
-                         model_options=model_options, param=param)
-    if out_dir is not None:
-        from ..io import check_out_dir
 
-        check_out_dir(out_dir)
-    if out_dir is not None and (out_dir / CHECKPOINT).exists():
-        ck = np.load(out_dir / CHECKPOINT, allow_pickle=False)
-        meta = json.loads(str(ck["meta"]))
-        _check_identity(out_dir / CHECKPOINT, meta, identity)
-        positions, material = ck["positions"], ck["material"].astype(np.int64)
-        pvisc = ck["viscosity"] if ck["viscosity"].size else None
-        t, step = float(meta["time"]), int(meta["step"])
-        history = json.loads(str(ck["history"]))
-        resumed = step
-        log.info("resuming from step %d, t = %g", step, t)
-    else:
-        sw0 = ctx.swarm()
-        positions, material, pvisc = sw0.positions.copy(), sw0.material.copy(), sw0.particle_viscosity
-        t, step = float(settings.t0), 0
-    if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
+class _Evolution:
+    """One evolution's state and its steps: start or resume, step (solve, measure, advect, control the
+    population), checkpoint; :meth:`run` repeats them to the end. Arguments as for :func:`evolve`."""
 
-    bar = None
-    if progress if progress is not None else sys.stderr.isatty():
-        from tqdm import tqdm
+    def __init__(self, model, *, element, n, param, model_options, viscosity, recovery, ppc, layout, seed,
+                 settings: EvolveSettings, out, solver, density, averaging, pressure_normalisation):
+        from ..models.pipeline import Pipeline, check_names
+        from ..models.run import prepare_run
+        from ..viscosity import resolve_scheme
 
-        total = settings.t_end - settings.t0 if settings.t_end is not None else settings.steps
-        bar = tqdm(total=total, desc=f"evolve {problem.model}", unit="time" if settings.t_end else "step",
-                   initial=(t - settings.t0) if settings.t_end else step,
-                   bar_format="{l_bar}{bar}| t={postfix} [{elapsed}<{remaining}]")
-    started = time.perf_counter()
+        settings.check(ppc)
+        spec, _ = resolve_scheme(viscosity)
+        if not spec.needs_particles:
+            raise ValueError(f"evolve moves particles: choose a particle scheme, not {viscosity!r}")
+        check_names(viscosity, recovery, averaging)
+        self.ctx = ctx = prepare_run(model, element=element, n=n, param=param, ppc=ppc, layout=layout, seed=seed,
+                                     model_options=model_options)
+        self.problem, self.disc, self.mesh = ctx.problem, ctx.disc, ctx.problem.mesh
+        # a time step is a run's solve: the same pipeline, with the step's swarm and the densities it carries
+        self.pipe = Pipeline(ctx, viscosity=viscosity, averaging=averaging, solver=solver,
+                             pressure_normalisation=pressure_normalisation)
+        _check_densities(self.problem, density)
+        self.settings, self.recovery, self.density, self.seed = settings, recovery, density, seed
+        problem = self.problem
+        self.table = problem.material_viscosity
+        self.rho_ref = float(np.min(problem.material_density)) if problem.material_density is not None else 0.0
+        self.cell_area = self.disc.qp.dV.sum(axis=1)
+        self.area = float(self.cell_area.sum())
+        self.h = min(self.mesh.cell_size)
+        self.out_dir = Path(out) if out is not None else None
+        self.identity = _identity(problem, self.disc, viscosity=viscosity, recovery=recovery, ppc=ppc, layout=layout,
+                                  seed=seed, settings=settings, density=density, averaging=averaging,
+                                  how=self.pipe.how, model_options=model_options, param=param)
+        if self.out_dir is not None:
+            from ..io import check_out_dir
 
-    def done():
-        if settings.steps is not None and step >= settings.steps:
+            check_out_dir(self.out_dir)
+        self._start_or_resume()
+        self.located = None
+
+    # ------------------------------------------------------------------ state
+
+    def _start_or_resume(self) -> None:
+        out_dir, settings = self.out_dir, self.settings
+        self.history: list[dict] = []
+        self.resumed = None
+        if out_dir is not None and (out_dir / CHECKPOINT).exists():
+            ck = np.load(out_dir / CHECKPOINT, allow_pickle=False)
+            meta = json.loads(str(ck["meta"]))
+            _check_identity(out_dir / CHECKPOINT, meta, self.identity)
+            self.positions, self.material = ck["positions"], ck["material"].astype(np.int64)
+            self.pvisc = ck["viscosity"] if ck["viscosity"].size else None
+            self.t, self.step = float(meta["time"]), int(meta["step"])
+            self.history = json.loads(str(ck["history"]))
+            self.resumed = self.step
+            log.info("resuming from step %d, t = %g", self.step, self.t)
+        else:
+            sw0 = self.ctx.swarm()
+            self.positions, self.material, self.pvisc = sw0.positions.copy(), sw0.material.copy(), \
+                sw0.particle_viscosity
+            self.t, self.step = float(settings.t0), 0
+        if out_dir is not None:
+            out_dir.mkdir(parents=True, exist_ok=True)
+
+    def done(self) -> bool:
+        settings = self.settings
+        if settings.steps is not None and self.step >= settings.steps:
             return True
-        return settings.t_end is not None and t >= settings.t_end * (1 - 1e-12)
+        return settings.t_end is not None and self.t >= settings.t_end * (1 - 1e-12)
 
-    located = None
-    while not done():
-        ts = time.perf_counter()
-        swarm = _swarm(mesh, positions, material, pvisc, table, located)
-        swarm.require_every_cell("evolve")
+    # ------------------------------------------------------------------ one step
+
+    def _solve(self, swarm):
+        """The step's solve: the pipeline on this step's swarm, buoyancy from its densities."""
+        from ..models.run import FAILURES
+        from ..stokes.errors import SolveNotConvergedError
+
+        problem = self.problem
         # Fitted solves on the mesh moved onto this step's interface; everything else on the mesh itself
-        placement = pipe.place(swarm)
-        s_problem, s_disc, s_swarm, fit = placement.problem, placement.disc, placement.swarm, placement.fit
+        placement = self.pipe.place(swarm)
         f_qp = None  # the model's own body force, where it has one
         if problem.material_density is not None and problem.gravity is not None:
-            rho_qp = _density_qp(s_disc, s_problem, s_swarm, density, fit)
+            rho_qp = _density_qp(placement.disc, placement.problem, placement.swarm, self.density, placement.fit)
             # buoyancy relative to the lightest material: the same flow, without a hydrostatic load that a
             # moved mesh's discrete pressure cannot balance exactly (the pressure is then the dynamic one)
-            f_qp = (rho_qp - rho_ref)[:, :, None] * problem.gravity[None, None, :]
+            f_qp = (rho_qp - self.rho_ref)[:, :, None] * problem.gravity[None, None, :]
         try:
-            sol = pipe.solve(placement, body_force_qp=f_qp).solution
+            return placement, self.pipe.solve(placement, body_force_qp=f_qp).solution
         except FAILURES as exc:
+            out_dir = self.out_dir
             kept = "" if out_dir is None or not (out_dir / CHECKPOINT).exists() else \
                 f"; the last checkpoint in {out_dir} is kept as it was"
-            raise type(exc)(f"time step {step} (t = {t:.6g}) failed: {exc}{kept}",
+            raise type(exc)(f"time step {self.step} (t = {self.t:.6g}) failed: {exc}{kept}",
                             **({"div_residual": exc.div_residual, "iterations": exc.iterations}
                                if isinstance(exc, SolveNotConvergedError) else {})) from exc
-        t_solve = time.perf_counter() - ts
-        v_qp = s_disc.qp.N[None] @ sol.cell_velocity()  # (c, q, 2)
-        vrms = math.sqrt(float((s_disc.qp.dV[:, :, None] * v_qp**2).sum()) / area)
-        vmax = float(np.abs(sol.velocity).max())
-        # the particles move on the unmoved mesh (fast location): the fitted velocity at its nodes
-        u_nodes = sol.velocity if s_disc is disc else _velocity_at_nodes(mesh, sol)
+
+    def _dt(self, vmax: float) -> float:
+        settings = self.settings
         if settings.dt is not None:
             dt = settings.dt
         else:
-            dt = settings.courant * h / vmax if vmax > 0 else (settings.t_end or 1.0) - settings.t0
+            dt = settings.courant * self.h / vmax if vmax > 0 else (settings.t_end or 1.0) - settings.t0
             if settings.max_dt is not None:
                 dt = min(dt, settings.max_dt)
         if settings.t_end is not None:
-            dt = min(dt, settings.t_end - t)
-        areas = material_areas(mesh, swarm.cell, swarm.material, n_mat, cell_area)
-        if out_dir is not None and step % settings.every == 0:
-            _write_fields(s_problem, sol, s_swarm, recovery, out_dir, step, t)
+            dt = min(dt, settings.t_end - self.t)
+        return dt
+
+    def advance(self) -> dict:
+        """One time step; returns its history row."""
+        settings, mesh, disc = self.settings, self.mesh, self.disc
+        ts = time.perf_counter()
+        swarm = _swarm(mesh, self.positions, self.material, self.pvisc, self.table, self.located)
+        swarm.require_every_cell("evolve")
+        placement, sol = self._solve(swarm)
+        s_disc = placement.disc
+        t_solve = time.perf_counter() - ts
+        v_qp = s_disc.qp.N[None] @ sol.cell_velocity()  # (c, q, 2)
+        vrms = math.sqrt(float((s_disc.qp.dV[:, :, None] * v_qp**2).sum()) / self.area)
+        vmax = float(np.abs(sol.velocity).max())
+        # the particles move on the unmoved mesh (fast location): the fitted velocity at its nodes
+        u_nodes = sol.velocity if s_disc is disc else _velocity_at_nodes(mesh, sol)
+        dt = self._dt(vmax)
+        areas = material_areas(mesh, swarm.cell, swarm.material, len(self.table), self.cell_area)
+        if self.out_dir is not None and self.step % settings.every == 0:
+            _write_fields(placement.problem, sol, placement.swarm, self.recovery, self.out_dir, self.step, self.t)
         tp = time.perf_counter()
         new_xy, clamped = advect(mesh, u_nodes, swarm.positions, dt, settings.integrator,
                                  located=(swarm.cell, swarm.local))
-        located = locate_inside(mesh, new_xy)  # advect has kept every particle inside the box
-        positions, material, pvisc, _, added, removed = control_population(
-            mesh, new_xy, swarm.material, swarm.particle_viscosity, located[0], min_ppc=settings.min_ppc,
-            max_ppc=settings.max_ppc, seed=seed + step + 1)
+        self.located = locate_inside(mesh, new_xy)  # advect has kept every particle inside the box
+        self.positions, self.material, self.pvisc, _, added, removed = control_population(
+            mesh, new_xy, swarm.material, swarm.particle_viscosity, self.located[0], min_ppc=settings.min_ppc,
+            max_ppc=settings.max_ppc, seed=self.seed + self.step + 1)
         if added or removed:
-            located = None  # the next step locates the new population
+            self.located = None  # the next step locates the new population
         t_particles = time.perf_counter() - tp
-        row = {"time": t, "step": step, "dt": dt, "vrms": vrms, "vmax": vmax,
+        row = {"time": self.t, "step": self.step, "dt": dt, "vrms": vrms, "vmax": vmax,
                **{f"area_{m}": float(a) for m, a in enumerate(areas)},
                "particles": int(len(swarm.material)), "added": added, "removed": removed, "clamped": clamped,
                "solve_seconds": t_solve, "particle_seconds": t_particles,
                "step_seconds": time.perf_counter() - ts}
-        history.append(row)
-        t += dt
-        step += 1
+        self.history.append(row)
+        self.t += dt
+        self.step += 1
+        return row
+
+    def checkpoint(self) -> None:
+        """The particles, time, step, history and the run's identity, written atomically."""
+        meta = {"model": self.problem.model, "n_cells": self.mesh.n_cells, "time": self.t, "step": self.step,
+                "identity": self.identity}
+        _atomic_write_npz(self.out_dir / CHECKPOINT, positions=self.positions, material=self.material,
+                          viscosity=np.zeros(0) if self.pvisc is None else self.pvisc, meta=json.dumps(meta),
+                          history=json.dumps(self.history))
+        _write_history(self.out_dir / HISTORY, self.history)
+
+    # ------------------------------------------------------------------ to the end
+
+    def run(self, progress: bool) -> dict:
+        settings, out_dir = self.settings, self.out_dir
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            total = settings.t_end - settings.t0 if settings.t_end is not None else settings.steps
+            bar = tqdm(total=total, desc=f"evolve {self.problem.model}", unit="time" if settings.t_end else "step",
+                       initial=(self.t - settings.t0) if settings.t_end else self.step,
+                       bar_format="{l_bar}{bar}| t={postfix} [{elapsed}<{remaining}]")
+        started = time.perf_counter()
+        while not self.done():
+            row = self.advance()
+            if bar is not None:
+                bar.postfix = f"{self.t:.4g}"
+                bar.update(row["dt"] if settings.t_end is not None else 1)
+            if out_dir is not None and (self.step % settings.checkpoint_every == 0 or self.done()):
+                self.checkpoint()
         if bar is not None:
-            bar.postfix = f"{t:.4g}"
-            bar.update(dt if settings.t_end is not None else 1)
-        if out_dir is not None and (step % settings.checkpoint_every == 0 or done()):
-            meta = {"model": problem.model, "n_cells": mesh.n_cells, "time": t, "step": step, "identity": identity}
-            _atomic_write_npz(out_dir / CHECKPOINT, positions=positions, material=material,
-                              viscosity=np.zeros(0) if pvisc is None else pvisc, meta=json.dumps(meta),
-                              history=json.dumps(history))
-            _write_history(out_dir / HISTORY, history)
-    if bar is not None:
-        bar.close()
-    if out_dir is not None:
-        _write_history(out_dir / HISTORY, history)
-        _plot_vrms(history, out_dir / "vrms")
-    return {"history": history, "out": None if out_dir is None else str(out_dir), "resumed_from": resumed,
-            "seconds": time.perf_counter() - started, "model": problem.model}
+            bar.close()
+        if out_dir is not None:
+            _write_history(out_dir / HISTORY, self.history)
+            _plot_vrms(self.history, out_dir / "vrms")
+        return {"history": self.history, "out": None if out_dir is None else str(out_dir), "resumed_from": self.resumed,
+                "seconds": time.perf_counter() - started, "model": self.problem.model}
 
 
 def _velocity_at_nodes(mesh, sol) -> np.ndarray:
