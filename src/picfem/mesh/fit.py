@@ -256,37 +256,51 @@ def _fit(mesh: Mesh, positions: np.ndarray, material: np.ndarray, *, sigma: floa
     if closed is not None:
         return closed
 
-    # the lattice's edges (a, b) and whether each runs along x
-    h_edges = np.stack([vert[:, :-1].ravel(), vert[:, 1:].ravel()], axis=1)
-    v_edges = np.stack([vert[:-1, :].ravel(), vert[1:, :].ravel()], axis=1)
-    all_edges = np.concatenate([h_edges, v_edges])
-    all_horizontal = np.concatenate([np.ones(len(h_edges), bool), np.zeros(len(v_edges), bool)])
-    # each quad's four edges, as indices into all_edges
-    nxv = nx + 1
-    qi, qj = np.meshgrid(np.arange(nx), np.arange(ny))
-    qi, qj = qi.ravel(), qj.ravel()
-    n_h = len(h_edges)
-    quad_edges = np.stack([qj * nx + qi, n_h + qj * nxv + qi + 1, (qj + 1) * nx + qi, n_h + qj * nxv + qi], axis=1)
+    return _fit_by_snapping(mesh, lat, vert, quads, f, phi, mats, vid)
 
-    # which vertices may move along which edges: boundary vertices only along the boundary
-    on = {k: np.zeros(mesh.n_nodes, bool) for k in ("left", "right", "bottom", "top")}
-    for k in on:
-        if k in mesh.boundaries:
-            on[k][mesh.boundaries[k]] = True
-    side_x = on["left"] | on["right"]  # may move only vertically
-    side_y = on["bottom"] | on["top"]  # may move only horizontally
-    twin = np.arange(mesh.n_nodes)
-    if mesh.periodic_x:  # one seam: the right column's vertices are the left's, and move with them
-        twin[vert[:, -1]] = vert[:, 0]
 
-    new = xy.copy()
-    moved = np.zeros(mesh.n_nodes, bool)
-    ref = _corner_jacobians(xy, quads)
+class _Snapper:
+    """The last resort of the fit: each cut lattice edge's nearer free end moved onto the crossing.
 
-    def snap(edge_ids):
-        """Move, for each given cut edge, its nearer free end onto the crossing; undo what flattens a cell."""
-        e, hor = all_edges[edge_ids], all_horizontal[edge_ids]
-        cross, t = _bisect(phi, xy[e[:, 0]], xy[e[:, 1]], f[e[:, 0]])
+    Boundary vertices move only along their side, a periodic seam's twins together, and a pass's moves
+    that flatten a cell are undone.
+    """
+
+    def __init__(self, mesh, vert, quads, f, phi):
+        nx, ny = mesh.shape
+        self.mesh, self.vert, self.quads, self.f, self.phi = mesh, vert, quads, f, phi
+        # the lattice's edges (a, b) and whether each runs along x
+        h_edges = np.stack([vert[:, :-1].ravel(), vert[:, 1:].ravel()], axis=1)
+        v_edges = np.stack([vert[:-1, :].ravel(), vert[1:, :].ravel()], axis=1)
+        self.all_edges = np.concatenate([h_edges, v_edges])
+        self.all_horizontal = np.concatenate([np.ones(len(h_edges), bool), np.zeros(len(v_edges), bool)])
+        # each quad's four edges, as indices into all_edges
+        nxv = nx + 1
+        qi, qj = np.meshgrid(np.arange(nx), np.arange(ny))
+        qi, qj = qi.ravel(), qj.ravel()
+        n_h = len(h_edges)
+        self.quad_edges = np.stack([qj * nx + qi, n_h + qj * nxv + qi + 1, (qj + 1) * nx + qi, n_h + qj * nxv + qi],
+                                   axis=1)
+        # which vertices may move along which edges: boundary vertices only along the boundary
+        on = {k: np.zeros(mesh.n_nodes, bool) for k in ("left", "right", "bottom", "top")}
+        for k in on:
+            if k in mesh.boundaries:
+                on[k][mesh.boundaries[k]] = True
+        self.side_x = on["left"] | on["right"]  # may move only vertically
+        self.side_y = on["bottom"] | on["top"]  # may move only horizontally
+        self.twin = np.arange(mesh.n_nodes)
+        if mesh.periodic_x:  # one seam: the right column's vertices are the left's, and move with them
+            self.twin[vert[:, -1]] = vert[:, 0]
+        self.xy = mesh.nodes
+        self.new = self.xy.copy()
+        self.moved = np.zeros(mesh.n_nodes, bool)
+        self.ref = _corner_jacobians(self.xy, quads)
+
+    def _claims(self, edge_ids):
+        """The vertices to move for the given cut edges, and where: each its nearest crossing."""
+        xy, f, moved, twin = self.xy, self.f, self.moved, self.twin
+        e, hor = self.all_edges[edge_ids], self.all_horizontal[edge_ids]
+        cross, t = _bisect(self.phi, xy[e[:, 0]], xy[e[:, 1]], f[e[:, 0]])
         length = np.linalg.norm(xy[e[:, 1]] - xy[e[:, 0]], axis=1)
         # either end, the nearer first; an end already moved is not moved again
         mover = np.concatenate([e[:, 0], e[:, 1]])
@@ -294,6 +308,7 @@ def _fit(mesh: Mesh, positions: np.ndarray, material: np.ndarray, *, sigma: floa
         cross2 = np.concatenate([cross, cross])
         hor2 = np.concatenate([hor, hor])
         near = np.concatenate([t <= 0.5, t > 0.5])
+        side_x, side_y = self.side_x, self.side_y
         ok = ~((side_x[mover] & hor2) | (side_y[mover] & ~hor2) | (side_x[mover] & side_y[mover]))
         # the farther end only where the nearer has moved already (for another crossing)
         ok &= ~moved[mover] & (near | moved[np.concatenate([e[:, 1], e[:, 0]])])
@@ -302,21 +317,14 @@ def _fit(mesh: Mesh, positions: np.ndarray, material: np.ndarray, *, sigma: floa
         first = np.ones(len(order), bool)
         first[1:] = mover[order][1:] != mover[order][:-1]
         take = order[first]
-        mover, cross2 = mover[take], cross2[take]
-        if len(mover) == 0:
-            return 0, 0
-        new[mover] = cross2
-        moved[mover] = True
-        recent = np.zeros(mesh.n_nodes, bool)
-        recent[mover] = True
-        if mesh.periodic_x:
-            left, right = vert[:, 0], vert[:, -1]
-            new[right, 1] = new[left, 1]
-            moved[right] = moved[left]
-            recent[right] = recent[left]
+        return mover[take], cross2[take]
+
+    def _undo_flattening(self, recent) -> int:
+        """Undo this pass's moves that flatten a cell, until none does; returns how many were undone."""
+        new, moved, xy, quads, twin = self.new, self.moved, self.xy, self.quads, self.twin
         undone = 0
-        for _ in range(10):  # undo this pass's moves that flatten a cell, until none does
-            bad = (_corner_jacobians(new, quads) < MIN_JACOBIAN_FRACTION * ref).any(axis=1)
+        for _ in range(10):
+            bad = (_corner_jacobians(new, quads) < MIN_JACOBIAN_FRACTION * self.ref).any(axis=1)
             if not bad.any():
                 break
             back = np.unique(quads[bad])
@@ -328,32 +336,60 @@ def _fit(mesh: Mesh, positions: np.ndarray, material: np.ndarray, *, sigma: floa
             moved[back] = False
             recent[back] = False
             undone += len(back)
+        return undone
+
+    def snap(self, edge_ids):
+        """Move, for each given cut edge, its nearer free end onto the crossing; undo what flattens a cell."""
+        mover, cross2 = self._claims(edge_ids)
+        if len(mover) == 0:
+            return 0, 0
+        mesh, vert = self.mesh, self.vert
+        self.new[mover] = cross2
+        self.moved[mover] = True
+        recent = np.zeros(mesh.n_nodes, bool)
+        recent[mover] = True
+        if mesh.periodic_x:
+            left, right = vert[:, 0], vert[:, -1]
+            self.new[right, 1] = self.new[left, 1]
+            self.moved[right] = self.moved[left]
+            recent[right] = recent[left]
+        undone = self._undo_flattening(recent)
         return int(recent.sum()), undone
 
-    def signs():
-        fv = np.where(moved, 0.0, f)
-        sq = np.sign(fv[quads])
+    def signs(self):
+        """The level set with moved vertices on it, and which quads have a corner on either side."""
+        fv = np.where(self.moved, 0.0, self.f)
+        sq = np.sign(fv[self.quads])
         return fv, (sq > 0).any(axis=1), (sq < 0).any(axis=1)
 
-    fv = f
-    cut_edge = fv[all_edges[:, 0]] * fv[all_edges[:, 1]] < 0
-    _, undone = snap(np.nonzero(cut_edge)[0])
-    for _ in range(4):  # cells still cut: snap the crossings of their own edges, the nearer free end
-        fv, pos, neg = signs()
-        still = np.nonzero(pos & neg)[0]
-        if len(still) == 0:
-            break
-        ids = np.unique(quad_edges[still])
-        ids = ids[fv[all_edges[ids, 0]] * fv[all_edges[ids, 1]] < 0]
-        n_new, u = snap(ids)
-        undone += u
-        if n_new == 0:
-            break
-    fv, pos, neg = signs()
+    def run(self) -> int:
+        """Snap every cut edge, then the edges of cells still cut, a few passes; returns the moves undone."""
+        all_edges, fv = self.all_edges, self.f
+        cut_edge = fv[all_edges[:, 0]] * fv[all_edges[:, 1]] < 0
+        _, undone = self.snap(np.nonzero(cut_edge)[0])
+        for _ in range(4):  # cells still cut: snap the crossings of their own edges, the nearer free end
+            fv, pos, neg = self.signs()
+            still = np.nonzero(pos & neg)[0]
+            if len(still) == 0:
+                break
+            ids = np.unique(self.quad_edges[still])
+            ids = ids[fv[all_edges[ids, 0]] * fv[all_edges[ids, 1]] < 0]
+            n_new, u = self.snap(ids)
+            undone += u
+            if n_new == 0:
+                break
+        return undone
+
+
+def _fit_by_snapping(mesh, lat, vert, quads, f, phi, mats, vid) -> FittedMesh:
+    """The fit where neither a graph nor a closed loop follows the interface: snapping, then the Q2 nodes."""
+    snapper = _Snapper(mesh, vert, quads, f, phi)
+    undone = snapper.run()
+    xy, new, moved = snapper.xy, snapper.new, snapper.moved
+    _, pos, neg = snapper.signs()
     # cells of one material: no two remaining corners on opposite sides
     cell_material = np.where(pos & neg, -1, np.where(pos, mats[1], np.where(neg, mats[0], -1)))
-
-    if p == 2:
+    if mesh.degree == 2:
         q2 = _place_q2_nodes(mesh, xy, new, moved | (np.abs(f) == 0) & np.isin(np.arange(mesh.n_nodes), vid),
                               lat, phi)
         fitted = mesh.with_nodes(q2)
@@ -504,8 +540,6 @@ def _fit_closed(mesh, lat, positions, material, mats, *, sigma=None, weights=Non
     reaches within a cell of the box or past the loop's band, or is too small
     (a loop of half-width under 2 cells), None; the debug log says which.
     """
-    nx, ny = mesh.shape
-    p = mesh.degree
     w = np.ones(len(material)) if weights is None else np.asarray(weights, dtype=float)
     cell_size = float(np.mean(mesh.cell_size))
     xmin, xmax, ymin, ymax = mesh.bounds
@@ -527,105 +561,128 @@ def _fit_closed(mesh, lat, positions, material, mats, *, sigma=None, weights=Non
         # cell or lets the curve out (large loops: their corners move in by more cells)
         bands = sorted({min(max(RESPACED, int(np.ceil(f * half)) + 1), half - 1) for f in CLOSED_BAND_FRACTIONS})
         for band in bands:
-            if half < 2:
-                log.debug("closed fit: material %d's region is too small for a loop (half-width %d cells)", inside, half)
-                continue
-            vert = lat[::p, ::p]
-            d2 = ((mesh.nodes[vert.ravel()] - centroid) ** 2).sum(axis=1)
-            jc, ic = np.unravel_index(int(np.argmin(d2)), vert.shape)
-            reach = half + band + 1
-            if ic - reach < 0 or ic + reach > nx or jc - reach < 0 or jc + reach > ny:
-                log.debug("closed fit: material %d's loop would reach the box's side", inside)
-                continue
-            if np.any(m & ((positions[:, 0] < mesh.nodes[vert[jc, ic - reach], 0])
-                           | (positions[:, 0] > mesh.nodes[vert[jc, ic + reach], 0])
-                           | (positions[:, 1] < mesh.nodes[vert[jc - reach, ic], 1])
-                           | (positions[:, 1] > mesh.nodes[vert[jc + reach, ic], 1]))):
-                log.debug("closed fit: material %d reaches beyond the loop's band", inside)
-                continue
-            s = CLOSED_SIGMA if sigma is None else min(float(sigma), CLOSED_SIGMA)
-            phi = material_level_set(mesh, positions, material, mats, sigma=s, weights=weights)
-            c = mesh.nodes[vert[jc, ic]]
-            sign_in = 1.0 if inside == mats[1] else -1.0
-            if sign_in * phi(c[None])[0] <= 0:
-                log.debug("closed fit: material %d's region does not hold its own centre", inside)
-                continue
-            # every node's ring coordinate rho (1 on the loop) in lattice units about the centre vertex
-            jj, ii = np.unravel_index(np.arange(lat.size), lat.shape)
-            node = lat.ravel()
-            rho = np.maximum(np.abs(ii / p - ic), np.abs(jj / p - jc)) / half
-            lo, hi = (half - band) / half, (half + band) / half
-            sel = (rho > lo) & (rho < hi)
-            nodes = node[sel]
-            r = rho[sel]
-            d = mesh.nodes[nodes] - c
-            dist = np.hypot(d[:, 0], d[:, 1])
-            u = d / dist[:, None]
-            theta = np.arctan2(u[:, 1], u[:, 0])
-            loop_pt = dist / r  # distance of the loop's point on each node's ray
-            # the crossings along the loop vertices' rays, checked for a single crossing out to the outer ring
-            on_loop = np.isclose(r, 1.0) & (jj[sel] % p == 0) & (ii[sel] % p == 0)
-            a = np.repeat(c[None], int(on_loop.sum()), axis=0)
-            b = c + u[on_loop] * (hi * loop_pt[on_loop])[:, None]
-            samples = np.linspace(0.0, 1.0, 4 * (half + band) + 1)
-            along = phi((a[:, None, :] + samples[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2))
-            along = along.reshape(len(a), len(samples)) * sign_in
-            if np.any(along[:, -1] >= 0) or np.any(np.count_nonzero(np.diff(np.sign(along), axis=1), axis=1) != 1):
-                log.debug("closed fit: material %d's region is not star-shaped about its centre", inside)
-                continue
-            cross, _ = _bisect(phi, a, b, phi(a))
-            rc = np.hypot(*(cross - c).T)
-            width = min(max(3.0, WIDTH_FACTOR * max(nx, ny) ** WIDTH_POWER) * cell_size / rc.mean(), 0.5 * np.pi)
-            # Q2: each node's angle on the curve from the loop's perimeter spread evenly over the angles (the
-            # concentric map of the square onto the disc), not the ray's own angle, which crowds the loop's vertices
-            # towards its corners: there the curved edges of the corner cell meet at 180 degrees, and a crowded corner
-            # cell is nearly flat; blended back to the ray's angle on the fixed rings (by w^2). Q1's straight edges
-            # meet at less than 180 degrees, and Q1 is better off with the rays (measured, README)
-            w = np.where(r <= 1, (r - lo) / (1 - lo), (hi - r) / (hi - 1))
-            if CLOSED_EVEN_ANGLES and p == 2:
-                ga, gb = ii[sel] / p - ic, jj[sel] / p - jc
-                major_x = np.abs(ga) >= np.abs(gb)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    even = np.where(major_x, np.where(ga > 0, 0.0, np.pi) + 0.25 * np.pi * gb / ga,
-                                    np.where(gb > 0, 0.5, -0.5) * np.pi - 0.25 * np.pi * ga / gb)
-                dx, dy = mesh.cell_size
-                even = np.arctan2(np.sin(even) * dy, np.cos(even) * dx)  # index space to physical directions
-                turn = (even - theta + np.pi) % (2 * np.pi) - np.pi
-                theta_new = theta + w * w * turn
-            else:
-                theta_new = theta
-            u_new = np.column_stack([np.cos(theta_new), np.sin(theta_new)])
-            target = _local_quadratic(theta[on_loop], rc, theta_new, width, 2 * np.pi)  # crossings along the rays
-            # the 0.5 level of a smoothed indicator lies inside a convex curve by kappa var / 2, var the smoothing's
-            # variance: sigma^2 cells^2, plus 1/12 for the binning and 1/6 for the bilinear interpolation between bins
-            dt = 0.02
-            r_m = _local_quadratic(theta[on_loop], rc, theta_new - dt, width, 2 * np.pi)
-            r_p = _local_quadratic(theta[on_loop], rc, theta_new + dt, width, 2 * np.pi)
-            d1, d2 = (r_p - r_m) / (2 * dt), (r_p - 2 * target + r_m) / dt**2
-            kappa = (target**2 + 2 * d1**2 - target * d2) / (target**2 + d1**2) ** 1.5
-            target = target + 0.5 * kappa * (s**2 + 0.25) * cell_size**2
-            if np.any(target <= lo * loop_pt) or np.any(target >= hi * loop_pt):
-                log.debug("closed fit: the interface of material %d leaves the loop's band", inside)
-                continue
-            new_r = np.where(r <= 1, lo * loop_pt + w * (target - lo * loop_pt), hi * loop_pt + w * (target - hi * loop_pt))
-            xy = mesh.nodes.copy()
-            xy[nodes] = c + u_new * new_r[:, None]
-            fitted = mesh.with_nodes(xy)
-            if p == 2 and not _valid(fitted):  # curved edges fold a corner cell: straight edges between the vertices
-                vmask = np.zeros(mesh.n_nodes, bool)
-                vmask[lat[::p, ::p].ravel()] = True
-                fitted = mesh.with_nodes(_place_q2_nodes(mesh, mesh.nodes, np.where(vmask[:, None], xy, mesh.nodes),
-                                                         np.zeros(mesh.n_nodes, bool), lat, phi))
-            if not _valid(fitted):
-                log.debug("closed fit: the loop would fold a cell (band %d)", band)
-                continue
-            ci, cj = np.arange(mesh.n_cells) % nx, np.arange(mesh.n_cells) // nx
-            inner = np.maximum(np.abs(ci + 0.5 - ic), np.abs(cj + 0.5 - jc)) < half
-            outside = mats[0] if inside == mats[1] else mats[1]
-            cell_material = np.where(inner, inside, outside)
-            log.debug("fitted mesh: closed interface on a loop of half-width %d about vertex (%d, %d)", half, ic, jc)
-            return FittedMesh(fitted, cell_material, mats, int(np.count_nonzero(on_loop)), 0, phi)
+            fitted = _closed_fit_for(mesh, lat, positions, material, mats, m, inside, half, band, centroid, sigma,
+                                     weights)
+            if fitted is not None:
+                return fitted
     return None
+
+
+def _turn_to_even_angles(mesh, ga, gb, theta):
+    """The turn from each node's ray angle ``theta`` to the concentric map's angle of its lattice offset ``(ga, gb)``
+    from the loop's centre (the square's perimeter spread evenly over the angles), in physical directions."""
+    major_x = np.abs(ga) >= np.abs(gb)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        even = np.where(major_x, np.where(ga > 0, 0.0, np.pi) + 0.25 * np.pi * gb / ga,
+                        np.where(gb > 0, 0.5, -0.5) * np.pi - 0.25 * np.pi * ga / gb)
+    dx, dy = mesh.cell_size
+    even = np.arctan2(np.sin(even) * dy, np.cos(even) * dx)  # index space to physical directions
+    return (even - theta + np.pi) % (2 * np.pi) - np.pi
+
+
+def _crossings_on_rays(theta_loop, rc, theta, width, s, cell_size):
+    """The interface's distance along each ray ``theta``: the loop's crossings ``rc`` (at ``theta_loop``) smoothed
+    by a local quadratic in the angle, and corrected for the smoothing's inward shift of a curved level: the 0.5
+    level of a smoothed indicator lies inside a convex curve by kappa var / 2, var the smoothing's variance
+    (sigma^2 cells^2, plus 1/12 for the binning and 1/6 for the bilinear interpolation between bins)."""
+    target = _local_quadratic(theta_loop, rc, theta, width, 2 * np.pi)
+    dt = 0.02
+    r_m = _local_quadratic(theta_loop, rc, theta - dt, width, 2 * np.pi)
+    r_p = _local_quadratic(theta_loop, rc, theta + dt, width, 2 * np.pi)
+    d1, d2 = (r_p - r_m) / (2 * dt), (r_p - 2 * target + r_m) / dt**2
+    kappa = (target**2 + 2 * d1**2 - target * d2) / (target**2 + d1**2) ** 1.5
+    return target + 0.5 * kappa * (s**2 + 0.25) * cell_size**2
+
+
+def _closed_fit_for(mesh, lat, positions, material, mats, m, inside, half, band, centroid, sigma, weights):
+    """One loop (material ``inside``, half-width ``half``, ``band`` rings either side) mapped onto the interface,
+    or None with the reason logged (see :func:`_fit_closed`)."""
+    nx, ny = mesh.shape
+    p = mesh.degree
+    cell_size = float(np.mean(mesh.cell_size))
+    if half < 2:
+        log.debug("closed fit: material %d's region is too small for a loop (half-width %d cells)", inside, half)
+        return None
+    vert = lat[::p, ::p]
+    d2 = ((mesh.nodes[vert.ravel()] - centroid) ** 2).sum(axis=1)
+    jc, ic = np.unravel_index(int(np.argmin(d2)), vert.shape)
+    reach = half + band + 1
+    if ic - reach < 0 or ic + reach > nx or jc - reach < 0 or jc + reach > ny:
+        log.debug("closed fit: material %d's loop would reach the box's side", inside)
+        return None
+    if np.any(m & ((positions[:, 0] < mesh.nodes[vert[jc, ic - reach], 0])
+                   | (positions[:, 0] > mesh.nodes[vert[jc, ic + reach], 0])
+                   | (positions[:, 1] < mesh.nodes[vert[jc - reach, ic], 1])
+                   | (positions[:, 1] > mesh.nodes[vert[jc + reach, ic], 1]))):
+        log.debug("closed fit: material %d reaches beyond the loop's band", inside)
+        return None
+    s = CLOSED_SIGMA if sigma is None else min(float(sigma), CLOSED_SIGMA)
+    phi = material_level_set(mesh, positions, material, mats, sigma=s, weights=weights)
+    c = mesh.nodes[vert[jc, ic]]
+    sign_in = 1.0 if inside == mats[1] else -1.0
+    if sign_in * phi(c[None])[0] <= 0:
+        log.debug("closed fit: material %d's region does not hold its own centre", inside)
+        return None
+    # every node's ring coordinate rho (1 on the loop) in lattice units about the centre vertex
+    jj, ii = np.unravel_index(np.arange(lat.size), lat.shape)
+    node = lat.ravel()
+    rho = np.maximum(np.abs(ii / p - ic), np.abs(jj / p - jc)) / half
+    lo, hi = (half - band) / half, (half + band) / half
+    sel = (rho > lo) & (rho < hi)
+    nodes = node[sel]
+    r = rho[sel]
+    d = mesh.nodes[nodes] - c
+    dist = np.hypot(d[:, 0], d[:, 1])
+    u = d / dist[:, None]
+    theta = np.arctan2(u[:, 1], u[:, 0])
+    loop_pt = dist / r  # distance of the loop's point on each node's ray
+    # the crossings along the loop vertices' rays, checked for a single crossing out to the outer ring
+    on_loop = np.isclose(r, 1.0) & (jj[sel] % p == 0) & (ii[sel] % p == 0)
+    a = np.repeat(c[None], int(on_loop.sum()), axis=0)
+    b = c + u[on_loop] * (hi * loop_pt[on_loop])[:, None]
+    samples = np.linspace(0.0, 1.0, 4 * (half + band) + 1)
+    along = phi((a[:, None, :] + samples[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2))
+    along = along.reshape(len(a), len(samples)) * sign_in
+    if np.any(along[:, -1] >= 0) or np.any(np.count_nonzero(np.diff(np.sign(along), axis=1), axis=1) != 1):
+        log.debug("closed fit: material %d's region is not star-shaped about its centre", inside)
+        return None
+    cross, _ = _bisect(phi, a, b, phi(a))
+    rc = np.hypot(*(cross - c).T)
+    width = min(max(3.0, WIDTH_FACTOR * max(nx, ny) ** WIDTH_POWER) * cell_size / rc.mean(), 0.5 * np.pi)
+    # Q2: each node's angle on the curve from the loop's perimeter spread evenly over the angles (the
+    # concentric map of the square onto the disc), not the ray's own angle, which crowds the loop's vertices
+    # towards its corners: there the curved edges of the corner cell meet at 180 degrees, and a crowded corner
+    # cell is nearly flat; blended back to the ray's angle on the fixed rings (by w^2). Q1's straight edges
+    # meet at less than 180 degrees, and Q1 is better off with the rays (measured, README)
+    blend = np.where(r <= 1, (r - lo) / (1 - lo), (hi - r) / (hi - 1))
+    if CLOSED_EVEN_ANGLES and p == 2:
+        theta_new = theta + blend * blend * _turn_to_even_angles(mesh, ii[sel] / p - ic, jj[sel] / p - jc, theta)
+    else:
+        theta_new = theta
+    u_new = np.column_stack([np.cos(theta_new), np.sin(theta_new)])
+    target = _crossings_on_rays(theta[on_loop], rc, theta_new, width, s, cell_size)
+    if np.any(target <= lo * loop_pt) or np.any(target >= hi * loop_pt):
+        log.debug("closed fit: the interface of material %d leaves the loop's band", inside)
+        return None
+    new_r = np.where(r <= 1, lo * loop_pt + blend * (target - lo * loop_pt),
+                     hi * loop_pt + blend * (target - hi * loop_pt))
+    xy = mesh.nodes.copy()
+    xy[nodes] = c + u_new * new_r[:, None]
+    fitted = mesh.with_nodes(xy)
+    if p == 2 and not _valid(fitted):  # curved edges fold a corner cell: straight edges between the vertices
+        vmask = np.zeros(mesh.n_nodes, bool)
+        vmask[lat[::p, ::p].ravel()] = True
+        fitted = mesh.with_nodes(_place_q2_nodes(mesh, mesh.nodes, np.where(vmask[:, None], xy, mesh.nodes),
+                                                 np.zeros(mesh.n_nodes, bool), lat, phi))
+    if not _valid(fitted):
+        log.debug("closed fit: the loop would fold a cell (band %d)", band)
+        return None
+    ci, cj = np.arange(mesh.n_cells) % nx, np.arange(mesh.n_cells) // nx
+    inner = np.maximum(np.abs(ci + 0.5 - ic), np.abs(cj + 0.5 - jc)) < half
+    outside = mats[0] if inside == mats[1] else mats[1]
+    cell_material = np.where(inner, inside, outside)
+    log.debug("fitted mesh: closed interface on a loop of half-width %d about vertex (%d, %d)", half, ic, jc)
+    return FittedMesh(fitted, cell_material, mats, int(np.count_nonzero(on_loop)), 0, phi)
 
 
 def _place_q2_nodes(mesh, old, new, on_interface, lat, phi):
