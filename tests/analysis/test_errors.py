@@ -3,6 +3,7 @@ import pytest
 
 from picfem.analysis import ErrorRule
 from picfem.models import run_model
+from picfem.measures.rates import convergence_rate
 
 
 def test_error_figures_do_not_move_with_a_finer_rule():
@@ -31,7 +32,7 @@ def test_errors_fall_at_the_elements_rates_where_the_interface_is_a_cell_edge():
     expected = {"vx": 2.0, "vy": 2.0, "p": 1.0, "sxy": 1.5}
     for f, order in expected.items():
         rms = [e["rms"][f] for e in errs]
-        rate = -np.polyfit(np.log(ns), np.log(rms), 1)[0]
+        rate = convergence_rate(1.0 / ns, rms)
         assert rate == pytest.approx(order, abs=0.2), (f, rms)
     assert errs[-1]["rms"]["vx"] < 0.02 and errs[-1]["rms"]["sxy"] < 0.04
     for e in errs:  # the maximum bounds the mean

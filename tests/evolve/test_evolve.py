@@ -11,6 +11,7 @@ import pytest
 from picfem.cli import main
 from picfem.evolve import EvolveSettings, advect, control_population, evolve, material_areas
 from picfem.mesh import box_mesh
+from picfem.measures.rates import convergence_rate
 
 
 def _rotation_error(integrator, steps):
@@ -30,7 +31,7 @@ def _rotation_error(integrator, steps):
 def test_rotation_returns_particles_at_the_integrators_order(integrator, order):
     steps = np.array([20, 40, 80])
     err = [_rotation_error(integrator, s) for s in steps]
-    rate = -np.polyfit(np.log(steps), np.log(err), 1)[0]
+    rate = convergence_rate(1.0 / np.asarray(steps, dtype=float), err)
     assert rate == pytest.approx(order, abs=0.2)
     assert err[-1] < (5e-3 if order == 2 else 2e-6)
 
@@ -129,19 +130,19 @@ def test_negative_density_is_refused():
 
 
 def test_density_by_the_viscosity_schemes():
-    from picfem.evolve.stepper import _density_qp
+    from picfem.evolve.stepper import density_qp
     from picfem.models.run import prepare_run
     from picfem.viscosity.direct import nearest_particle_in_cell
 
     ctx = prepare_run("rayleigh-taylor", n=8)
     sw, disc, pr = ctx.swarm(), ctx.disc, ctx.problem
-    direct = _density_qp(disc, pr, sw)
+    direct = density_qp(disc, pr, sw)
     assert np.array_equal(direct, pr.material_density[sw.material[nearest_particle_in_cell(disc, sw)]])
-    am = _density_qp(disc, pr, sw, "Gauss-Am2")
+    am = density_qp(disc, pr, sw, "Gauss-Am2")
     mixed = sw.mixed_cells()
     assert np.array_equal(am[~mixed], direct[~mixed])  # the Gauss means touch mixed cells only
     assert np.all((am[mixed] > 1000) & (am[mixed] < 1010)) and not np.array_equal(am[mixed], direct[mixed])
-    el = _density_qp(disc, pr, sw, "Element")
+    el = density_qp(disc, pr, sw, "Element")
     assert np.allclose(el[mixed], 2 / (1 / 1000 + 1 / 1010))  # the harmonic mean of the two types
     r = evolve("rayleigh-taylor", n=8, density="Gauss-Am2", settings=EvolveSettings(steps=2), progress=False)
     assert len(r["history"]) == 2

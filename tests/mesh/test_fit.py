@@ -10,6 +10,7 @@ from picfem.fem.quadrature import gauss_legendre
 from picfem.mesh.fit import InterfaceFitError, fit_mesh_to_particles
 from picfem.models import run_model
 from picfem.models.run import prepare_run
+from picfem.measures.rates import convergence_rate
 
 
 def _min_det(mesh):
@@ -74,13 +75,13 @@ def test_more_than_two_materials_falls_back_with_a_warning(caplog):
         fit_mesh_to_particles(ctx.problem.mesh, sw.positions, three)
     import dataclasses
 
-    from picfem.models.run import run_prepared
+    from picfem.models.pipeline import Pipeline
 
-    ctx._swarm = dataclasses.replace(sw, material=three, material_viscosity=np.array([1.0, 1e3, 10.0]))
+    swarm = dataclasses.replace(sw, material=three, material_viscosity=np.array([1.0, 1e3, 10.0]))
     with caplog.at_level(logging.WARNING):
-        s = run_prepared(ctx, viscosity="Fitted").summary
+        placement = Pipeline(ctx, viscosity="Fitted").place(swarm)
     assert "falls back to Direct" in caplog.text
-    assert "fit" not in s
+    assert placement.fit is None and placement.problem.mesh is ctx.problem.mesh and placement.swarm is swarm
 
 
 @pytest.mark.parametrize("element, ns", [("Q1", (15, 33, 75)), ("Q2", (7, 17, 37))])
@@ -89,7 +90,7 @@ def test_fitted_max_stress_converges_on_simple_shear_and_solcx(element, ns):
     for model, members in (("simple-shear", (0.1, 0.35, 0.9)), ("solcx", (0.1, 0.35, 0.9))):
         err = [np.mean([run_model(model, element=element, n=n, param=p, viscosity="Fitted").summary["errors"]
                         ["max_normalised"]["sxy"] for p in members]) for n in ns]
-        assert np.polyfit(np.log(h), np.log(err), 1)[0] > 0.5, (model, element, err)
+        assert convergence_rate(h, err) > 0.5, (model, element, err)
         assert err[-1] < 0.05
 
 

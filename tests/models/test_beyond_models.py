@@ -6,10 +6,11 @@ import pytest
 from picfem.cli import main
 from picfem.models import build_problem, define_model, run_model
 from picfem.particles import make_swarm
+from picfem.measures.rates import convergence_rate
 
 
 def _rate(ns, errs, width):
-    return np.polyfit(np.log([width / n for n in ns]), np.log(errs), 1)[0]
+    return convergence_rate([width / n for n in ns], errs)
 
 
 @pytest.mark.parametrize("element,ns,vx_rate,p_rate", [("Q1", (15, 33, 75), 2.0, 1.0), ("Q2", (7, 17, 37), 3.0, 2.0)])

@@ -10,6 +10,7 @@ from picfem.recovery.nodal import nodal_average_values
 from picfem.recovery.spr import spr_fit, sampling_points
 from picfem.fem import cell_values
 from picfem.stokes import discretise, StokesSolution
+from picfem.measures.rates import convergence_rate
 
 
 def _field(xy, degree):
@@ -113,6 +114,6 @@ def test_sides_recovery_keeps_each_materials_stress_apart():
         assert field.two_valued and field.at_dof_nodes().shape == one.shape
         assert np.allclose(field.at_dof_nodes()[mesh.cell_dof_nodes[far]], two[far])  # one value where sides agree
         assert np.array_equal(StressField(one, mesh).at_cell_nodes(), one[mesh.cell_dof_nodes])
-    rate = lambda e: np.polyfit(np.log(1.0 / np.array(ns)), np.log(e), 1)[0]  # noqa: E731
+    rate = lambda e: convergence_rate(1.0 / np.array(ns), e)  # noqa: E731
     assert rate(errs["sides"]) > 0.8
     assert rate(errs["nodal"]) < 0.3 and errs["nodal"][-1] > 5 * errs["sides"][-1]

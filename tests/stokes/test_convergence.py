@@ -9,10 +9,11 @@ from picfem.mesh import box_mesh
 from picfem.models import run_model
 from picfem.recovery import recover
 from picfem.stokes import Dirichlet, discretise, solve_stokes
+from picfem.measures.rates import convergence_rate
 
 
 def _rate(h, e):
-    return np.polyfit(np.log(h), np.log(e), 1)[0]
+    return convergence_rate(h, e)
 
 
 def _manufactured(degree, n, element=None):

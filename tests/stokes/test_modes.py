@@ -9,6 +9,7 @@ from picfem.models import build_problem, define_model, run_model
 from picfem.stokes import discretise, solve_stokes
 from picfem.stokes.errors import SolveNotConvergedError
 from picfem.stokes.modes import IncompatibleBoundaryError
+from picfem.measures.rates import convergence_rate
 
 
 def tilted_layers(element="Q1", n=16, angle=5.0):
@@ -36,7 +37,7 @@ def test_tilted_layers_converge_and_their_error_falls_with_n(element, cap):
     err = [r.summary["errors"]["rms"]["vx"] for r in runs]
     for r in runs:
         assert r.summary["converged"] and r.summary["div_residual"] < 1e-12
-    rate = -np.polyfit(np.log(ns), np.log(err), 1)[0]
+    rate = convergence_rate(1.0 / np.asarray(ns, dtype=float), err)
     assert rate > 1.0 and err[-1] < cap
     sxy = [r.summary["errors"]["rms"]["sxy"] for r in runs]
     assert sxy[0] > sxy[1] > sxy[2]

@@ -9,6 +9,7 @@ from picfem.mesh import box_mesh
 from picfem.models import run_model
 from picfem.stokes import Dirichlet, SingularSystemError, discretise, solve_stokes
 from picfem.stokes.pressure import pressure_mean
+from picfem.measures.rates import convergence_rate
 
 SIDES = ("left", "right", "bottom", "top")
 
@@ -115,9 +116,9 @@ def test_solkz_exact_viscosity_velocity_rate_three():
     errs = [run_model("solkz", element="Q2-Q1", n=n).summary["errors"]["rms"] for n in ns]
     h = 1.0 / np.array(ns)
     vx = [e["vx"] for e in errs]
-    assert np.polyfit(np.log(h), np.log(vx), 1)[0] == pytest.approx(3.0, abs=0.25)
+    assert convergence_rate(h, vx) == pytest.approx(3.0, abs=0.25)
     assert np.log(vx[1] / vx[2]) / np.log(2) > 2.8
-    assert np.polyfit(np.log(h), np.log([e["p"] for e in errs]), 1)[0] == pytest.approx(2.0, abs=0.2)
+    assert convergence_rate(h, [e["p"] for e in errs]) == pytest.approx(2.0, abs=0.2)
     assert vx[-1] < 5e-4
 
 

@@ -34,7 +34,7 @@ from ..particles.swarm import Swarm, swarm_from_located
 from .advect import INTEGRATORS, VelocityField, advect
 from .population import control_population, material_areas
 
-__all__ = ["EvolveSettings", "evolve", "CHECKPOINT", "HISTORY"]
+__all__ = ["EvolveSettings", "evolve", "density_qp", "CHECKPOINT", "HISTORY"]
 
 log = logging.getLogger(__name__)
 
@@ -94,7 +94,7 @@ def _swarm(mesh, positions, material, viscosity, table, located=None) -> Swarm:
     return swarm_from_located(mesh, positions, cell, local, material, table, viscosity)
 
 
-def _density_qp(disc, problem, swarm, scheme: str = "Direct", fit=None):
+def density_qp(disc, problem, swarm, scheme: str = "Direct", fit=None):
     """``rho`` at the quadrature points from the particles, by a pre-processing scheme (Direct by default).
 
     The schemes run on a swarm that carries the densities in place of the viscosities, so that
@@ -317,7 +317,7 @@ class _Evolution:
         placement = self.pipe.place(swarm)
         f_qp = None  # the model's own body force, where it has one
         if problem.material_density is not None and problem.gravity is not None:
-            rho_qp = _density_qp(placement.disc, placement.problem, placement.swarm, self.density, placement.fit)
+            rho_qp = density_qp(placement.disc, placement.problem, placement.swarm, self.density, placement.fit)
             # buoyancy relative to the lightest material: the same flow, without a hydrostatic load that a
             # moved mesh's discrete pressure cannot balance exactly (the pressure is then the dynamic one)
             f_qp = (rho_qp - self.rho_ref)[:, :, None] * problem.gravity[None, None, :]
