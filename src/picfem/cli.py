@@ -374,6 +374,10 @@ def _add_study_args(p):
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--force", action="store_true",
                    help="run even where the estimated peak memory of the workers exceeds the memory available")
+    p.add_argument("--allow-fallback", action="store_true",
+                   help="keep in the tables the runs whose scheme ran another in its place (Fitted that ran Direct); "
+                        "they are counted per row in rates.csv. Without it they are listed, left out, and the study "
+                        "exits with status 3")
     p.add_argument("--limit", type=_positive_int, default=None, help=argparse.SUPPRESS)
 
 
@@ -394,12 +398,23 @@ def _run_study(args, cases, *, desc, table_a1=False, beyond=False, note="", out_
         counts = run_cases(cases, store, workers=args.workers, dask_scheduler=args.dask_scheduler, desc=desc,
                            limit=args.limit, force=args.force)
         summaries = store.summaries_for(cases, __version__)
-    from .analysis.study import failed
+    from .analysis.study import failed, fallen_back
 
     print(f"{desc}: {counts['total']} runs, {counts['skipped']} already in the store, {counts['ran']} run now")
     if len(summaries) < counts["total"]:
         print(f"{counts['total'] - len(summaries)} runs still to do: run the same command again to resume")
     failures = failed(summaries)
+    fallbacks = fallen_back(summaries)
+    allow = getattr(args, "allow_fallback", False)
+    if fallbacks:
+        how = "kept in the tables (--allow-fallback; rates.csv counts them per row)" if allow else \
+            "left out of every table; --allow-fallback keeps them"
+        print(f"{len(fallbacks)} runs ran another scheme than the one asked for, {how}:", file=sys.stderr)
+        for f in fallbacks[:10]:
+            print(f"  {f['model']} {f['element']} N={f['n']} {f['viscosity']} ran {f['viscosity_used']}: "
+                  f"{f['fit']['fallback']}", file=sys.stderr)
+        if len(fallbacks) > 10:
+            print(f"  ... and {len(fallbacks) - 10} more", file=sys.stderr)
     if failures:
         print(f"{len(failures)} runs failed and are left out of every table (runs.csv lists them, "
               "converged = False):", file=sys.stderr)
@@ -414,10 +429,9 @@ def _run_study(args, cases, *, desc, table_a1=False, beyond=False, note="", out_
 
     out_dir = Path(out_dir or args.out)
     files = write_study_outputs(summaries, out_dir, table_a1=table_a1, beyond=beyond, figures=not args.no_figures,
-                                note=note,
-                                workers=args.workers or os.cpu_count() or 1)
+                                note=note, workers=args.workers or os.cpu_count() or 1, allow_fallback=allow)
     print(f"wrote {len(files)} files to {out_dir}/")
-    return EXIT_FAILED if failures else 0
+    return EXIT_FAILED if failures or (fallbacks and not allow) else 0
 
 
 QUICK_NOTE = ("--quick: reduced ensembles (alpha, gamma and delta in 0.1, 0.5, 0.9; beta in 0.3, 0.8) and the three "

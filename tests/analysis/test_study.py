@@ -320,3 +320,34 @@ def test_the_recorded_table_a1_has_228_of_264_rates_within_0_2_of_the_papers():
     assert len(keys) == 264 and set(keys) <= set(ours) and set(keys) <= set(paper)
     close = sum(abs(ours[k] - paper[k]) <= 0.2 + 1e-9 for k in keys)
     assert close == 228
+
+
+def test_a_fallback_says_what_ran_and_a_study_leaves_it_out_unless_allowed(tmp_path, capsys):
+    from picfem.analysis.study import fallen_back, succeeded
+    from picfem.cli import main
+    from picfem.models import run_model
+
+    s = run_model("solkz", n=9, viscosity="Fitted").summary  # a viscosity field: no interface to fit
+    assert s["viscosity"] == "Fitted" and s["viscosity_used"] == "Direct"
+    assert "one material" in s["fit"]["fallback"]
+    fitted = run_model("inclusion", n=15, viscosity="Fitted").summary
+    assert fitted["viscosity_used"] == "Fitted" and "fallback" not in fitted["fit"]
+    assert fallen_back([s, fitted]) == [s] and succeeded([s, fitted], allow_fallback=False) == [fitted]
+    argv = ["study", "beyond", "--elements", "Q1", "--methods", "Direct,Fitted", "--n-list", "5,9", "--workers", "1",
+            "--no-figures", "--out", str(tmp_path)]
+    assert main(argv) == 3
+    err = capsys.readouterr().err
+    assert "ran another scheme than the one asked for, left out of every table" in err and " ran Direct: " in err
+    import csv
+
+    rates = list(csv.DictReader(open(tmp_path / "rates.csv")))
+    assert not any(r["model"] == "solkz" and r["method"] == "Fitted" for r in rates)
+    runs = list(csv.DictReader(open(tmp_path / "runs.csv")))
+    solkz_fitted = [r for r in runs if r["model"] == "solkz" and r["viscosity"] == "Fitted"]
+    assert solkz_fitted and all(r["viscosity_used"] == "Direct" and r["fit_fallback"] for r in solkz_fitted)
+    assert main(argv + ["--allow-fallback"]) == 0
+    rates = list(csv.DictReader(open(tmp_path / "rates.csv")))
+    kept = [r for r in rates if r["model"] == "solkz" and r["method"] == "Fitted"]
+    assert kept and all(int(r["fallbacks"]) == 2 for r in kept)  # both N of the row
+    n_fell = sum(r["fit_fallback"] != "" for r in runs)
+    assert f"{n_fell} runs ran another scheme" in capsys.readouterr().err

@@ -127,7 +127,8 @@ def test_a_band_thinner_than_the_smoothing_is_not_lost(caplog):
         s = run_model(problem, viscosity="Fitted").summary
     assert s["div_residual"] < 1e-9
     # measured: no smoothing keeps the band, and Fitted runs Direct on the unmoved mesh, saying so
-    assert "fit" not in s and "thinner than the reconstruction can follow" in caplog.text
+    assert s["viscosity_used"] == "Direct" and "thinner than the reconstruction can follow" in s["fit"]["fallback"]
+    assert "thinner than the reconstruction can follow" in caplog.text
     assert s["n_mixed_cells"] == 76
 
 

@@ -19,12 +19,12 @@ def write_rates_csv(rows, path) -> None:
     with atomic_open(path, newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["model", "element", "method", "recovery", "ppc", "norm", "field", "rate", "n", "mean", "min",
-                    "max", "members"])
+                    "max", "members", "fallbacks"])
         for r in rows:
             for n, st in r["stats"].items():
                 w.writerow([r["model"], r["element"], r["method"], r["recovery"], r["ppc"], r["norm"], r["field"],
                             "" if r["rate"] is None else f"{r['rate']:.4f}", n, st["mean"], st["min"], st["max"],
-                            st["count"]])
+                            st["count"], r.get("fallbacks", 0)])
 
 
 def _figure(args):
@@ -35,17 +35,19 @@ def _figure(args):
 
 
 def write_study_outputs(summaries, out_dir, *, table_a1: bool = False, beyond: bool = False, figures: bool = True,
-                        note: str = "", norms=("rms", "max"), fields=("vx", "sxy"), workers: int = 1) -> list[Path]:
+                        note: str = "", norms=("rms", "max"), fields=("vx", "sxy"), workers: int = 1,
+                        allow_fallback: bool = True) -> list[Path]:
     """Write every output of a study to ``out_dir``; returns the files written.
 
-    ``workers`` > 1 draws the figures in that many processes.
+    ``workers`` > 1 draws the figures in that many processes. Failed runs are listed in ``runs.csv`` and left
+    out of every table and figure; so are runs whose scheme fell back to another, unless ``allow_fallback``.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = []
     write_runs_csv(summaries, out / "runs.csv")  # every run, failed ones too (converged = False)
     files.append(out / "runs.csv")
-    summaries = succeeded(summaries)
+    summaries = succeeded(summaries, allow_fallback=allow_fallback)
     rates = rates_table(summaries, norms=norms, fields=fields)
     write_rates_csv(rates, out / "rates.csv")
     files.append(out / "rates.csv")

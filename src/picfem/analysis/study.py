@@ -243,9 +243,21 @@ def failed(summaries) -> list[dict]:
     return [s for s in summaries if s.get("converged") is False]
 
 
-def succeeded(summaries) -> list[dict]:
-    """The summaries of runs that produced a solution: what tables and rates are made of."""
-    return [s for s in summaries if s.get("converged") is not False]
+def succeeded(summaries, *, allow_fallback: bool = True) -> list[dict]:
+    """The summaries of runs that produced a solution: what tables and rates are made of.
+
+    ``allow_fallback=False`` leaves out the runs whose scheme fell back to another (:func:`fallen_back`).
+    """
+    return [s for s in summaries if s.get("converged") is not False and (allow_fallback or not _fell_back(s))]
+
+
+def _fell_back(summary) -> bool:
+    return (summary.get("fit") or {}).get("fallback") is not None
+
+
+def fallen_back(summaries) -> list[dict]:
+    """The summaries of runs whose scheme ran another in its place (``Fitted`` that ran ``Direct``)."""
+    return [s for s in summaries if s.get("converged") is not False and _fell_back(s)]
 
 
 def _check_memory(cases, workers: int, force: bool) -> None:
@@ -389,7 +401,7 @@ def _run_dask(groups, address, finish):
 
 
 def _grouped(summaries, norm, field):
-    """(model, element, viscosity, recovery, ppc) -> {n: [error, ...]}."""
+    """(model, element, viscosity, recovery, ppc, averaging) -> {n: [error, ...]}."""
     out = defaultdict(lambda: defaultdict(list))
     for s in succeeded(summaries):
         if not s.get("errors"):
@@ -405,6 +417,9 @@ def _grouped(summaries, norm, field):
 def rates_table(summaries, *, norms=("rms", "max"), fields=("vx", "sxy")) -> list[dict]:
     """Rate per (model, element, method, recovery, ppc, norm, field), with ensemble statistics."""
     rows = []
+    fallbacks = defaultdict(int)  # per row: runs whose scheme fell back to another
+    for s in fallen_back(summaries):
+        fallbacks[(s["model"], s["element"], s["viscosity"], s["recovery"], s.get("ppc"), s.get("averaging", "none"))] += 1
     for norm in norms:
         for field in fields:
             for (model, element, method, recovery, ppc, averaging), by_n in _grouped(summaries, norm, field).items():
@@ -415,7 +430,8 @@ def rates_table(summaries, *, norms=("rms", "max"), fields=("vx", "sxy")) -> lis
                 rate = convergence_rate(h, [stats[n]["mean"] for n in ns]) if len(ns) >= 2 else None
                 rows.append({"model": model, "element": element, "method": method, "recovery": recovery,
                              "ppc": ppc, "averaging": averaging, "norm": norm, "field": field, "rate": rate,
-                             "h": h, "stats": {str(n): stats[n] for n in ns}})
+                             "h": h, "stats": {str(n): stats[n] for n in ns},
+                             "fallbacks": fallbacks[(model, element, method, recovery, ppc, averaging)]})
     return rows
 
 
@@ -518,12 +534,16 @@ def write_runs_csv(summaries, path) -> None:
     err_cols = [f"{norm}_{f}" for norm in ("rms", "max", "max_normalised") for f in FIELDS]
     with atomic_open(path, newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(cols + err_cols + ["seconds", "converged", "failure"])
+        w.writerow(cols + err_cols + ["seconds", "converged", "failure", "viscosity_used", "fit_vertices_moved",
+                                      "fit_cut_cells", "fit_fallback", "error_measure"])
         for s in sorted(summaries, key=lambda s: (s["model"], s["element"], s["viscosity"], s["recovery"], s["n"])):
             param = next((s[k] for k in ("alpha", "beta", "gamma", "delta") if k in s), None)
             row = [s.get(c) if c != "param" else param for c in cols]
             e = s.get("errors") or {}
             row += [(e.get(norm) or {}).get(f) for norm in ("rms", "max", "max_normalised") for f in FIELDS]
             row.append(s["timings"]["total"])
-            row += [s.get("converged", True), s.get("failure")]
+            fit = s.get("fit") or {}
+            row += [s.get("converged", True), s.get("failure"), s.get("viscosity_used", s["viscosity"]),
+                    fit.get("vertices_moved"), fit.get("cut_cells"), fit.get("fallback"),
+                    s.get("error_measure", "standard")]
             w.writerow(["" if v is None else v for v in row])

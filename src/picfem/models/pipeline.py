@@ -95,12 +95,16 @@ class Placement:
         Located in that mesh (``None`` for a scheme without particles).
     fit : MeshFit or None
         The mesh's fit to the particles' interface (``Fitted`` only, and only where it moved a node).
+    fallback : str or None
+        Why ``Fitted`` ran ``Direct`` on the unmoved mesh instead (one material, a fit that failed or moved
+        no node); ``None`` where the scheme asked for is what ran.
     """
 
     problem: Problem
     disc: object
     swarm: object
     fit: object = None
+    fallback: str | None = None
 
     def error_evaluator(self, ctx):
         """A callable building the error rule of the mesh solved on (``None`` without an exact solution).
@@ -239,6 +243,11 @@ class Pipeline:
         return Solved(placement, eta_qp, sol, {"project": t1 - t0, **sol.timings})
 
 
+def _fallen_back(placement: Placement, reason: str) -> Placement:
+    log.warning("%s: Fitted falls back to Direct on the unmoved mesh", reason)
+    return dataclasses.replace(placement, fallback=reason)
+
+
 def _fit_to_particles(placement: Placement, *, sigma=None) -> Placement:
     """The placement on the mesh fitted to the swarm's interface.
 
@@ -249,6 +258,8 @@ def _fit_to_particles(placement: Placement, *, sigma=None) -> Placement:
     from ..particles.swarm import relocate_swarm
 
     problem, disc, swarm = placement.problem, placement.disc, placement.swarm
+    if len(np.unique(swarm.material)) < 2:  # a viscosity field or one material: no interface to follow
+        return _fallen_back(placement, "the particles carry one material: there is no interface to fit")
     if not swarm.mixed_cells().any():  # the mesh follows the interface already: nothing to move
         return placement
     try:
@@ -257,13 +268,11 @@ def _fit_to_particles(placement: Placement, *, sigma=None) -> Placement:
         fit = fit_mesh_to_particles(problem.mesh, swarm.positions, swarm.material, weights=weights, cell=swarm.cell,
                                     sigma=sigma)
     except InterfaceFitError as exc:
-        log.warning("%s: Fitted falls back to Direct on the unmoved mesh", exc)
-        return placement
+        return _fallen_back(placement, str(exc))
     if fit.n_moved == 0:  # mixed cells, yet nothing could move: Direct on the unmoved mesh
-        log.warning("Fitted moved no node although %d cell(s) mix materials (an interface thinner than its smoothing, "
-                    "or a fit that would fold a cell): Fitted falls back to Direct on the unmoved mesh",
-                    int(swarm.mixed_cells().sum()))
-        return placement
+        return _fallen_back(placement, f"Fitted moved no node although {int(swarm.mixed_cells().sum())} cell(s) mix "
+                                       "materials (an interface thinner than its smoothing, or a fit that would fold "
+                                       "a cell)")
     mesh = fit.mesh
     return Placement(dataclasses.replace(problem, mesh=mesh), disc.on_moved_mesh(mesh), relocate_swarm(swarm, mesh),
                      fit)

@@ -452,6 +452,7 @@ def _identity(ctx, pipe, placement, recovery) -> dict:
         **{k: float(v) for k, v in problem.parameters.items() if k in ENSEMBLE_PARAMETERS + ("contrast", "B")},
         "interface": problem.interface,
         "viscosity": pipe.viscosity,
+        "viscosity_used": "Direct" if placement.fallback is not None else pipe.viscosity,
         "averaging": pipe.averaging,
         "recovery": recovery,
         "pressure_normalisation": pipe.how or None,
@@ -499,6 +500,7 @@ def _solve_recover_measure(ctx, pipe, placement, evaluate, t0, recoveries) -> li
             "memory_estimate_bytes": ctx.memory_estimate,
             **({"fit": {"vertices_moved": fit.n_moved, "moves_undone": fit.n_undone, "cut_cells": int(len(fit.cut_cells))}}
                if fit is not None else {}),
+            **({"fit": {"fallback": placement.fallback}} if placement.fallback is not None else {}),
             "errors": errors,
             **({"error_measure": "per-side"} if getattr(evaluator, "cell_region", None) is not None else {}),
             "units": {k: v for k, v in problem.units.items() if isinstance(v, str)} or None,
