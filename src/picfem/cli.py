@@ -166,6 +166,12 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
                    help="fault-network: GeoJSON file of fault traces (default: San Andreas and Garlock, shipped)")
     p.add_argument("--geometry", default=None,
                    help="geometry: GeoJSON FeatureCollection of Polygons, each with a 'viscosity' (and 'density')")
+    p.add_argument("--angle", type=float, default=None, help="laminate: the layers' angle to x in degrees (default 10)")
+    p.add_argument("--offsets", type=_float_list, default=None, metavar="S1,S2,...",
+                   help="laminate: the interfaces' distances from the box's centre along the layers' normal "
+                        "(default -0.0065,0.0065: the paper's zone)")
+    p.add_argument("--viscosities", type=_float_list, default=None, metavar="ETA0,ETA1,...",
+                   help="laminate: the layers' viscosities from below, one more than --offsets (default 1,1e-4,1)")
     p.add_argument("--box", type=_float_list, default=None, metavar="XMIN,XMAX,YMIN,YMAX",
                    help="geometry: the box (default: the file's 'box' property)")
     p.add_argument("--background", type=float, default=None,

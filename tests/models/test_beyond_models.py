@@ -107,11 +107,11 @@ def test_define_model_with_densities_under_gravity_is_a_body_force():
 def test_boundary_flux_correction_removes_the_interpolants_flux(element):
     from picfem.analytic import Inclusion
     from picfem.mesh import box_mesh
-    from picfem.models.analytic_models import _boundary_flux_correction
+    from picfem.models.analytic_models import boundary_flux_correction
 
     mesh = box_mesh(7, 7, bounds=(-1, 1, -1, 1), degree=2 if element == "Q2" else 1)
     ex = Inclusion(centre=(0.13, -0.05))
-    c = _boundary_flux_correction(mesh, ex.velocity)
+    c = boundary_flux_correction(mesh, ex.velocity)
     assert 1e-9 < abs(c) < 1e-2  # O(h^2) of the interpolant
 
     def corrected(xy):
@@ -121,7 +121,7 @@ def test_boundary_flux_correction_removes_the_interpolants_flux(element):
         v[:, 1] -= c * np.sign(y) * (np.abs(np.abs(y) - 1) < 1e-12)
         return v
 
-    assert abs(_boundary_flux_correction(mesh, corrected)) < 1e-15
+    assert abs(boundary_flux_correction(mesh, corrected)) < 1e-15
 
 
 def _geojson(tmp_path, features, props=None):

@@ -6,7 +6,7 @@ pipeline (``run_model``, ``build_problem``, ``RunResult``) loads on first use.
 
 import importlib
 
-from . import analytic_models, geometry, physical, rayleigh_taylor  # noqa: F401  (registers the models)
+from . import analytic_models, geometry, laminate, physical, rayleigh_taylor  # noqa: F401  (registers the models)
 from .analytic_models import simple_shear, simple_shear_distorted, solcx
 from .base import MODELS, ModelSpec, Problem, get_model, model_names
 from .define import define_model, register

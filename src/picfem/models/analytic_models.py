@@ -125,7 +125,7 @@ register_model(ModelSpec("solcx", solcx, "gamma", 0.5,
 
 # ---------------------------------------------------------------- beyond the paper
 
-def _boundary_flux_correction(mesh, velocity) -> float:
+def boundary_flux_correction(mesh, velocity) -> float:
     """The uniform outward normal velocity whose removal makes the boundary flux of the interpolant vanish.
 
     The exact velocity is divergence free, but its nodal interpolant on the
@@ -166,7 +166,7 @@ def inclusion(element: str = "Q1", n: int = 33, delta: float | None = 0.5, inter
 
     The velocity is prescribed on all four sides from the exact solution (not
     the far field), its normal component corrected by a uniform O(h^2) amount
-    so that the discrete boundary flux vanishes (see ``_boundary_flux_correction``).
+    so that the discrete boundary flux vanishes (see ``boundary_flux_correction``).
     """
     if interface is not None:
         raise ValueError("model 'inclusion' has no --interface; move it with --delta")
@@ -183,7 +183,7 @@ def inclusion(element: str = "Q1", n: int = 33, delta: float | None = 0.5, inter
     centre = ((delta - 0.5) * d, (delta - 0.5) * d)
     exact = Inclusion(eta_matrix=ETA_WEAK, eta_inclusion=contrast, r_c=0.2, strain_rate=1.0, centre=centre,
                       box=(-1.0, 1.0, -1.0, 1.0))
-    c = _boundary_flux_correction(mesh, exact.velocity)
+    c = boundary_flux_correction(mesh, exact.velocity)
     vx = lambda xy: exact.velocity(xy)[:, 0]  # noqa: E731
     vy = lambda xy: exact.velocity(xy)[:, 1]  # noqa: E731
     boundary = {"left": {"vx": lambda xy: vx(xy) + c, "vy": vy}, "right": {"vx": lambda xy: vx(xy) - c, "vy": vy},
