@@ -215,14 +215,28 @@ def _summary_text(s: dict) -> str:
                      f"mixed cells={s['n_mixed_cells']}")
     if s.get("fit"):
         f = s["fit"]
-        lines.append(f"fitted mesh: {f['vertices_moved']} vertices moved, {f['cut_cells']} cells still cut")
+        if "fallback" in f:
+            lines.append(f"{s['viscosity']} ran {s['viscosity_used']}: {f['fallback']}")
+        else:
+            lines.append(f"fitted mesh: {f['vertices_moved']} vertices moved, {f['cut_cells']} cells still cut")
+    if s.get("interface_error"):
+        ie = s["interface_error"]
+        lines.append(f"fitted interface off the true one by {ie['max_cells']:.3g} cells at most "
+                     f"({ie['rms_cells']:.3g} RMS)")
     if s.get("errors"):
         e = s["errors"]
         if s.get("error_measure") == "per-side":
             lines.append("errors measured per material side (each cell against its own material's exact solution)")
-        lines.append(f"{'field':6s} {'rms':>10s} {'max':>10s} {'max/|exact|':>12s}")
+        lines.append(f"{'field':6s} {'rms':>10s} {'max':>10s} {'max/|exact|':>12s}   (standard: every point "
+                     "against its true material)")
         for f in e["rms"]:
             lines.append(f"{f:6s} {_fmt(e['rms'][f]):>10s} {_fmt(e['max'][f]):>10s} {_fmt(e['max_normalised'][f]):>12s}")
+        for key, what in (("band_1h", "farther than 1 cell from the interface"),
+                          ("band_2h", "farther than 2 cells"), ("per_side", "per material side")):
+            if e.get(key):
+                b = e[key]
+                lines.append(f"  {what}: rms sxy {_fmt(b['rms']['sxy'])}, max/|exact| sxy "
+                             f"{_fmt(b['max_normalised']['sxy'])}")
         if e.get("aspect"):
             lines.append("ASPECT's norms: " + "  ".join(f"{k} {v:.6e}" for k, v in e["aspect"].items()))
     t = s["timings"]

@@ -83,3 +83,23 @@ def test_column_max_is_the_maximum_of_each_column(n, k):
     a[n // 2, k - 1] = np.nan  # a NaN wins, as with max
     got = column_max(a)
     assert np.isnan(got[k - 1]) and np.array_equal(got[:-1], a[:, :-1].max(axis=0))
+
+
+def test_the_bands_are_the_standard_measure_away_from_the_interface():
+    from picfem.analytic import Inclusion, SimpleShear
+
+    for model, v in (("solcx", "Element"), ("inclusion", "Gauss-Hm2"), ("simple-shear", "Direct")):
+        e = run_model(model, n=33, param=0.35, viscosity=v).summary["errors"]
+        for band in ("band_1h", "band_2h"):
+            for f in ("vx", "sxy"):  # a part of the standard figures: never larger
+                assert e[band]["max_normalised"][f] <= e["max_normalised"][f] + 1e-15
+                assert e[band]["rms"][f] <= e["rms"][f] + 1e-15
+        assert e["band_2h"]["max_normalised"]["sxy"] <= e["band_1h"]["max_normalised"]["sxy"] + 1e-15
+    # Direct's worst stress lies at the interface: a cell away it is smaller (measured 0.078 against 0.20)
+    d = run_model("simple-shear", n=75, param=0.35, viscosity="Direct").summary["errors"]
+    assert d["band_1h"]["max_normalised"]["sxy"] < 0.5 * d["max_normalised"]["sxy"]
+    # a smooth viscosity has no interface: every point is in the bands
+    k = run_model("solkz", n=9, viscosity="Direct").summary["errors"]
+    assert k["band_2h"]["rms"] == k["rms"] and k["band_2h"]["max"] == k["max"]
+    assert np.allclose(SimpleShear(y_i=0.1).interface_distance([[0.3, 0.4]]), 0.3)
+    assert np.allclose(Inclusion(r_c=0.2).interface_distance([[0.5, 0.0]]), 0.3)

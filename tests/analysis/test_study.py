@@ -210,12 +210,17 @@ def test_fitted_runs_with_per_side_recovery_too_and_gets_its_own_row(tmp_path):
         run_cases(inclusion, store, workers=1)
         summaries = store.summaries_for(inclusion, __version__)
     assert len(summaries) == len(inclusion)
-    assert all(s.get("error_measure") == "per-side" for s in summaries if s["viscosity"] == "Fitted")
-    rows = {(r["method"], r["norm"], r["field"]): r["rate"] for r in beyond_rows(summaries)
+    fitted = [s for s in summaries if s["viscosity"] == "Fitted"]
+    assert all(s["error_measure"] == "standard" and s["errors"]["per_side"] and s["errors"]["band_1h"] for s in fitted)
+    rows = {(r["recovery"], r["norm"], r["field"]): r["rate"]
+            for r in rates_table(summaries, norms=("max", "per_side.max", "band_1h.max"))
             if r["model"] == "inclusion" and r["element"] == "Q1"}
-    # the per-side recovery's maximum converges on the strong inclusion, nodal averaging's does not
-    assert rows[("Fitted + sides", "max", "sxy")] > 0.7
-    assert rows[("Fitted", "max", "sxy")] < 0.4
+    # per side, the per-side recovery's maximum converges on the strong inclusion, nodal averaging's does not;
+    # against every point's true material (the standard measure) neither does: its worst error sits in the
+    # slivers between the fitted and the true interface
+    assert rows[("sides", "per_side.max", "sxy")] > 0.7
+    assert rows[("nodal", "per_side.max", "sxy")] < 0.4
+    assert rows[("sides", "max", "sxy")] < 0.3
 
 
 def test_a_single_run_builds_its_error_rule_aside_and_leaves_no_thread():
@@ -257,9 +262,10 @@ def test_recoveries_of_one_scheme_share_its_solve_and_its_error_rule(monkeypatch
     monkeypatch.setattr(E.ErrorEvaluator, "__init__", counting)
     ctx = R.prepare_run("inclusion", n=33)
     nodal, sides = R.run_recoveries(ctx, viscosity="Fitted", recoveries=["nodal", "sides"])
-    assert built == [True]  # the moved mesh's per-side rule, once for both recoveries
+    assert built == [False, True]  # the moved mesh's standard and per-side rules, once for both recoveries
     assert nodal.solution is sides.solution and sides.summary["solve_shared"]
-    assert nodal.summary["error_measure"] == sides.summary["error_measure"] == "per-side"
+    assert nodal.summary["error_measure"] == sides.summary["error_measure"] == "standard"
+    assert nodal.summary["errors"]["per_side"] and sides.summary["errors"]["per_side"]
 
 
 def _leaky_box(element="Q1", n=8, interface=None, inflow=0.0):

@@ -44,28 +44,38 @@ def _areas(mesh):
 
 @pytest.mark.parametrize("model", ["inclusion", "inclusion-weak"])
 def test_fitted_with_sides_makes_the_inclusions_worst_stress_converge(model):
-    # the target: max tau_xy (normalised, rule points and each side's nodes) at rate >= 0.5
+    # max tau_xy per side (each cell against its own side's formula) converges at a rate above 0.7; away from
+    # the interface (farther than a cell) it falls too; against every point's true material it does not
+    # (measured, strong: 1.08, 1.02, 1.01 standard; 0.70, 0.36, 0.19 per side; 0.16, 0.098, 0.092 band)
     ns = (33, 75, 133)
     err = [run_model(model, n=n, param=0.35, viscosity="Fitted", recovery="sides").summary for n in ns]
-    assert all(s["error_measure"] == "per-side" and s["fit"]["cut_cells"] == 0 for s in err)
-    rate = convergence_rate([2.0 / n for n in ns], [s["errors"]["max_normalised"]["sxy"] for s in err])
-    assert rate > 0.7
+    assert all(s["error_measure"] == "standard" and s["fit"]["cut_cells"] == 0 for s in err)
+    h = [2.0 / n for n in ns]
+    assert convergence_rate(h, [s["errors"]["per_side"]["max_normalised"]["sxy"] for s in err]) > 0.7
+    band = [s["errors"]["band_1h"]["max_normalised"]["sxy"] for s in err]
+    assert band[-1] < 0.12 and band[0] > band[-1]
+    assert min(s["errors"]["max_normalised"]["sxy"] for s in err) > 0.5
+    element = run_model(model, n=133, param=0.35, viscosity="Element").summary["errors"]
+    # measured at N = 133: 0.16x Element's on the strong disc, 0.33x on the weak one
+    assert band[-1] < 0.4 * element["band_1h"]["max_normalised"]["sxy"]
     # nodal averaging across the interface smears the jump of tau_xy: its maximum converges more slowly
     nodal = run_model(model, n=133, param=0.35, viscosity="Fitted", recovery="nodal").summary
-    assert nodal["errors"]["max_normalised"]["sxy"] > 2 * err[-1]["errors"]["max_normalised"]["sxy"]
+    assert nodal["errors"]["per_side"]["max_normalised"]["sxy"] > 2 * err[-1]["errors"]["per_side"]["max_normalised"]["sxy"]
+    assert err[-1]["interface_error"]["max_cells"] < 0.05
 
 
 def test_a_disc_a_few_cells_across_is_fitted_and_keeps_its_material():
     # N = 17, Q2: the disc is 3.4 cells across; the fit may not lose it (it once gave every cell the matrix).
     # Measured: 8 vertices moved, 4 cells left cut, the fitted disc 0.088 of the true 0.126 in area, max tau_xy
-    # 2.48 per side (Element: 0.97): the fit holds, but is poor this coarse.
+    # 2.48 per side and 13.6 against the true materials (Element: 0.97): the fit holds, but is poor this coarse.
     r = run_model("inclusion", element="Q2", n=17, param=0.1, viscosity="Fitted", recovery="sides")
     s = r.summary
     assert "fit" in s and s["fit"]["vertices_moved"] > 0
     eta, dV = r.solution.eta_qp, r.solution.disc.qp.dV
     disc_area = float((dV * (eta == r.problem.exact.eta_c)).sum())
     assert 0.6 < disc_area / (np.pi * r.problem.exact.r_c**2) < 1.1
-    assert s["errors"]["max_normalised"]["sxy"] < 3.0
+    assert s["errors"]["per_side"]["max_normalised"]["sxy"] < 3.0
+    assert 10 < s["errors"]["max_normalised"]["sxy"] < 17
 
 
 def test_a_large_loop_widens_its_band_rather_than_falling_back():

@@ -7,8 +7,8 @@ import logging
 from pathlib import Path
 
 from ._files import atomic_open
-from .study import (BEYOND_MODELS, beyond_rows, rates_table, succeeded, table_a1_rows, write_rates_table,
-                    write_runs_csv, write_table_a1)
+from .study import (BEYOND_MODELS, RATE_NORMS, beyond_rows, rates_table, succeeded, table_a1_rows,
+                    write_rates_table, write_runs_csv, write_table_a1)
 
 __all__ = ["write_study_outputs"]
 
@@ -48,7 +48,7 @@ def write_study_outputs(summaries, out_dir, *, table_a1: bool = False, beyond: b
     write_runs_csv(summaries, out / "runs.csv")  # every run, failed ones too (converged = False)
     files.append(out / "runs.csv")
     summaries = succeeded(summaries, allow_fallback=allow_fallback)
-    rates = rates_table(summaries, norms=norms, fields=fields)
+    rates = rates_table(summaries, norms=tuple(norms) + tuple(n for n in RATE_NORMS if n not in norms), fields=fields)
     write_rates_csv(rates, out / "rates.csv")
     files.append(out / "rates.csv")
     if table_a1:

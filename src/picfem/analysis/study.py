@@ -406,7 +406,10 @@ def _grouped(summaries, norm, field):
     for s in succeeded(summaries):
         if not s.get("errors"):
             continue
-        v = s["errors"][norm][field]
+        measure = s["errors"]
+        for part in norm.split(".")[:-1]:  # "band_1h.max": the band's measures
+            measure = measure.get(part) or {}
+        v = (measure.get(norm.split(".")[-1]) or {}).get(field)
         if v is None or not math.isfinite(v):
             continue
         key = (s["model"], s["element"], s["viscosity"], s["recovery"], s.get("ppc"), s.get("averaging", "none"))
@@ -525,6 +528,15 @@ def write_rates_table(rows, out_dir, *, name: str, title: str, models, note: str
         fh.write("\n".join(lines) + "\n")
 
 
+#: The measures beside the standard one in runs.csv: the bands away from the interface and the per-side measure.
+EXTRA_MEASURES = [(m, norm, f) for m in ("band_1h", "band_2h", "per_side") for norm in ("rms", "max_normalised")
+                  for f in ("vx", "sxy")]
+
+#: The norms of rates.csv: the standard measure's, and the same over the bands and per side.
+RATE_NORMS = ("rms", "max", "band_1h.rms", "band_1h.max", "band_2h.rms", "band_2h.max", "per_side.rms",
+              "per_side.max")
+
+
 def write_runs_csv(summaries, path) -> None:
     """Every run's parameters and errors, one row each."""
     from ..measures.errors import FIELDS
@@ -535,7 +547,9 @@ def write_runs_csv(summaries, path) -> None:
     with atomic_open(path, newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols + err_cols + ["seconds", "converged", "failure", "viscosity_used", "fit_vertices_moved",
-                                      "fit_cut_cells", "fit_fallback", "error_measure"])
+                                      "fit_cut_cells", "fit_fallback", "error_measure"]
+                   + [f"{m}_{norm}_{f}" for m, norm, f in EXTRA_MEASURES]
+                   + ["interface_error_max_cells", "interface_error_rms_cells"])
         for s in sorted(summaries, key=lambda s: (s["model"], s["element"], s["viscosity"], s["recovery"], s["n"])):
             param = next((s[k] for k in ("alpha", "beta", "gamma", "delta") if k in s), None)
             row = [s.get(c) if c != "param" else param for c in cols]
@@ -546,4 +560,7 @@ def write_runs_csv(summaries, path) -> None:
             row += [s.get("converged", True), s.get("failure"), s.get("viscosity_used", s["viscosity"]),
                     fit.get("vertices_moved"), fit.get("cut_cells"), fit.get("fallback"),
                     s.get("error_measure", "standard")]
+            row += [((e.get(m) or {}).get(norm) or {}).get(f) for m, norm, f in EXTRA_MEASURES]
+            ie = s.get("interface_error") or {}
+            row += [ie.get("max_cells"), ie.get("rms_cells")]
             w.writerow(["" if v is None else v for v in row])

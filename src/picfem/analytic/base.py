@@ -51,6 +51,10 @@ class ExactSolution:
     def region(self, xy) -> np.ndarray:  # (n,) int: the material region (the model's material index) of each point
         raise NotImplementedError(f"{type(self).__name__} has no material regions")
 
+    def interface_distance(self, xy) -> np.ndarray:
+        """(n,) each point's distance to the nearest material interface (``inf`` for a smooth solution)."""
+        return np.full(len(as_points(xy)), np.inf)
+
     def regions_of(self, xy, region=None) -> np.ndarray:
         """(n,) int: each point's own material region, or ``region`` where it is given.
 

@@ -86,6 +86,9 @@ class Inclusion(ExactSolution):
 
     has_regions = True
 
+    def interface_distance(self, xy):
+        return np.abs(np.abs(self._z(xy)) - self.r_c)
+
     def region(self, xy):
         """1 inside the disc (the model's material 1), 0 outside."""
         return (np.abs(self._z(xy)) < self.r_c).astype(np.int64)

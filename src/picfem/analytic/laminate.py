@@ -77,6 +77,10 @@ class Laminate(ExactSolution):
         jumps = offsets * (slope[:-1] - slope[1:])
         self._c = np.concatenate([[0.0], np.cumsum(jumps)])
 
+    def interface_distance(self, xy):
+        zeta = (as_points(xy) - self.origin) @ self.n
+        return np.abs(zeta[:, None] - self.offsets[None, :]).min(axis=1)
+
     def region(self, xy):
         """(n,) the layer of each point: the number of interfaces below it (a point on one counts as above)."""
         zeta = (as_points(xy) - self.origin) @ self.n

@@ -52,6 +52,9 @@ class SimpleShear(ExactSolution):
 
     has_regions = True
 
+    def interface_distance(self, xy):
+        return np.abs(as_points(xy)[:, 1] - self.y_i)
+
     def region(self, xy):
         """1 above the interface (the model's material 1), 0 below."""
         return (as_points(xy)[:, 1] > self.y_i).astype(np.int64)

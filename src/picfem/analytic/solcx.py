@@ -97,6 +97,9 @@ class SolCx(ExactSolution):
 
     has_regions = True
 
+    def interface_distance(self, xy):
+        return np.abs(as_points(xy)[:, 0] - self.x_c)
+
     def region(self, xy):
         """1 right of the interface (``x >= x_c``, the model's material 1), 0 left."""
         return (as_points(xy)[:, 0] >= self.x_c).astype(np.int64)

@@ -38,6 +38,9 @@ class ErrorRule:
     fine: tuple[int, int] = (8, 3)
 
 
+#: The bands: the same measures over points farther than this many cells from the true interface.
+BANDS = (1, 2)
+
 # Points per block when the exact fields are evaluated: a block's temporaries stay in the cache
 # (SolCx at 380k points: 76 -> 49 ms in blocks of 2^15).
 _BLOCK = 1 << 15
@@ -194,6 +197,17 @@ class ErrorEvaluator:
         # what the exact fields contribute, the same for every solution: int ana^2 and max |ana| per part
         self._ana_norms = [(w @ (ana * ana), column_max(np.abs(ana))) for _, _, _, w, ana, _ in self._parts]
         self._ana_cell_nodes = None  # each cell's nodes, by its region: built when first needed
+        # the bands: points farther than k cells (of the box's lattice) from the true interface
+        self.cell = float(max((mesh.bounds[1] - mesh.bounds[0]) / mesh.shape[0],
+                              (mesh.bounds[3] - mesh.bounds[2]) / mesh.shape[1]))
+        self._exact = exact
+        self._band_parts = []
+        for _, _, cv_, w, ana, _ in self._parts:
+            dist = exact.interface_distance(cv_.x.reshape(-1, 2))
+            masks = [dist > k * self.cell for k in BANDS]
+            self._band_parts.append([(w * m, (w * m) @ (ana * ana), column_max(np.abs(ana[m])), float((w * m).sum()))
+                                     for m in masks])
+        self._band_nodes = {}  # node masks, by the form of the nodes measured
 
     def __call__(self, sol: StokesSolution, stress) -> dict:
         """RMS and maximum errors of ``vx, vy, p, tau_xx, tau_yy, tau_xy``.
@@ -222,13 +236,16 @@ class ErrorEvaluator:
         emax = np.zeros(6)
         amax = np.zeros(6)
         aspect = np.zeros(4)  # int |e_x| + |e_y|, int |e_p|, int e_x^2 + e_y^2, int e_p^2
-        for (cells, points, cv, w, ana, role), (ana_sq, ana_max) in zip(self._parts, self._ana_norms):
+        bands = [np.zeros((5, 6)) for _ in BANDS]  # per band: err2, ana2, emax, amax, area (in row 4, col 0)
+        for (cells, points, cv, w, ana, role), (ana_sq, ana_max), band_parts in zip(self._parts, self._ana_norms,
+                                                                                  self._band_parts):
             if len(cells) == 0:
                 continue
             _, num = numerical_fields(sol, stress, cells, points, cv)
             d = num.reshape(-1, 6)  # a fresh array: the error in place (its sign goes in the squares and |.|)
             d -= ana
-            sq = w @ (d * d)  # int err^2 per field
+            d2 = d * d
+            sq = w @ d2  # int err^2 per field
             np.abs(d, out=d)
             if role != "paper":
                 l1 = w @ d[:, :3]
@@ -239,6 +256,12 @@ class ErrorEvaluator:
             ana2 += ana_sq
             np.maximum(emax, column_max(d), out=emax)
             np.maximum(amax, ana_max, out=amax)
+            for acc, (wm, band_ana_sq, band_ana_max, band_area) in zip(bands, band_parts):
+                acc[0] += wm @ d2
+                acc[1] += band_ana_sq
+                np.maximum(acc[2], column_max(d[wm > 0]), out=acc[2])
+                np.maximum(acc[3], band_ana_max, out=acc[3])
+                acc[4, 0] += band_area
 
         # nodes: velocity and recovered stress (pressure lives in cells); cell by cell where measured per side
         # or where the stress is two-valued
@@ -261,18 +284,37 @@ class ErrorEvaluator:
         has = ~np.isnan(dn[0])
         emax[has] = np.maximum(emax[has], column_max(dn[:, has]))
         amax[has] = np.maximum(amax[has], column_max(np.abs(ana_n[:, has])))
+        node_xy = mesh.cell_coords.reshape(-1, 2) if len(ana_n) != len(mesh.nodes) else mesh.nodes
+        key = len(node_xy)
+        if key not in self._band_nodes:
+            dist = self._exact.interface_distance(node_xy)
+            self._band_nodes[key] = [dist > k * self.cell for k in BANDS]
+        for acc, far in zip(bands, self._band_nodes[key]):
+            if far.any():
+                acc[2, has] = np.maximum(acc[2, has], column_max(dn[far][:, has]))
+                acc[3, has] = np.maximum(acc[3, has], column_max(np.abs(ana_n[far][:, has])))
 
-        tiny = 1e-14
-        out = {"rms": {}, "rms_abs": {}, "max": {}, "max_normalised": {}}
-        for i, f in enumerate(FIELDS):
-            out["rms_abs"][f] = float(np.sqrt(err2[i] / self.area))
-            out["max"][f] = float(emax[i])
-            zero = amax[i] <= tiny
-            out["rms"][f] = None if zero else float(np.sqrt(err2[i] / ana2[i]))
-            out["max_normalised"][f] = None if zero else float(emax[i] / amax[i])
+        out = _measures(err2, ana2, emax, amax, self.area)
         out["aspect"] = {"u_L1": float(aspect[0]), "p_L1": float(aspect[1]), "u_L2": float(np.sqrt(aspect[2])),
                          "p_L2": float(np.sqrt(aspect[3]))}
+        for k, acc in zip(BANDS, bands):
+            # relative to the whole domain's exact field, as the standard figures are: a band's figures are the
+            # part of the standard ones that lies away from the interface (never larger)
+            out[f"band_{k}h"] = _measures(acc[0], ana2, acc[2], amax, acc[4, 0]) if acc[4, 0] > 0 else None
         return out
+
+
+def _measures(err2, ana2, emax, amax, area) -> dict:
+    """``rms``, ``rms_abs``, ``max``, ``max_normalised`` per field from the sums of one set of points."""
+    tiny = 1e-14
+    out = {"rms": {}, "rms_abs": {}, "max": {}, "max_normalised": {}}
+    for i, f in enumerate(FIELDS):
+        out["rms_abs"][f] = float(np.sqrt(err2[i] / area))
+        out["max"][f] = float(emax[i])
+        zero = amax[i] <= tiny
+        out["rms"][f] = None if zero else float(np.sqrt(err2[i] / ana2[i]))
+        out["max_normalised"][f] = None if zero else float(emax[i] / amax[i])
+    return out
 
 
 def compute_errors(sol: StokesSolution, exact, stress, *, rule: ErrorRule = ErrorRule(),

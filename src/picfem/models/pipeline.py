@@ -13,7 +13,6 @@ population control, history, checkpoints) around the same :meth:`Pipeline.solve`
 from __future__ import annotations
 
 import dataclasses
-import functools
 import logging
 import time
 from dataclasses import dataclass, field
@@ -109,9 +108,10 @@ class Placement:
     def error_evaluator(self, ctx):
         """A callable building the error rule of the mesh solved on (``None`` without an exact solution).
 
-        On the unmoved mesh it is the context's (built once, shared by the runs of one instance); on a
-        fitted mesh each point is measured against its own side's formula where the exact solution has
-        material regions.
+        On the unmoved mesh it is the context's (built once, shared by the runs of one instance). On a
+        fitted mesh every point is measured against the exact field of its true material, as for every
+        other method; where the exact solution has material regions the per-side measure (each cell
+        against its own side's formula) is reported beside it, as ``errors.per_side``.
         """
         if self.fit is None:
             return ctx.error_evaluator
@@ -119,8 +119,64 @@ class Placement:
         if problem.exact is None:
             return lambda: None
         regions = self.fit.cell_material if getattr(problem.exact, "has_regions", False) else None
-        return functools.partial(ErrorEvaluator, problem.mesh, problem.exact, ctx.error_rule,
-                                 refine=problem.viscosity_at is None, cell_region=regions)
+
+        def build():
+            standard = ErrorEvaluator(problem.mesh, problem.exact, ctx.error_rule, refine=problem.viscosity_at is None)
+            if regions is None:
+                return standard
+            return _WithPerSide(standard, ErrorEvaluator(problem.mesh, problem.exact, ctx.error_rule,
+                                                         refine=problem.viscosity_at is None, cell_region=regions))
+
+        return build
+
+
+def interface_error(placement: Placement) -> dict | None:
+    """How far the fitted interface lies from the true one, in cells: ``{"max_cells", "rms_cells"}``.
+
+    The fitted interface is the chain of cell edges between cells the fit gave different materials; its
+    vertices and edge midpoints are measured against the exact solution's interface. ``None`` without a fit
+    or an exact solution with an interface.
+    """
+    fit, problem = placement.fit, placement.problem
+    if fit is None or problem.exact is None or not getattr(problem.exact, "has_regions", False):
+        return None
+    mesh = fit.mesh
+    nx, ny = mesh.shape
+    material = np.asarray(fit.cell_material)
+    corners = mesh.cells[:, :4].reshape(ny, nx, 4)
+    mat = material.reshape(ny, nx)
+    edges = []
+    across = (mat[:, :-1] != mat[:, 1:]) & (mat[:, :-1] >= 0) & (mat[:, 1:] >= 0)  # right neighbours: corners 1, 2
+    edges.append(corners[:, :-1][across][:, [1, 2]])
+    up = (mat[:-1] != mat[1:]) & (mat[:-1] >= 0) & (mat[1:] >= 0)  # top neighbours: corners 3, 2
+    edges.append(corners[:-1][up][:, [3, 2]])
+    if mesh.periodic_x:
+        seam = (mat[:, -1] != mat[:, 0]) & (mat[:, -1] >= 0) & (mat[:, 0] >= 0)
+        edges.append(corners[:, -1][seam][:, [1, 2]])
+    e = np.concatenate(edges)
+    if len(e) == 0:
+        return None
+    a, b = mesh.nodes[e[:, 0]], mesh.nodes[e[:, 1]]
+    pts = np.concatenate([a, b, 0.5 * (a + b)])
+    xmin, xmax, ymin, ymax = mesh.bounds
+    cell = max((xmax - xmin) / nx, (ymax - ymin) / ny)
+    d = problem.exact.interface_distance(pts) / cell
+    return {"max_cells": float(d.max()), "rms_cells": float(np.sqrt(np.mean(d**2)))}
+
+
+class _WithPerSide:
+    """The standard measure, with the per-side one beside it (``errors.per_side``)."""
+
+    cell_region = None  # the standard measure's: every point against its true material
+
+    def __init__(self, standard: ErrorEvaluator, per_side: ErrorEvaluator):
+        self.standard, self.per_side = standard, per_side
+
+    def __call__(self, sol, stress) -> dict:
+        out = self.standard(sol, stress)
+        side = self.per_side(sol, stress)
+        out["per_side"] = {k: side[k] for k in ("rms", "rms_abs", "max", "max_normalised")}
+        return out
 
 
 @dataclass(eq=False)

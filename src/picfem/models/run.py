@@ -20,7 +20,7 @@ from ..stokes.linsolve import warm_up
 from ..stokes.modes import IncompatibleBoundaryError
 from .memory import check_memory, estimate_peak_bytes
 from .base import ENSEMBLE_PARAMETERS, Problem, get_model
-from .pipeline import Pipeline, check_names
+from .pipeline import Pipeline, check_names, interface_error
 
 __all__ = ["RunResult", "RunContext", "run_model", "build_problem", "prepare_run", "run_prepared",
            "run_recoveries", "FAILURES"]
@@ -501,8 +501,9 @@ def _solve_recover_measure(ctx, pipe, placement, evaluate, t0, recoveries) -> li
             **({"fit": {"vertices_moved": fit.n_moved, "moves_undone": fit.n_undone, "cut_cells": int(len(fit.cut_cells))}}
                if fit is not None else {}),
             **({"fit": {"fallback": placement.fallback}} if placement.fallback is not None else {}),
+            **({"interface_error": interface_error(placement)} if fit is not None else {}),
             "errors": errors,
-            **({"error_measure": "per-side"} if getattr(evaluator, "cell_region", None) is not None else {}),
+            "error_measure": "per-side" if getattr(evaluator, "cell_region", None) is not None else "standard",
             "units": {k: v for k, v in problem.units.items() if isinstance(v, str)} or None,
             "tips": None if problem.tips is None else problem.tips.tolist(),
             **({} if first else {"solve_shared": True}),
