@@ -23,7 +23,9 @@ from picfem.analysis.study import TABLE_METHODS
 ROOT = Path(__file__).resolve().parent.parent / "docs"
 BENCHMARKS = (("simple-shear", "simple shear"), ("simple-shear-distorted", "distorted mesh"), ("solcx", "SolCx"),
               ("inclusion", "strong inclusion"), ("inclusion-weak", "weak inclusion"))
-MEASURES = (("max_normalised_sxy", "max τxy"), ("rms_vx", "RMS Vx"), ("rms_sxy", "RMS τxy"))
+MEASURES = (("max_normalised_sxy", "max τxy"), ("rms_vx", "RMS Vx"), ("rms_sxy", "RMS τxy"),
+            ("band_1h_max_normalised_sxy", "max τxy a cell away"), ("band_2h_max_normalised_sxy", "two cells away"),
+            ("per_side_max_normalised_sxy", "max τxy per side"))
 
 
 def load():
@@ -46,7 +48,8 @@ def finest_means(runs, model, element):
     for r in rows:
         if int(r["n"]) == n_max:
             for key, _ in MEASURES:
-                acc[(r["viscosity"], r["recovery"])][key].append(float(r[key]))
+                if r.get(key) not in (None, ""):
+                    acc[(r["viscosity"], r["recovery"])][key].append(float(r[key]))
     return n_max, {k: {m: float(np.mean(v)) for m, v in d.items()} for k, d in acc.items()}
 
 
@@ -102,7 +105,9 @@ def main():
     md = ["# Fitted against the converging-method targets", "",
           "From docs/table_a1/ and docs/beyond/ (full ensembles, the paper's N, 32 ppc). Rates: slope of the "
           "ensemble-mean error against h. Errors: ensemble means at the finest N; *best* is the lowest of Table "
-          "A1's 11 methods with nodal averaging. `Fitted + sides`: per-side recovery, errors measured per side.", "",
+          "A1's 11 methods with nodal averaging. `Fitted + sides`: per-side recovery. Every figure of this first "
+          "table is the standard measure (every point against its true material); the next table adds the bands "
+          "and the per-side measure.", "",
           "| benchmark | element | N | max τxy rate: Fitted / + sides (+ sides, 3 finest N) | "
           "max τxy: Fitted / + sides / best | RMS Vx: + sides / best | RMS τxy: Fitted / + sides / best | "
           "cost: + sides / Gauss-Hm2 [s] |", "|---|---|---|---|---|---|---|---|"]
@@ -111,8 +116,9 @@ def main():
             n, means = finest_means(runs, model, element)
             best = {}
             for key, _ in MEASURES:
-                cands = [(means[(m, "nodal")][key], m) for m in TABLE_METHODS if (m, "nodal") in means]
-                best[key] = min(cands)
+                cands = [(means[(m, "nodal")][key], m) for m in TABLE_METHODS
+                         if key in means.get((m, "nodal"), {})]
+                best[key] = min(cands) if cands else (float("nan"), "-")
             fn, fs = means.get(("Fitted", "nodal"), {}), means.get(("Fitted", "sides"), {})
             rn = rates.get((model, element, "Fitted", "nodal", "max", "sxy"))
             rs = rates.get((model, element, "Fitted", "sides", "max", "sxy"))
@@ -132,6 +138,32 @@ def main():
                       f"({best['rms_vx'][1]}) | {g(fn, 'rms_sxy')} / {g(fs, 'rms_sxy')} / "
                       f"{best['rms_sxy'][0]:.2g} ({best['rms_sxy'][1]}) | {c['Fitted']:.2f} / {c['Gauss-Hm2']:.2f} "
                       f"({c['Fitted'] / c['Gauss-Hm2']:.1f}x) |")
+    md += ["", "## One yardstick", "",
+           "Max τxy (normalised by the largest exact |τxy|) at the finest N, ensemble means, under the three "
+           "measures: *standard*, every point against the exact field of its true material (every method); "
+           "*a cell away*, the same over points farther than one cell from the true interface (every method); "
+           "*per side*, each cell against its own side's formula (Fitted only). Rate: over the paper's N.", "",
+           "| benchmark | element | N | standard: + sides / best | a cell away: + sides / best (rate + sides) | "
+           "two cells away: + sides / best | per side: + sides (rate) |", "|---|---|---|---|---|---|---|"]
+    for row in out["rows"]:
+        fs, best = row["fitted_sides"], row["best"]
+        model, element = row["model"], row["element"]
+        rb = rates.get((model, element, "Fitted", "sides", "band_1h.max", "sxy"))
+        rp = rates.get((model, element, "Fitted", "sides", "per_side.max", "sxy"))
+
+        def g(d, k):
+            return f"{d[k]:.2g}" if k in d else "-"
+
+        def b(k):
+            return f"{best[k]['value']:.2g} ({best[k]['method']})"
+
+        def r(x):
+            return "-" if x is None else f"{x:.2f}"
+        label = dict(BENCHMARKS)[model]
+        md.append(f"| {label} | {element} | {row['n']} | {g(fs, 'max_normalised_sxy')} / {b('max_normalised_sxy')} | "
+                  f"{g(fs, 'band_1h_max_normalised_sxy')} / {b('band_1h_max_normalised_sxy')} ({r(rb)}) | "
+                  f"{g(fs, 'band_2h_max_normalised_sxy')} / {b('band_2h_max_normalised_sxy')} | "
+                  f"{g(fs, 'per_side_max_normalised_sxy')} ({r(rp)}) |")
     out["maps"] = maps()
     md += ["", "Maps of the strong inclusion's tau_xy error (Q1, N = 133, delta = 0.35; "
            "benchmarks/results/figures/inclusion_*.png), max normalised error: "
