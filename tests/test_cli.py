@@ -5,7 +5,10 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
+
+from picfem.cli import main
 
 PICFEM = [sys.executable, "-m", "picfem.cli"]
 
@@ -144,3 +147,34 @@ def test_the_command_sets_numpy_blas_to_one_thread_unless_told():
     assert set(threads) == {1}
     if os.cpu_count() > 1:
         assert set(openblas_threads(OPENBLAS_NUM_THREADS="2")) == {2}  # the user's say goes
+
+
+def test_help_names_fitted_and_its_option(capsys):
+    import pytest as _pytest
+
+    with _pytest.raises(SystemExit):
+        main(["run", "--help"])
+    out = capsys.readouterr().out
+    assert "Fitted" in out and "sigma=S" in out and "laminate" in out
+
+
+def test_figure_stems_with_a_suffix_do_not_double_it(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from picfem.plot import save_figure
+
+    files = save_figure(plt.figure(), tmp_path / "x.png")
+    assert sorted(f.name for f in files) == ["x.png", "x.svg"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.png", "x.svg"]
+
+
+def test_error_map_of_a_zero_exact_pressure_is_finite():
+    from picfem.models import run_model
+    from picfem.plot.error_map import error_fields
+
+    r = run_model("simple-shear", n=9, param=0.35, viscosity="Direct")
+    values, where = error_fields(r, "p")
+    assert where == "cells" and np.all(np.isfinite(values)) and values.max() < 10

@@ -120,8 +120,9 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
                    help="Q1 (bilinear velocity, dQ0 pressure), Q2 (biquadratic, dPc1) or Q2-Q1 (Taylor-Hood: "
                         "biquadratic, continuous bilinear pressure); default Q1")
     p.add_argument("--n", type=_mesh_size, default=None,
-                   help="cells per side (default 33 for Q1, 17 for Q2 and Q2-Q1), or NXxNY for shear-zone and fault-network "
-                        "(defaults 300x150 and 400x200)")
+                   help="cells per side (default 33 for Q1, 17 for Q2 and Q2-Q1), or NXxNY for the models with a "
+                        "rectangular box: shear-zone (default 300x150), fault-network (400x200), geometry (64x64), "
+                        "laminate (160x40), rayleigh-taylor (64x70)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--alpha", type=float, help="simple-shear: interface height in the middle row, in cell heights")
     g.add_argument("--beta", type=float, help="simple-shear-distorted: distortion amplitude in cell heights")
@@ -137,7 +138,9 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--interface", type=float, default=None,
                    help="the interface position itself (y_i or x_c), overriding alpha/gamma")
     p.add_argument("--viscosity", default="exact",
-                   help="pre-processing scheme: exact, Direct, Node, Element, Gauss-Hm<d>, Gauss-Am<d>, Gauss-Gm<d>")
+                   help="pre-processing scheme: exact, Direct, Node, Element, Gauss-Hm<d>, Gauss-Am<d>, Gauss-Gm<d> "
+                        "(d > 0 in element sizes), Fitted (the mesh moved onto the particles' interface); "
+                        "picfem schemes lists them")
     p.add_argument("--averaging", default="none",
                    help="cell-wise averaging of the scheme's quadrature-point viscosity, as ASPECT's material "
                         "averaging: none, arithmetic, harmonic, geometric, pick-largest, project-q1; default none")
@@ -149,7 +152,8 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
                         "the interface), none; default nodal")
     p.add_argument("--scheme-option", action="append", default=[], metavar="KEY=VALUE",
                    help="an option of the viscosity scheme, repeatable: integral=particles (Node: eq. 18 as a sum "
-                        "over particles), weighting=particles (Element: weight by particle counts)")
+                        "over particles), weighting=particles (Element: weight by particle counts), sigma=S (Fitted: "
+                        "its smoothing width in cells)")
     p.add_argument("--ppc", type=_positive_int, default=None, help="particles per cell (default 32)")
     p.add_argument("--layout", default=None,
                    help="particle layout: spacefiller (one Sobol sequence continued from cell to cell with random "

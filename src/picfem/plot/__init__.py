@@ -8,10 +8,15 @@ __all__ = ["save_figure"]
 
 
 def save_figure(fig, path_stem, *, dpi: int = 130) -> list[Path]:
-    """Save ``fig`` as ``<stem>.png`` and ``<stem>.svg``, close it, and return the paths."""
+    """Save ``fig`` as ``<stem>.png`` and ``<stem>.svg``, close it, and return the paths.
+
+    A stem given with ``.png`` or ``.svg`` loses it (``x.png`` writes ``x.png`` and ``x.svg``).
+    """
     import matplotlib.pyplot as plt
 
     stem = Path(path_stem)
+    if stem.suffix.lower() in (".png", ".svg"):
+        stem = stem.with_suffix("")
     stem.parent.mkdir(parents=True, exist_ok=True)
     files = []
     for ext in ("png", "svg"):

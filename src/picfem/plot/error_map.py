@@ -42,7 +42,10 @@ def error_fields(result, field):
         xc = mesh.cell_centres
         ph = sol.cell_pressure()
         pe = exact.pressure(xc)
-        return np.abs(ph - pe) / max(np.abs(pe).max(), 1e-300), "cells"
+        scale = np.abs(pe).max()
+        if scale <= 1e-14:  # the exact pressure is zero (simple shear): normalise by the largest stress instead
+            scale = np.abs(exact.stress(mesh.nodes)).max()
+        return np.abs(ph - pe) / max(scale, 1e-300), "cells"
     if field == "v":
         num = np.linalg.norm(sol.node_velocity, axis=1)
         ex = np.linalg.norm(exact.velocity(mesh.nodes), axis=1)
