@@ -178,3 +178,21 @@ def test_error_map_of_a_zero_exact_pressure_is_finite():
     r = run_model("simple-shear", n=9, param=0.35, viscosity="Direct")
     values, where = error_fields(r, "p")
     assert where == "cells" and np.all(np.isfinite(values)) and values.max() < 10
+
+
+def test_the_text_summary_gives_the_fields_sizes_with_or_without_an_exact_solution(tmp_path, capsys):
+    path = tmp_path / "g.geojson"
+    ring = [[0.25, 0.25], [0.75, 0.25], [0.75, 0.75], [0.25, 0.75], [0.25, 0.25]]
+    path.write_text(json.dumps({"type": "FeatureCollection", "properties": {"box": [0, 1, 0, 1]},
+                                "features": [{"type": "Feature", "properties": {"viscosity": 10.0},
+                                              "geometry": {"type": "Polygon", "coordinates": [ring]}}]}))
+    assert main(["run", "geometry", "--geometry", str(path), "--n", "8", "--bc-top", "vx=1"]) == 0
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if ln.startswith("fields (model units): |v| <= "))
+    assert 1.0 <= float(line.split("<= ")[1].split(",")[0]) < 1.05  # about the lid's speed
+    from picfem.models import run_model
+
+    g = run_model("simple-shear", n=9, param=0.35).summary["ranges"]
+    # exact: |v| <= 1, sigma_II = tau_xy = 2.0 (nodal averaging overshoots at the cut row: 2.58)
+    assert g["speed_max"] == pytest.approx(1.0) and 2.0 < g["stress_II_max"] < 3.0
+    assert abs(g["pressure_min"]) < 1e-9 and abs(g["pressure_max"]) < 1e-9

@@ -227,6 +227,10 @@ def _summary_text(s: dict) -> str:
         ie = s["interface_error"]
         lines.append(f"fitted interface off the true one by {ie['max_cells']:.3g} cells at most "
                      f"({ie['rms_cells']:.3g} RMS)")
+    if s.get("ranges"):
+        g = s["ranges"]
+        lines.append(f"fields (model units): |v| <= {g['speed_max']:.4g}, p in [{g['pressure_min']:.4g}, "
+                     f"{g['pressure_max']:.4g}], sigma_II <= {g['stress_II_max']:.4g}")
     if s.get("errors"):
         e = s["errors"]
         if s.get("error_measure") == "per-side":

@@ -440,6 +440,20 @@ def run_recoveries(ctx: RunContext, *, viscosity: str = "exact", recoveries=("no
             pool.shutdown(wait=done, cancel_futures=True)
 
 
+def _ranges(sol, stress) -> dict:
+    """The fields' sizes, in model units: the largest speed, the cell pressures' range, the largest second
+    invariant ``sqrt(tau_xx^2/2 + tau_yy^2/2 + tau_xy^2)`` of the recovered stress (of the raw one without)."""
+    if stress is not None:
+        s = stress.at_dof_nodes()
+        s_ii = np.sqrt(0.5 * (s[:, 0] ** 2 + s[:, 1] ** 2) + s[:, 2] ** 2)
+    else:
+        t = sol.stress_qp()
+        s_ii = np.sqrt(0.5 * (t[..., 0, 0] ** 2 + t[..., 1, 1] ** 2) + t[..., 0, 1] ** 2)
+    p = sol.cell_pressure()
+    return {"speed_max": float(np.linalg.norm(sol.velocity, axis=1).max()), "pressure_min": float(p.min()),
+            "pressure_max": float(p.max()), "stress_II_max": float(s_ii.max())}
+
+
 def _identity(ctx, pipe, placement, recovery) -> dict:
     """What names a run, in every report of it, failed or not."""
     problem, disc, swarm = placement.problem, placement.disc, placement.swarm
@@ -502,6 +516,7 @@ def _solve_recover_measure(ctx, pipe, placement, evaluate, t0, recoveries) -> li
                if fit is not None else {}),
             **({"fit": {"fallback": placement.fallback}} if placement.fallback is not None else {}),
             **({"interface_error": interface_error(placement)} if fit is not None else {}),
+            "ranges": _ranges(sol, stress),
             "errors": errors,
             "error_measure": "per-side" if getattr(evaluator, "cell_region", None) is not None else "standard",
             "units": {k: v for k, v in problem.units.items() if isinstance(v, str)} or None,
