@@ -63,7 +63,7 @@ def test_inclusion_velocity_converges_with_the_exact_viscosity():
     (["run", "inclusion", "--delta", "0"], "delta must lie in"),
     (["run", "inclusion", "--n", "1", "--delta", "0.9"], "inside the box"),
     (["run", "solkz", "--solkz-B", "inf"], "B must be a finite"),
-    (["run", "solcx", "--contrast", "10"], "inclusion, inclusion-weak models only"),
+    (["run", "solcx", "--contrast", "10"], "inclusion, inclusion-weak, inclusion-offset models only"),
 ])
 def test_bad_beyond_input_is_a_clear_error(argv, match, capsys):
     assert main(argv) == 2

@@ -35,3 +35,22 @@ def test_laminate_options_belong_to_the_laminate(capsys):
     assert main(["run", "laminate", "--n", "8x2", "--offsets", "0.1", "--viscosities", "1,2,3"]) == 2
     assert "needs 2 positive" in capsys.readouterr().err
     assert np.isfinite(run_model("laminate", n="8x2").summary["errors"]["rms"]["vx"])
+
+
+def test_the_laminate_member_shifts_the_layers_by_cell_heights():
+    from picfem.models import build_problem
+
+    base = build_problem("laminate", n=10, param=0.5).exact
+    moved = build_problem("laminate", n=10, param=0.9).exact
+    assert np.allclose(moved.offsets - base.offsets, 0.4 * 1.0 / 10)  # (alpha - 0.5) cell heights
+    assert build_problem("laminate", n=10, param=0.5).mesh.shape == (40, 10)
+
+
+def test_the_off_centre_inclusion_has_several_radii_and_converges():
+    from picfem.models import build_problem
+
+    radii = [build_problem("inclusion-offset", n=15, param=d).exact.r_c for d in (0.1, 0.5, 0.9)]
+    assert np.allclose(radii, [0.165, 0.225, 0.285])
+    ns = (15, 33, 75)
+    err = [run_model("inclusion-offset", n=n, param=0.35, viscosity="exact").summary["errors"]["rms"]["vx"] for n in ns]
+    assert convergence_rate([2 / n for n in ns], err) > 0.8 and err[-1] < 0.02  # measured 0.069, 0.031, 0.013

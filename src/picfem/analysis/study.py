@@ -41,6 +41,8 @@ ENSEMBLES = {
     "solcx": (0.1, 0.15, 0.25, 0.35, 0.5, 0.75, 0.9),
     "inclusion": (0.1, 0.15, 0.25, 0.35, 0.5, 0.75, 0.9),
     "inclusion-weak": (0.1, 0.15, 0.25, 0.35, 0.5, 0.75, 0.9),
+    "inclusion-offset": (0.1, 0.15, 0.25, 0.35, 0.5, 0.75, 0.9),
+    "laminate": (0.1, 0.15, 0.25, 0.35, 0.5, 0.75, 0.9),
     "solkz": (None,),
 }
 QUICK_ENSEMBLES = {
@@ -49,14 +51,18 @@ QUICK_ENSEMBLES = {
     "solcx": (0.1, 0.5, 0.9),
     "inclusion": (0.1, 0.5, 0.9),
     "inclusion-weak": (0.1, 0.5, 0.9),
+    "inclusion-offset": (0.1, 0.5, 0.9),
+    "laminate": (0.1, 0.5, 0.9),
     "solkz": (None,),
 }
 N_VALUES = {"Q1": (15, 33, 75, 133), "Q2": (7, 17, 37, 67), "Q2-Q1": (7, 17, 37, 67)}
 #: The element pairs a study may name, in table order.
 ELEMENT_PAIRS = tuple(ELEMENTS)
 TABLE_MODELS = ("simple-shear", "simple-shear-distorted", "solcx")
-#: The benchmarks beyond the paper's: a curved interface (strong and weak) and a smooth viscosity.
-BEYOND_MODELS = ("inclusion", "inclusion-weak", "solkz")
+#: The benchmarks beyond the paper's: a curved interface (strong, weak, and off-centre at several radii), the
+#: laminate (by default the paper's shear zone: a zone thinner than the coarse cells, at 10 degrees) and a smooth
+#: viscosity.
+BEYOND_MODELS = ("inclusion", "inclusion-weak", "inclusion-offset", "laminate", "solkz")
 TABLE_METHODS = ("Direct", "Node", "Element", "Gauss-Hm0.5", "Gauss-Hm1", "Gauss-Hm2", "Gauss-Hm4",
                  "Gauss-Am0.5", "Gauss-Am1", "Gauss-Am2", "Gauss-Am4")
 
@@ -86,7 +92,8 @@ def _methods_of(rows) -> list[str]:
 
 def _weight(case) -> int:
     """A case's relative size (cells times velocity nodes per cell), to send the heaviest first."""
-    return case.n ** 2 * (1 if case.element == "Q1" else 4)
+    cells = case.n ** 2 * (4 if case.model == "laminate" else 1)  # the laminate's box is 4 N x N cells
+    return cells * (1 if case.element == "Q1" else 4)
 
 
 def check_names(models=None, elements=None, methods=None, recoveries=None, n_values=None, averaging="none"):
@@ -270,7 +277,8 @@ def _check_memory(cases, workers: int, force: bool) -> None:
     big = max(cases, key=_weight)
     particles = any(resolve_scheme(c.viscosity)[0].needs_particles for c in cases)
     degree = 1 if big.element == "Q1" else 2
-    est = estimate_peak_bytes(big.n * big.n, degree, ppc=big.ppc if particles else 0)
+    est = estimate_peak_bytes(_weight(big) // (1 if big.element == "Q1" else 4), degree,
+                              ppc=big.ppc if particles else 0)
     check_memory(est, what=f"the study's largest case ({big.model}, {big.element}, N = {big.n})",
                  processes=workers)
 
@@ -428,7 +436,7 @@ def rates_table(summaries, *, norms=("rms", "max"), fields=("vx", "sxy")) -> lis
             for (model, element, method, recovery, ppc, averaging), by_n in _grouped(summaries, norm, field).items():
                 stats = ensemble_stats(by_n)
                 ns = sorted(stats)
-                width = {"solcx": 1.0, "solkz": 1.0}.get(model, 2.0)  # the box's width; h = width / N
+                width = {"solcx": 1.0, "solkz": 1.0, "laminate": 1.0}.get(model, 2.0)  # h = width / N: the cell size
                 h = [width / n for n in ns]
                 rate = convergence_rate(h, [stats[n]["mean"] for n in ns]) if len(ns) >= 2 else None
                 rows.append({"model": model, "element": element, "method": method, "recovery": recovery,

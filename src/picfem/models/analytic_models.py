@@ -152,7 +152,7 @@ def boundary_flux_correction(mesh, velocity) -> float:
 
 
 def inclusion(element: str = "Q1", n: int = 33, delta: float | None = 0.5, interface: float | None = None, *,
-              contrast: float = 1e3):
+              contrast: float = 1e3, radius: float = 0.2, centre=None):
     """A circular inclusion in pure shear (Schmid & Podladchikov 2003), box [-1, 1]^2.
 
     Parameters
@@ -163,6 +163,10 @@ def inclusion(element: str = "Q1", n: int = 33, delta: float | None = 0.5, inter
         The disc's centre at ``((delta - 0.5) dx, (delta - 0.5) dy)``: its place in the middle cell.
     contrast : float
         The inclusion's viscosity over the matrix's (1e3 strong, 1e-3 weak).
+    radius : float
+        The disc's radius.
+    centre : (float, float), optional
+        The disc's centre itself, instead of ``delta``'s place in the middle cell.
 
     The velocity is prescribed on all four sides from the exact solution (not
     the far field), its normal component corrected by a uniform O(h^2) amount
@@ -180,8 +184,11 @@ def inclusion(element: str = "Q1", n: int = 33, delta: float | None = 0.5, inter
         raise ValueError(f"delta must lie in (0, 1): the centre's place inside the middle cell; got {delta!r}")
     mesh = box_mesh(n, n, bounds=(-1.0, 1.0, -1.0, 1.0), degree=degree)
     d = 2.0 / n
-    centre = ((delta - 0.5) * d, (delta - 0.5) * d)
-    exact = Inclusion(eta_matrix=ETA_WEAK, eta_inclusion=contrast, r_c=0.2, strain_rate=1.0, centre=centre,
+    centre = ((delta - 0.5) * d, (delta - 0.5) * d) if centre is None else tuple(float(c) for c in centre)
+    radius = _finite("radius", radius)
+    if not (radius > 0 and max(abs(centre[0]), abs(centre[1])) + radius < 1.0):
+        raise ValueError(f"the disc (radius {radius!r} about {centre}) must lie inside the box [-1, 1]^2")
+    exact = Inclusion(eta_matrix=ETA_WEAK, eta_inclusion=contrast, r_c=radius, strain_rate=1.0, centre=centre,
                       box=(-1.0, 1.0, -1.0, 1.0))
     c = boundary_flux_correction(mesh, exact.velocity)
     vx = lambda xy: exact.velocity(xy)[:, 0]  # noqa: E731
@@ -191,9 +198,32 @@ def inclusion(element: str = "Q1", n: int = 33, delta: float | None = 0.5, inter
     cx, cy = centre
     return define_model(
         "inclusion", mesh=mesh, boundary=boundary,
-        materials=lambda xy: (np.hypot(np.asarray(xy)[:, 0] - cx, np.asarray(xy)[:, 1] - cy) < 0.2).astype(np.int64),
+        materials=lambda xy: (np.hypot(np.asarray(xy)[:, 0] - cx, np.asarray(xy)[:, 1] - cy) < radius).astype(np.int64),
         material_viscosity=[ETA_WEAK, contrast], exact=exact,
         parameters={"delta": delta, "contrast": contrast, "flux_correction": c}, normalise_pressure=True)
+
+
+#: The off-centre inclusion's centre: no cell row or column through it, so the circle cuts cells obliquely.
+OFFSET_CENTRE = (0.231, -0.173)
+
+
+def inclusion_offset(element: str = "Q1", n: int = 33, delta: float | None = 0.5, interface: float | None = None,
+                     *, contrast: float = 1e3):
+    """A strong disc off the box's centre, its radius ``0.15 + 0.15 delta`` (ensemble members: several radii).
+
+    The centre :data:`OFFSET_CENTRE` lies on no cell row or column at any N, so the circle crosses the cells
+    obliquely at every radius; otherwise as :func:`inclusion`.
+    """
+    if interface is not None:
+        raise ValueError("model 'inclusion-offset' has no --interface; its radius follows --delta")
+    delta = _finite("delta", 0.5 if delta is None else delta)
+    if not 0.0 < delta < 1.0:
+        raise ValueError(f"delta must lie in (0, 1): the radius is 0.15 + 0.15 delta; got {delta!r}")
+    problem = inclusion(element=element, n=n, interface=None, contrast=contrast, radius=0.15 + 0.15 * delta,
+                        centre=OFFSET_CENTRE)
+    info = dataclasses.replace(problem.info, model="inclusion-offset",
+                               parameters={**problem.info.parameters, "delta": delta})
+    return dataclasses.replace(problem, info=info)
 
 
 def solkz(element: str = "Q1", n: int = 33, interface: float | None = None, *, sigma: float = 1.0, n_x: int = 3,
@@ -226,6 +256,9 @@ register_model(ModelSpec("inclusion", inclusion, "delta", 0.5,
 register_model(ModelSpec("inclusion-weak", inclusion_weak, "delta", 0.5,
                          "circular inclusion in pure shear, weak: contrast 1e-3 (--contrast)", _DEFAULT_N,
                          {"contrast": "contrast"}))
+register_model(ModelSpec("inclusion-offset", inclusion_offset, "delta", 0.5,
+                         "strong disc off the centre, radius 0.15 + 0.15 delta: a circle cutting cells obliquely",
+                         _DEFAULT_N, {"contrast": "contrast"}))
 register_model(ModelSpec("solkz", solkz, None, None,
                          "SolKz: smooth viscosity exp(2By), contrast 1e6, free slip (no interface)", _DEFAULT_N,
                          {"solkz_B": "B", "solkz_kz": "k_z"}))

@@ -25,14 +25,17 @@ BOX = (-2.0, 2.0, -0.5, 0.5)
 ZONE = 260.0 / 20_000.0  # the paper's zone, 260 m thick in a box 20 km high
 
 
-def laminate(element: str = "Q1", n=None, interface=None, *, angle: float = 10.0, offsets=None,
-             viscosities=None, tau: float = 1.0):
+def laminate(element: str = "Q1", n=None, interface=None, alpha: float | None = None, *, angle: float = 10.0,
+             offsets=None, viscosities=None, tau: float = 1.0):
     """Layers at ``angle`` degrees through the box's centre; every side carries the exact velocity.
 
     Parameters
     ----------
     n : int, (int, int) or "NXxNY"
-        Cells; 160 x 40 by default (an int ``n`` means ``n x n / 4``: the box is 4 x 1).
+        Cells; 160 x 40 by default; an int ``n`` means ``n`` cells across the height, ``4n x n``.
+    alpha : float, optional
+        Shifts every interface by ``(alpha - 0.5)`` cell heights along its normal (the ensemble member of a
+        study: where the layers cut the cells).
     angle : float
         The layers' angle to x, in degrees.
     offsets : sequence of float, optional
@@ -50,8 +53,14 @@ def laminate(element: str = "Q1", n=None, interface=None, *, angle: float = 10.0
                    (1.0, 1e3) if viscosities is None and len(offsets) == 1 else viscosities)
     if viscosities is None:
         raise ValueError(f"a laminate of {len(offsets)} interfaces needs --viscosities, {len(offsets) + 1} of them")
+    nx, ny = (4 * int(n), int(n)) if isinstance(n, (int, np.integer)) and not isinstance(n, bool) else \
+        mesh_shape(n, (160, 40))
+    if alpha is not None:
+        alpha = float(alpha)
+        if not np.isfinite(alpha):
+            raise ValueError(f"alpha must be finite, got {alpha!r}")
+        offsets = tuple(o + (alpha - 0.5) * (BOX[3] - BOX[2]) / ny for o in offsets)
     exact = Laminate(angle, offsets, viscosities, tau=tau)  # checks the layers
-    nx, ny = mesh_shape(n, (160, 40))
     mesh = box_mesh(nx, ny, bounds=BOX, degree=element_by_name(element).degree)
     # the interpolant of the exact velocity on the sides carries a small flux where a kink meets a side:
     # a uniform normal correction of that size makes it vanish (as for the inclusions)
@@ -64,10 +73,11 @@ def laminate(element: str = "Q1", n=None, interface=None, *, angle: float = 10.0
                 "bottom": {"vx": comp(0), "vy": comp(1, c)}, "top": {"vx": comp(0), "vy": comp(1, -c)}}
     return define_model("laminate", mesh=mesh, element=element, boundary=boundary, materials=exact.region,
                         material_viscosity=exact.eta, exact=exact,
-                        parameters={"angle": float(angle), "flux_correction": c})
+                        parameters={"angle": float(angle), "flux_correction": c,
+                                    **({"alpha": alpha} if alpha is not None else {})})
 
 
-register_model(ModelSpec("laminate", laminate, None, None,
+register_model(ModelSpec("laminate", laminate, "alpha", None,
                          "layers at any angle under a shear along them, exact (default: the paper's shear zone, "
                          "contrast 1e-4, 0.013 thick at 10 degrees)", {"Q1": (160, 40), "Q2": (80, 20)},
                          {"angle": "angle", "offsets": "offsets", "viscosities": "viscosities"}))
