@@ -42,8 +42,8 @@ def test_the_laminate_member_shifts_the_layers_by_cell_heights():
 
     base = build_problem("laminate", n=10, param=0.5).exact
     moved = build_problem("laminate", n=10, param=0.9).exact
-    assert np.allclose(moved.offsets - base.offsets, 0.4 * 1.0 / 10)  # (alpha - 0.5) cell heights
-    assert build_problem("laminate", n=10, param=0.5).mesh.shape == (40, 10)
+    assert np.allclose(moved.offsets - base.offsets, 0.4 * 1.0 / 5)  # (alpha - 0.5) cell heights
+    assert build_problem("laminate", n=10, param=0.5).mesh.shape == (20, 5)
 
 
 def test_the_off_centre_inclusion_has_several_radii_and_converges():

@@ -92,8 +92,7 @@ def _methods_of(rows) -> list[str]:
 
 def _weight(case) -> int:
     """A case's relative size (cells times velocity nodes per cell), to send the heaviest first."""
-    cells = case.n ** 2 * (4 if case.model == "laminate" else 1)  # the laminate's box is 4 N x N cells
-    return cells * (1 if case.element == "Q1" else 4)
+    return case.n ** 2 * (1 if case.element == "Q1" else 4)
 
 
 def check_names(models=None, elements=None, methods=None, recoveries=None, n_values=None, averaging="none"):
@@ -277,8 +276,7 @@ def _check_memory(cases, workers: int, force: bool) -> None:
     big = max(cases, key=_weight)
     particles = any(resolve_scheme(c.viscosity)[0].needs_particles for c in cases)
     degree = 1 if big.element == "Q1" else 2
-    est = estimate_peak_bytes(_weight(big) // (1 if big.element == "Q1" else 4), degree,
-                              ppc=big.ppc if particles else 0)
+    est = estimate_peak_bytes(big.n * big.n, degree, ppc=big.ppc if particles else 0)
     check_memory(est, what=f"the study's largest case ({big.model}, {big.element}, N = {big.n})",
                  processes=workers)
 
@@ -436,7 +434,7 @@ def rates_table(summaries, *, norms=("rms", "max"), fields=("vx", "sxy")) -> lis
             for (model, element, method, recovery, ppc, averaging), by_n in _grouped(summaries, norm, field).items():
                 stats = ensemble_stats(by_n)
                 ns = sorted(stats)
-                width = {"solcx": 1.0, "solkz": 1.0, "laminate": 1.0}.get(model, 2.0)  # h = width / N: the cell size
+                width = {"solcx": 1.0, "solkz": 1.0}.get(model, 2.0)  # h = width / N: the cell size
                 h = [width / n for n in ns]
                 rate = convergence_rate(h, [stats[n]["mean"] for n in ns]) if len(ns) >= 2 else None
                 rows.append({"model": model, "element": element, "method": method, "recovery": recovery,

@@ -32,7 +32,8 @@ def laminate(element: str = "Q1", n=None, interface=None, alpha: float | None = 
     Parameters
     ----------
     n : int, (int, int) or "NXxNY"
-        Cells; 160 x 40 by default; an int ``n`` means ``n`` cells across the height, ``4n x n``.
+        Cells; 160 x 40 by default; an int ``n`` means ``2n x n // 2`` (cells about ``2 / n`` wide, as the
+        other models' at the same ``n``).
     alpha : float, optional
         Shifts every interface by ``(alpha - 0.5)`` cell heights along its normal (the ensemble member of a
         study: where the layers cut the cells).
@@ -53,7 +54,7 @@ def laminate(element: str = "Q1", n=None, interface=None, alpha: float | None = 
                    (1.0, 1e3) if viscosities is None and len(offsets) == 1 else viscosities)
     if viscosities is None:
         raise ValueError(f"a laminate of {len(offsets)} interfaces needs --viscosities, {len(offsets) + 1} of them")
-    nx, ny = (4 * int(n), int(n)) if isinstance(n, (int, np.integer)) and not isinstance(n, bool) else \
+    nx, ny = (2 * int(n), max(1, int(n) // 2)) if isinstance(n, (int, np.integer)) and not isinstance(n, bool) else \
         mesh_shape(n, (160, 40))
     if alpha is not None:
         alpha = float(alpha)
