@@ -201,13 +201,14 @@ class ErrorEvaluator:
         self.cell = float(max((mesh.bounds[1] - mesh.bounds[0]) / mesh.shape[0],
                               (mesh.bounds[3] - mesh.bounds[2]) / mesh.shape[1]))
         self._exact = exact
+        # per part and band: the weights and a 0/1 column that keep the band's points (a product, not a gather:
+        # the errors are >= 0, so a zeroed row leaves the maximum alone)
         self._band_parts = []
-        for _, _, cv_, w, ana, _ in self._parts:
+        for _, _, cv_, w, _, _ in self._parts:
             dist = exact.interface_distance(cv_.x.reshape(-1, 2))
-            masks = [dist > k * self.cell for k in BANDS]
-            self._band_parts.append([(w * m, (w * m) @ (ana * ana), column_max(np.abs(ana[m])), float((w * m).sum()))
-                                     for m in masks])
-        self._band_nodes = {}  # node masks, by the form of the nodes measured
+            keep = [(dist > k * self.cell).astype(float)[:, None] for k in BANDS]
+            self._band_parts.append([(w * m[:, 0], m, float((w * m[:, 0]).sum())) for m in keep])
+        self._band_nodes = {}  # 0/1 columns of the nodes in each band: at the mesh's nodes, or at each cell's
 
     def __call__(self, sol: StokesSolution, stress) -> dict:
         """RMS and maximum errors of ``vx, vy, p, tau_xx, tau_yy, tau_xy``.
@@ -236,7 +237,9 @@ class ErrorEvaluator:
         emax = np.zeros(6)
         amax = np.zeros(6)
         aspect = np.zeros(4)  # int |e_x| + |e_y|, int |e_p|, int e_x^2 + e_y^2, int e_p^2
-        bands = [np.zeros((5, 6)) for _ in BANDS]  # per band: err2, ana2, emax, amax, area (in row 4, col 0)
+        band_err2 = np.zeros((len(BANDS), 6))
+        band_emax = np.zeros((len(BANDS), 6))
+        band_area = np.zeros(len(BANDS))
         for (cells, points, cv, w, ana, role), (ana_sq, ana_max), band_parts in zip(self._parts, self._ana_norms,
                                                                                   self._band_parts):
             if len(cells) == 0:
@@ -256,16 +259,16 @@ class ErrorEvaluator:
             ana2 += ana_sq
             np.maximum(emax, column_max(d), out=emax)
             np.maximum(amax, ana_max, out=amax)
-            for acc, (wm, band_ana_sq, band_ana_max, band_area) in zip(bands, band_parts):
-                acc[0] += wm @ d2
-                acc[1] += band_ana_sq
-                np.maximum(acc[2], column_max(d[wm > 0]), out=acc[2])
-                np.maximum(acc[3], band_ana_max, out=acc[3])
-                acc[4, 0] += band_area
+            kept = np.empty_like(d)
+            for b, (wm, keep, area) in enumerate(band_parts):
+                band_err2[b] += wm @ d2
+                np.maximum(band_emax[b], column_max(np.multiply(d, keep, out=kept)), out=band_emax[b])
+                band_area[b] += area
 
         # nodes: velocity and recovered stress (pressure lives in cells); cell by cell where measured per side
         # or where the stress is two-valued
-        if self.cell_region is not None or (stress is not None and stress.two_valued):
+        per_cell = self.cell_region is not None or (stress is not None and stress.two_valued)
+        if per_cell:
             if self._ana_cell_nodes is None:
                 self._ana_cell_nodes = self._exact_at(np.arange(mesh.n_cells), mesh.cell_coords)
             ana_n = self._ana_cell_nodes
@@ -284,23 +287,21 @@ class ErrorEvaluator:
         has = ~np.isnan(dn[0])
         emax[has] = np.maximum(emax[has], column_max(dn[:, has]))
         amax[has] = np.maximum(amax[has], column_max(np.abs(ana_n[:, has])))
-        node_xy = mesh.cell_coords.reshape(-1, 2) if len(ana_n) != len(mesh.nodes) else mesh.nodes
-        key = len(node_xy)
-        if key not in self._band_nodes:
-            dist = self._exact.interface_distance(node_xy)
-            self._band_nodes[key] = [dist > k * self.cell for k in BANDS]
-        for acc, far in zip(bands, self._band_nodes[key]):
-            if far.any():
-                acc[2, has] = np.maximum(acc[2, has], column_max(dn[far][:, has]))
-                acc[3, has] = np.maximum(acc[3, has], column_max(np.abs(ana_n[far][:, has])))
+        if per_cell not in self._band_nodes:
+            dist = self._exact.interface_distance(mesh.cell_coords.reshape(-1, 2) if per_cell else mesh.nodes)
+            self._band_nodes[per_cell] = [(dist > k * self.cell).astype(float)[:, None] for k in BANDS]
+        dn_has = dn[:, has]
+        for b, keep in enumerate(self._band_nodes[per_cell]):
+            band_emax[b, has] = np.maximum(band_emax[b, has], column_max(dn_has * keep))
 
         out = _measures(err2, ana2, emax, amax, self.area)
         out["aspect"] = {"u_L1": float(aspect[0]), "p_L1": float(aspect[1]), "u_L2": float(np.sqrt(aspect[2])),
                          "p_L2": float(np.sqrt(aspect[3]))}
-        for k, acc in zip(BANDS, bands):
+        for b, k in enumerate(BANDS):
             # relative to the whole domain's exact field, as the standard figures are: a band's figures are the
             # part of the standard ones that lies away from the interface (never larger)
-            out[f"band_{k}h"] = _measures(acc[0], ana2, acc[2], amax, acc[4, 0]) if acc[4, 0] > 0 else None
+            out[f"band_{k}h"] = (_measures(band_err2[b], ana2, band_emax[b], amax, band_area[b]) if band_area[b] > 0
+                                 else None)
         return out
 
 

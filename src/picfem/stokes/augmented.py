@@ -79,7 +79,13 @@ class AugmentedSystem:
         self.fixed, self.fixed_val = constrained_dofs(disc.mesh, bcs)
         self.free = free = np.ones(n, dtype=bool)
         free[self.fixed] = False
-        self.modes = find_pressure_modes(disc, B, free)
+        absB = np.abs(B)
+        self.modes = find_pressure_modes(disc, B, absB, self.Mp, free)
+        u0 = np.zeros(n)
+        u0[self.fixed] = self.fixed_val
+        # |B| |u_0|: the prescribed velocities' divergence without cancellation, the scale of the modes' shares
+        self.bound = (absB @ np.abs(u0[dofs])[:, :, None])[:, :, 0]
+        del absB
         # the upper triangle of the free block, through the pattern kept on disc
         penalty_local = B.transpose(0, 2, 1) @ (Mp_inv @ B)
         penalty_local *= lam[:, None, None]
@@ -267,8 +273,7 @@ def solve_augmented(disc, eta, bcs, f_qp, *, solver: str, penalty: float, tol: f
     u[system.fixed] = system.fixed_val
     p = np.zeros((disc.mesh.n_cells, disc.n_p))
     # the divergence the modes make unreachable is the target instead of zero (B u = d)
-    bound = (np.abs(system.B) @ np.abs(u[system.dofs])[:, :, None])[:, :, 0]
-    target, report, parts = mode_components(system.modes, system.Bu(u), system.Mp, bound)
+    target, report, parts = mode_components(system.modes, system.Bu(u), system.Mp, system.bound)
     check_volume_conserved(report)
     divergence = _Divergence(system, target, tol)
     div_res, it = _refine(system, divergence, u, p, tol=tol, max_iterations=max_iterations)

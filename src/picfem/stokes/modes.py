@@ -25,7 +25,8 @@ import numpy as np
 
 from ..fem.sparse import assemble_vector
 
-__all__ = ["PressureMode", "find_pressure_modes", "mode_components", "check_volume_conserved",
+__all__ = ["PressureMode", "find_pressure_modes", "mode_components", "check_volume_conserved", "unseen",
+           "report_entry",
            "IncompatibleBoundaryError", "KERNEL_TOL", "FLUX_TOL"]
 
 #: A candidate is a mode when ``|B_f^T q|`` is below this fraction of ``|B_f|^T |q|`` (no cancellation).
@@ -54,11 +55,22 @@ class PressureMode:
     q: np.ndarray
 
 
-def _candidates(disc) -> list[tuple[str, np.ndarray]]:
+def unseen(work: np.ndarray, bound: np.ndarray) -> bool:
+    """Whether a pressure is a mode: its work on the free velocities ``work`` against ``bound``, the same
+    without cancellation (``|B_f|^T |q|``), below :data:`KERNEL_TOL`."""
+    scale = np.linalg.norm(bound)
+    return bool(scale == 0 or np.linalg.norm(work) <= KERNEL_TOL * scale)
+
+
+def report_entry(name: str, value: float, total: float) -> dict:
+    """A mode's report: ``q . r0`` and its share of the data's size without cancellation, ``total``."""
+    return {"mode": name, "value": float(value), "fraction": float(abs(value) / total) if total > 0 else 0.0}
+
+
+def _candidates(disc, Mp: np.ndarray) -> list[tuple[str, np.ndarray]]:
     mesh = disc.mesh
-    mass = np.swapaxes(disc.qp.dV[:, :, None] * disc.psi_qp, 1, 2) @ disc.psi_qp  # (c, m, m)
     moment = np.einsum("cq,cqm->cm", disc.qp.dV, disc.psi_qp)
-    constant = np.linalg.solve(mass, moment[:, :, None])[:, :, 0]  # the L2 projection of 1, cell by cell
+    constant = np.linalg.solve(Mp, moment[:, :, None])[:, :, 0]  # the L2 projection of 1, cell by cell
     out = [("constant", constant)]
     if disc.n_p == 1:
         nx, _ = mesh.shape
@@ -67,25 +79,26 @@ def _candidates(disc) -> list[tuple[str, np.ndarray]]:
     return out
 
 
-def find_pressure_modes(disc, B: np.ndarray, free: np.ndarray) -> list[PressureMode]:
+def find_pressure_modes(disc, B: np.ndarray, absB: np.ndarray, Mp: np.ndarray,
+                        free: np.ndarray) -> list[PressureMode]:
     """The candidate modes (constant; checkerboard for dQ0) that the free velocities cannot see.
 
     Parameters
     ----------
     disc : Discretisation
-    B : (n_cells, n_p, 2 n_basis) ndarray
-        Cell divergence matrices (``-int q div v``).
+    B, absB : (n_cells, n_p, 2 n_basis) ndarray
+        Cell divergence matrices (``-int q div v``), and their absolute values.
+    Mp : (n_cells, n_p, n_p) ndarray
+        Cell pressure mass matrices.
     free : (n_velocity_dofs,) bool ndarray
         The velocity unknowns that are not prescribed.
     """
     dofs, n = disc.velocity_dofs, disc.n_velocity_dofs
-    absB = np.abs(B)
     modes = []
-    for name, q in _candidates(disc):
+    for name, q in _candidates(disc, Mp):
         work = assemble_vector(dofs, (q[:, None, :] @ B)[:, 0, :], n)[free]
         bound = assemble_vector(dofs, (np.abs(q)[:, None, :] @ absB)[:, 0, :], n)[free]
-        scale = np.linalg.norm(bound)
-        if scale == 0 or np.linalg.norm(work) <= KERNEL_TOL * scale:
+        if unseen(work, bound):
             modes.append(PressureMode(name, q))
     return modes
 
@@ -121,11 +134,7 @@ def mode_components(modes: list[PressureMode], r0: np.ndarray, Mp: np.ndarray,
     proj = Q.T @ r0.ravel()
     coef = np.linalg.solve(Q.T @ W, proj)
     parts = [(W[:, k] * coef[k]).reshape(r0.shape) for k in range(len(modes))]
-    report = []
-    for m, value in zip(modes, proj):
-        total = float((np.abs(m.q) * bound).sum())
-        report.append({"mode": m.name, "value": float(value),
-                       "fraction": float(abs(value) / total) if total > 0 else 0.0})
+    report = [report_entry(m.name, value, float((np.abs(m.q) * bound).sum())) for m, value in zip(modes, proj)]
     return sum(parts), report, parts
 
 

@@ -30,7 +30,7 @@ from .bc import constrained_dofs
 from .discretisation import Discretisation
 from .linsolve import SingularSystemError, factorize, symmetric_matvec
 from .norms import data_velocity, divergence_scale
-from .modes import KERNEL_TOL, check_volume_conserved
+from .modes import check_volume_conserved, report_entry, unseen
 
 __all__ = ["solve_taylor_hood"]
 
@@ -45,15 +45,11 @@ def _constant_mode(B: sp.csr_matrix, u0: np.ndarray, free: np.ndarray) -> list[d
     """The constant pressure's report (:func:`picfem.stokes.modes.mode_components`) where the free velocities
     cannot see it (every normal velocity prescribed), else an empty list."""
     ones = np.ones(B.shape[0])
-    work = (B.T @ ones)[free]
-    scale = np.linalg.norm((abs(B).T @ ones)[free])
-    if scale > 0 and np.linalg.norm(work) > KERNEL_TOL * scale:
+    absB = abs(B)
+    if not unseen((B.T @ ones)[free], (absB.T @ ones)[free]):
         return []
-    r0 = B @ u0
-    total = float((abs(B) @ np.abs(u0)).sum())
-    value = float(r0.sum())
-    return [{"mode": "constant", "value": value, "fraction": abs(value) / total if total > 0 else 0.0,
-             "removed_divergence": 0.0}]
+    entry = report_entry("constant", (B @ u0).sum(), (absB @ np.abs(u0)).sum())
+    return [{**entry, "removed_divergence": 0.0}]
 
 
 def solve_taylor_hood(disc: Discretisation, eta: np.ndarray, bcs, f_qp, *, solver: str, tol: float,
