@@ -112,7 +112,8 @@ def _model_options(args) -> dict:
     return opts
 
 
-def _add_run_args(p: argparse.ArgumentParser) -> None:
+def _add_model_args(p: argparse.ArgumentParser) -> None:
+    """The model, its element and mesh size, its ensemble parameter and its own options."""
     from .models import model_names
 
     p.add_argument("model", help=f"one of: {', '.join(model_names())}")
@@ -137,6 +138,33 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
                    help="solkz: wave number of the forcing in y (default 2; Underworld2's 2 pi)")
     p.add_argument("--interface", type=float, default=None,
                    help="the interface position itself (y_i or x_c), overriding alpha/gamma")
+    p.add_argument("--reference", action="store_true",
+                   help="shear-zone: the reference mesh, aligned with the weak zone and refined across it")
+    p.add_argument("--faults", default=None,
+                   help="fault-network: GeoJSON file of fault traces (default: San Andreas and Garlock, shipped)")
+    p.add_argument("--geometry", default=None,
+                   help="geometry: GeoJSON FeatureCollection of Polygons, each with a 'viscosity' (and 'density')")
+    p.add_argument("--angle", type=float, default=None, help="laminate: the layers' angle to x in degrees (default 10)")
+    p.add_argument("--offsets", type=_float_list, default=None, metavar="S1,S2,...",
+                   help="laminate: the interfaces' distances from the box's centre along the layers' normal "
+                        "(default -0.0065,0.0065: the paper's zone)")
+    p.add_argument("--viscosities", type=_float_list, default=None, metavar="ETA0,ETA1,...",
+                   help="laminate: the layers' viscosities from below, one more than --offsets (default 1,1e-4,1)")
+    p.add_argument("--box", type=_float_list, default=None, metavar="XMIN,XMAX,YMIN,YMAX",
+                   help="geometry: the box (default: the file's 'box' property)")
+    p.add_argument("--background", type=float, default=None,
+                   help="geometry: viscosity outside the polygons (default: the file's 'background', else 1)")
+    for side in ("left", "right", "bottom", "top"):
+        p.add_argument(f"--bc-{side}", default=None, metavar="SPEC",
+                       help=f"geometry: {side} side: free-slip (default), no-slip, or vx=V,vy=V with V a number or "
+                            "linear:A:B" if side == "left" else f"geometry: {side} side, as --bc-left")
+    p.add_argument("--gravity", type=_float_list, default=None, metavar="GX,GY",
+                   help="geometry: gravity for the densities, e.g. 0,-10")
+
+
+def _add_run_args(p: argparse.ArgumentParser) -> None:
+    """A model's options (:func:`_add_model_args`) and a run's: scheme, recovery, particles, solver, output."""
+    _add_model_args(p)
     p.add_argument("--viscosity", default="exact",
                    help="pre-processing scheme: exact, Direct, Node, Element, Gauss-Hm<d>, Gauss-Am<d>, Gauss-Gm<d> "
                         "(d > 0 in element sizes), Fitted (the mesh moved onto the particles' interface); "
@@ -164,28 +192,6 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quadrature", type=_positive_int, default=None,
                    help="Gauss points per axis (default 3 Q1, 5 Q2 and Q2-Q1)")
     p.add_argument("--solver", default="auto", help="linear solver: auto, pardiso, cholmod, superlu")
-    p.add_argument("--reference", action="store_true",
-                   help="shear-zone: the reference mesh, aligned with the weak zone and refined across it")
-    p.add_argument("--faults", default=None,
-                   help="fault-network: GeoJSON file of fault traces (default: San Andreas and Garlock, shipped)")
-    p.add_argument("--geometry", default=None,
-                   help="geometry: GeoJSON FeatureCollection of Polygons, each with a 'viscosity' (and 'density')")
-    p.add_argument("--angle", type=float, default=None, help="laminate: the layers' angle to x in degrees (default 10)")
-    p.add_argument("--offsets", type=_float_list, default=None, metavar="S1,S2,...",
-                   help="laminate: the interfaces' distances from the box's centre along the layers' normal "
-                        "(default -0.0065,0.0065: the paper's zone)")
-    p.add_argument("--viscosities", type=_float_list, default=None, metavar="ETA0,ETA1,...",
-                   help="laminate: the layers' viscosities from below, one more than --offsets (default 1,1e-4,1)")
-    p.add_argument("--box", type=_float_list, default=None, metavar="XMIN,XMAX,YMIN,YMAX",
-                   help="geometry: the box (default: the file's 'box' property)")
-    p.add_argument("--background", type=float, default=None,
-                   help="geometry: viscosity outside the polygons (default: the file's 'background', else 1)")
-    for side in ("left", "right", "bottom", "top"):
-        p.add_argument(f"--bc-{side}", default=None, metavar="SPEC",
-                       help=f"geometry: {side} side: free-slip (default), no-slip, or vx=V,vy=V with V a number or "
-                            "linear:A:B" if side == "left" else f"geometry: {side} side, as --bc-left")
-    p.add_argument("--gravity", type=_float_list, default=None, metavar="GX,GY",
-                   help="geometry: gravity for the densities, e.g. 0,-10")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
     p.add_argument("--out", default=None, help="write the fields of the run (XDMF/HDF5 for ParaView) to this folder")
     p.add_argument("--force", action="store_true",
@@ -567,12 +573,18 @@ def cmd_compare(args) -> int:
     from .analysis.compare import compare_and_plot, find_runs, load_run
 
     ref_path = Path(args.reference)
-    if ref_path.is_dir():
+    if (ref_path / "reference.json").exists():  # a body-fitted reference (picfem reference)
+        from .reference import load_reference
+
+        reference = load_reference(ref_path)
+    elif ref_path.is_dir():
         refs = find_runs(ref_path)
         if len(refs) != 1:
             raise ValueError(f"{ref_path} holds {len(refs)} runs; name the reference's .json file instead")
         ref_path = refs[0]
-    reference = load_run(ref_path)
+        reference = load_run(ref_path)
+    else:
+        reference = load_run(ref_path)
     tests = find_runs(args.results)
     tests = [t for t in tests if t.resolve() != ref_path.resolve()]
     if not tests:
@@ -589,6 +601,9 @@ def cmd_compare(args) -> int:
         for r in results:
             d = r["difference"]
             print(f"{r['run']}: difference from {r['reference']} (MPa)")
+            if r.get("reference_uncertainty"):
+                u = r["reference_uncertainty"]
+                print(f"  reference uncertainty    sxy {_num(u['sxy'])}  sII {_num(u['sII'])}")
             for k in ("rms", "p50", "p99", "max", "rms_away_from_tips", "n_nodes_above_threshold"):
                 print(f"  {k:24s} sxy {_num(d[k]['sxy'])}  sII {_num(d[k]['sII'])}")
         if not args.no_figures:
@@ -605,7 +620,8 @@ def cmd_study_reference(args) -> int:
 
     opts = {"faults": args.faults} if getattr(args, "faults", None) else {}
     summary = run_reference_study(args.study, args.out, quick=args.quick, model_options=opts,
-                                  tip_radius=args.tip_radius, figures=not args.no_figures)
+                                  tip_radius=args.tip_radius, figures=not args.no_figures,
+                                  body_fitted=not args.paper_reference)
     from pathlib import Path
 
     print((Path(args.out) / "comparison.md").read_text())
@@ -630,6 +646,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_schemes)
     _add_study_parsers(sub)
     _add_compare_parser(sub)
+    _add_reference_parser(sub)
     _add_plot_parsers(sub)
     return parser
 
@@ -701,24 +718,99 @@ def _add_study_parsers(sub) -> None:
         _add_study_args(p)
         p.set_defaults(func=cmd_study_named)
     for name, text in (("fault-network", "Direct, Node, Element, Gauss-Hm2, Fitted at 400x200 and Direct at 800x400 "
-                                          "against a 1600x800 reference (paper Fig. 17)"),
-                       ("shear-zone", "Direct, Node, Element, Gauss-Hm2, Fitted against the aligned, refined "
-                                      "reference (paper Fig. 16)")):
+                                          "and the paper's 1600x800 reference against a body-fitted reference "
+                                          "(paper Fig. 17)"),
+                       ("shear-zone", "Direct, Node, Element, Gauss-Hm2, Fitted and the paper's aligned, refined "
+                                      "reference against a body-fitted reference (paper Fig. 16)")):
         p = ssub.add_parser(name, help=text)
         p.add_argument("--out", default=f"results/{name}", help=f"output folder (default results/{name})")
         p.add_argument("--quick", action="store_true", help="every mesh halved in each direction")
         p.add_argument("--tip-radius", type=float, default=None,
                        help="km around fault tips left out of the 'away from tips' figures (default 10 cells)")
         p.add_argument("--no-figures", action="store_true")
+        p.add_argument("--paper-reference", action="store_true",
+                       help="compare with the paper's reference run instead of the body-fitted reference (built "
+                            "in OUT/body-fitted by default, 3 levels; 2 with --quick)")
         if name == "fault-network":
             p.add_argument("--faults", default=None, help="GeoJSON fault traces (default: the shipped example)")
         p.set_defaults(func=cmd_study_reference)
 
 
+def _add_reference_parser(sub) -> None:
+    p = sub.add_parser("reference", help="a converged reference on body-fitted meshes (Gmsh, scikit-fem): fields and "
+                                         "its convergence record")
+    _add_model_args(p)
+    p.add_argument("--out", required=True, help="folder for reference.json and every level's fields (XDMF/HDF5)")
+    p.add_argument("--levels", type=_positive_int, default=3,
+                   help="refinements, every element size halved from one to the next (default 3, at least 2)")
+    p.add_argument("--h-interface", type=float, default=None,
+                   help="the coarsest level's element size on the interfaces (default: half the thinnest feature)")
+    p.add_argument("--h-far", type=float, default=None,
+                   help="the coarsest level's largest element size (default: a 50th of the box's longer side)")
+    p.add_argument("--h-tip", type=float, default=None,
+                   help="the coarsest level's size at tips and sharp corners (default: an 8th of --h-interface)")
+    p.add_argument("--grading", type=float, default=None,
+                   help="the coarsest level's growth of the size per unit distance from an interface (default 0.5)")
+    p.add_argument("--tip-radius", type=float, default=None,
+                   help="sample points this close to a tip count as 'at the tips' (default 10 cells of the model's "
+                        "mesh)")
+    p.add_argument("--solver", default="auto", help="linear solver: auto, pardiso, superlu")
+    p.add_argument("--json", action="store_true", help="print the record as one JSON object")
+    p.add_argument("--force", action="store_true",
+                   help="run even where the estimated peak memory exceeds the memory available")
+    p.set_defaults(func=cmd_reference)
+
+
+def cmd_reference(args) -> int:
+    import dataclasses
+
+    from .models.run import build_problem
+    from .reference import build_reference, default_sizes
+
+    spec_param, value = _param_of(args)
+    problem = build_problem(args.model, element=args.element, n=args.n, param=value, interface=args.interface,
+                            **_model_options(args))
+    sizes = default_sizes(problem)
+    given = {k: getattr(args, a) for k, a in (("h_interface", "h_interface"), ("h_far", "h_far"), ("h_tip", "h_tip"),
+                                               ("grading", "grading")) if getattr(args, a) is not None}
+    for k, v in given.items():
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"--{k.replace('_', '-')} must be positive, got {v!r}")
+    if "h_interface" in given and "h_tip" not in given:
+        given["h_tip"] = given["h_interface"] / 8.0
+    sizes = dataclasses.replace(sizes, **given)
+    summary = build_reference(problem, args.out, levels=args.levels, sizes=sizes, tip_radius=args.tip_radius,
+                              solver=args.solver, force=args.force, progress=not args.json and sys.stderr.isatty())
+    if args.json:
+        print(dumps(summary))
+        return 0
+    unit = summary["units"] or "model units"
+    print(f"{summary['model']}: body-fitted reference, {len(summary['levels'])} levels "
+          f"(sample points {summary['n_sample_points']}, {summary['n_at_tips']} within {summary['tip_radius']:g} "
+          "of a tip)")
+    print(f"{'level':>5s} {'triangles':>10s} {'unknowns':>10s} {'seconds':>8s}   RMS difference from the next level "
+          f"away from the tips ({unit}): sxy, sII")
+    for rec, c in zip(summary["levels"], summary["convergence"]):
+        d = c["rms_diff"]
+        diff = "-" if d is None else f"{d['sxy']:.4g}, {d['sII']:.4g}"
+        print(f"{rec['level']:5d} {rec['n_elements']:10d} {rec['n_unknowns']:10d} {rec['seconds']:8.1f}   {diff}")
+    print(("converged" if summary["converged"] else "NOT converged (the differences do not shrink)") +
+          f"; uncertainty (two finest levels): sxy {summary['uncertainty']['sxy']:.4g}, "
+          f"sII {summary['uncertainty']['sII']:.4g} {unit}")
+    if summary.get("errors"):
+        e = summary["errors"]
+        print("against the exact solution (finest level): " + ", ".join(
+            f"max/|exact| {f} {_fmt(e['max_normalised'][f])}" for f in ("vx", "vy", "sxy")))
+    print(f"wrote {args.out}/reference.json and level_*.xdmf")
+    return 0 if summary["converged"] else EXIT_FAILED
+
+
 def _add_compare_parser(sub) -> None:
     p = sub.add_parser("compare", help="differences of runs from a reference run (maps, histograms, numbers)")
     p.add_argument("results", help="folder of runs written by 'picfem run ... --out'")
-    p.add_argument("--reference", required=True, help="the reference's folder (one run) or its .json file")
+    p.add_argument("--reference", required=True,
+                   help="a body-fitted reference's folder (picfem reference --out), a folder of one run, or a run's "
+                        ".json file")
     p.add_argument("--out", default=None, help="figures folder (default RESULTS/compare)")
     p.add_argument("--tip-radius", type=float, default=None,
                    help="leave nodes this close (model units) to a fault tip out of rms_away_from_tips")
@@ -762,12 +854,16 @@ def main(argv=None) -> int:
     logging.getLogger("picfem.analysis.study").setLevel(min(logging.INFO, logging.getLogger().level))
     import sqlite3
 
-    from .stokes.errors import SingularSystemError
+    from .reference.build import ReferenceNotConvergedError
+    from .stokes.errors import SingularSystemError, SolveNotConvergedError
 
     try:
         return args.func(args)
     except BrokenPipeError:  # before OSError, of which it is one: a closed pipe is no error
         return 0
+    except (SolveNotConvergedError, ReferenceNotConvergedError) as exc:  # a result that is no solution
+        print(f"picfem: failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     except (ValueError, SingularSystemError, OSError, sqlite3.Error, MemoryError) as exc:
         print(f"picfem: error: {exc}", file=sys.stderr)
         return 2

@@ -32,6 +32,10 @@ class StoredRun:
     mesh: Mesh
     stress: np.ndarray  # (n_nodes, 3): tau_xx, tau_yy, tau_xy in output units
 
+    def stress_at(self, xy: np.ndarray) -> np.ndarray:
+        """(n, 3) the nodal stress interpolated to points ``xy`` (n, 2) through the shape functions."""
+        return interpolate_nodal(self, xy)
+
 
 def load_run(json_path) -> StoredRun:
     """Read a run from its ``.json`` summary and the ``.xdmf`` beside it."""
@@ -86,11 +90,14 @@ def difference_summary(d: np.ndarray, away: np.ndarray) -> dict:
     }
 
 
-def compare(test: StoredRun, reference: StoredRun, *, tip_radius: float | None = None) -> dict:
+def compare(test: StoredRun, reference, *, tip_radius: float | None = None) -> dict:
     """Differences ``test - reference`` of tau_xy and sigma_II at the test mesh's nodes.
 
     Parameters
     ----------
+    reference : StoredRun or picfem.reference.Reference
+        A run read back, or a body-fitted reference: anything with ``stress_at(xy)``, ``name`` and
+        ``summary``. A body-fitted reference's uncertainty is reported beside the differences.
     tip_radius : float, optional
         Nodes closer than this to a fault tip are left out of
         ``rms_away_from_tips``; 10 test cell widths by default.
@@ -103,7 +110,7 @@ def compare(test: StoredRun, reference: StoredRun, *, tip_radius: float | None =
         and the arrays ``d_sxy``, ``d_sII`` (not JSON) for maps.
     """
     xy = test.mesh.nodes
-    ref = interpolate_nodal(reference, xy)
+    ref = reference.stress_at(xy)
     d_sxy = test.stress[:, 2] - ref[:, 2]
     d_sII = second_invariant(test.stress) - second_invariant(ref)
     tips = np.asarray(test.summary.get("tips") or reference.summary.get("tips") or np.zeros((0, 2)))
@@ -114,9 +121,18 @@ def compare(test: StoredRun, reference: StoredRun, *, tip_radius: float | None =
     away = np.ones(len(xy), dtype=bool)
     for t in tips:
         away &= np.hypot(*(xy - t).T) > tip_radius
-    stats = {"sxy": difference_summary(d_sxy, away), "sII": difference_summary(d_sII, away)}
+    # a node on an interface of a body-fitted reference meets two values of its stress: left out
+    keep = ~reference.on_interface(xy) if hasattr(reference, "on_interface") else np.ones(len(xy), dtype=bool)
+    stats = {"sxy": difference_summary(d_sxy[keep], away[keep]), "sII": difference_summary(d_sII[keep], away[keep])}
     diff = {k: {f: stats[f][k] for f in ("sxy", "sII")} for k in stats["sxy"]}
+    uncertainty = reference.summary.get("uncertainty")
+    extra = {}
+    if uncertainty is not None:  # a difference within the reference's own uncertainty is no error
+        extra = {"reference_uncertainty": uncertainty, "n_nodes_on_interface": int((~keep).sum()),
+                 "exceeds_uncertainty": {f: diff["rms_away_from_tips"][f] is not None and
+                                         diff["rms_away_from_tips"][f] > uncertainty[f] for f in ("sxy", "sII")}}
     return {
+        **extra,
         "run": test.name,
         "viscosity": test.summary.get("viscosity"),
         "shape": test.summary.get("shape"),
@@ -133,7 +149,7 @@ def compare(test: StoredRun, reference: StoredRun, *, tip_radius: float | None =
     }
 
 
-def compare_and_plot(test: StoredRun, reference: StoredRun, fig_dir, *, label: str | None = None,
+def compare_and_plot(test: StoredRun, reference, fig_dir, *, label: str | None = None,
                      tip_radius: float | None = None, figures: bool = True) -> tuple[dict, list[Path]]:
     """:func:`compare`, with a map and histogram per field in ``fig_dir``.
 

@@ -1,7 +1,12 @@
 """Studies of the models without exact solutions: runs against a reference (paper 4.2).
 
-Each run writes its fields the moment it finishes and is skipped when its
-files are there, so an interrupted study resumes with the same command.
+By default every run, and the paper's own reference (the aligned shear-zone mesh, the
+1600 x 800 fault-network run), is compared with a converged body-fitted reference
+(:mod:`picfem.reference`), built once in ``OUT/body-fitted``; a difference is called an
+error only where it exceeds that reference's own uncertainty. ``body_fitted=False``
+compares with the paper's reference instead. Each run writes its fields the moment it
+finishes and is skipped when its files are there, so an interrupted study resumes with
+the same command.
 """
 
 from __future__ import annotations
@@ -37,9 +42,33 @@ REFERENCE_STUDIES = {
 }
 
 
+def _body_fitted(spec, out: Path, model_options: dict, quick: bool, force: bool):
+    """The study's body-fitted reference: built in ``out/body-fitted`` unless its record is there."""
+    from ..models.run import build_problem
+    from ..reference import build_reference, load_reference
+
+    folder = out / "body-fitted"
+    levels = 2 if quick else 3
+    problem = build_problem(spec["model"], **model_options)
+    record = folder / "reference.json"
+    if record.exists():  # the same model and parameters, as many levels: reused
+        done = json.loads(record.read_text())
+        if len(done.get("levels", [])) == levels and done.get("parameters") == json.loads(
+                json.dumps(problem.parameters)):
+            log.info("%s: body-fitted reference already built", spec["model"])
+            return load_reference(folder)
+    log.info("%s: building the body-fitted reference (%d levels)", spec["model"], levels)
+    build_reference(problem, folder, levels=levels, force=force)
+    return load_reference(folder)
+
+
 def run_reference_study(name: str, out_dir, *, quick: bool = False, model_options: dict | None = None,
-                        tip_radius: float | None = None, figures: bool = True) -> dict:
+                        tip_radius: float | None = None, figures: bool = True, body_fitted: bool = True,
+                        force: bool = False) -> dict:
     """Run every case of the named study (skipping finished ones), then compare them with the reference.
+
+    With ``body_fitted`` (the default) the reference is the body-fitted one, and the paper's
+    reference run is compared with it as one more row.
 
     Returns
     -------
@@ -68,18 +97,28 @@ def run_reference_study(name: str, out_dir, *, quick: bool = False, model_option
                            model_options={**opts, **(model_options or {})})
         write_run(result, folder, stem=stem, particles=False)
         log.info("%s: %s took %.1f s", name, stem, result.summary["timings"]["total"])
-    reference = load_run(paths["reference"])
+    paper_reference = load_run(paths["reference"])
+    if body_fitted:
+        reference = _body_fitted(spec, out, model_options or {}, quick, force)
+        labels = [label for label, *_ in spec["runs"]]
+    else:
+        reference = paper_reference
+        labels = [label for label, *_ in spec["runs"][1:]]
     rows, files = [], []
-    for label, *_ in spec["runs"][1:]:
+    for label in labels:
         test = load_run(paths[label])
         res, figs = compare_and_plot(test, reference, out / "figures", label=label, tip_radius=tip_radius,
                                      figures=figures)
         files += figs
-        rows.append({**res, "label": label, "n_mixed_cells": test.summary.get("n_mixed_cells"),
+        used = test.summary.get("viscosity_used", test.summary.get("viscosity"))
+        shown = label if used == test.summary.get("viscosity") else f"{label} (ran {used})"  # a fallback, named
+        rows.append({**res, "label": shown, "n_mixed_cells": test.summary.get("n_mixed_cells"),
                      "seconds": test.summary["timings"]["total"]})
     summary = {"study": name, "quick": quick, "reference": reference.name,
                "reference_n_mixed_cells": reference.summary.get("n_mixed_cells"),
-               "reference_seconds": reference.summary["timings"]["total"], "runs": rows}
+               "reference_seconds": (sum(r["seconds"] for r in reference.summary["levels"]) if body_fitted else
+                                     reference.summary["timings"]["total"]),
+               "reference_uncertainty": reference.summary.get("uncertainty"), "runs": rows}
     (out / "comparison.json").write_text(json.dumps(summary, indent=2))
     (out / "comparison.md").write_text(_markdown(summary))
     files += [out / "comparison.json", out / "comparison.md"]
@@ -87,19 +126,26 @@ def run_reference_study(name: str, out_dir, *, quick: bool = False, model_option
 
 
 def _markdown(summary) -> str:
+    u = summary.get("reference_uncertainty")
+    about = (f"Reference: body-fitted, its uncertainty (RMS difference of its two finest levels away from the tips) "
+             f"{u['sxy']:.2f} MPa in σxy, {u['sII']:.2f} MPa in σII; built in {summary['reference_seconds']:.1f} s."
+             if u else f"Reference: {summary['reference_n_mixed_cells']} mixed cells, "
+                       f"{summary['reference_seconds']:.1f} s.")
     lines = [f"# {summary['study']}: difference from the reference ({summary['reference']})", "",
-             f"Reference: {summary['reference_n_mixed_cells']} mixed cells, "
-             f"{summary['reference_seconds']:.1f} s." + (" Quick sizes." if summary["quick"] else ""), "",
+             about + (" Quick sizes." if summary["quick"] else ""), "",
              "| run | mesh | mixed cells | field | RMS | median | 99th pct | max | RMS away from tips | nodes > "
              f"{summary['runs'][0]['threshold']:g} MPa | seconds |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in summary["runs"]:
         d = r["difference"]
         for f, lab in (("sxy", "σxy"), ("sII", "σII")):
             away = d["rms_away_from_tips"][f]
+            within = " (within the reference's uncertainty)" if u and away is not None and away <= u[f] else ""
             lines.append(f"| {r['label']} | {r['shape'][0]} x {r['shape'][1]} | {r['n_mixed_cells']} | {lab} | "
                          f"{d['rms'][f]:.2f} | {d['p50'][f]:.2f} | {d['p99'][f]:.2f} | {d['max'][f]:.1f} | "
-                         f"{'' if away is None else f'{away:.2f}'} | {d['n_nodes_above_threshold'][f]} | "
+                         f"{'' if away is None else f'{away:.2f}'}{within} | {d['n_nodes_above_threshold'][f]} | "
                          f"{r['seconds']:.1f} |")
-    lines += ["", "Differences in MPa at the test mesh's nodes; tips: nodes within "
+    lines += ["", "The row 'reference' is the paper's reference run (the aligned mesh, or the 1600 x 800 run), compared "
+              "with the body-fitted one." if u else "",
+              "Differences in MPa at the test mesh's nodes; tips: nodes within "
               f"{summary['runs'][0]['tip_radius']:.1f} km of a fault tip are left out of the 'away' column."]
     return "\n".join(lines) + "\n"

@@ -9,8 +9,8 @@ import numpy as np
 from ..analytic import Inclusion, SimpleShear, SolCx, SolKz
 from ..fem.elements import element_by_name
 from ..mesh import box_mesh, sine_distortion
-from .base import ModelSpec, check_n, register_model
-from .define import define_model
+from .base import Disc, ModelSpec, check_n, register_model
+from .define import define_model, half_box
 
 __all__ = ["simple_shear", "simple_shear_distorted", "solcx", "inclusion", "solkz"]
 
@@ -30,7 +30,7 @@ def _shear_problem(model, mesh, y_i, parameters):
                                                     "bottom": {"vx": -exact.v0, "vy": 0.0}},
                         materials=lambda xy: (np.asarray(xy)[:, 1] > y_i).astype(np.int64),
                         material_viscosity=[ETA_WEAK, ETA_STRONG], exact=exact, interface=y_i,
-                        parameters=parameters)
+                        parameters=parameters, regions=[(1, half_box(mesh.bounds, (0.0, 1.0), y_i))])
 
 
 def simple_shear(element: str = "Q1", n: int = 33, alpha: float | None = 0.5, interface: float | None = None):
@@ -111,7 +111,8 @@ def solcx(element: str = "Q1", n: int = 33, gamma: float | None = 0.5, interface
     return define_model("solcx", mesh=mesh, boundary=dict.fromkeys(("left", "right", "bottom", "top"), "free-slip"),
                         materials=lambda xy: (np.asarray(xy)[:, 0] >= x_c).astype(np.int64),
                         material_viscosity=[ETA_WEAK, ETA_STRONG], exact=exact, body_force=exact.body_force,
-                        interface=x_c, parameters={"gamma": gamma})
+                        interface=x_c, parameters={"gamma": gamma},
+                        regions=[(1, half_box(mesh.bounds, (1.0, 0.0), x_c))])
 
 
 _DEFAULT_N = {"Q1": 33, "Q2": 17}
@@ -200,7 +201,8 @@ def inclusion(element: str = "Q1", n: int = 33, delta: float | None = 0.5, inter
         "inclusion", mesh=mesh, boundary=boundary,
         materials=lambda xy: (np.hypot(np.asarray(xy)[:, 0] - cx, np.asarray(xy)[:, 1] - cy) < radius).astype(np.int64),
         material_viscosity=[ETA_WEAK, contrast], exact=exact,
-        parameters={"delta": delta, "contrast": contrast, "flux_correction": c}, normalise_pressure=True)
+        parameters={"delta": delta, "contrast": contrast, "flux_correction": c}, normalise_pressure=True,
+        regions=[(1, Disc((cx, cy), radius))])
 
 
 #: The off-centre inclusion's centre: no cell row or column through it, so the circle cuts cells obliquely.

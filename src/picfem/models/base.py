@@ -13,7 +13,15 @@ from ..mesh.structured import Mesh
 #: The models' ensemble parameters, as they appear in reports.
 ENSEMBLE_PARAMETERS = ("alpha", "beta", "gamma", "delta")
 
-__all__ = ["ENSEMBLE_PARAMETERS", "Problem", "ModelInfo", "ModelSpec", "MODELS", "register_model", "get_model", "model_names", "check_n", "mesh_shape"]
+__all__ = ["ENSEMBLE_PARAMETERS", "Problem", "ModelInfo", "Disc", "ModelSpec", "MODELS", "register_model", "get_model", "model_names", "check_n", "mesh_shape"]
+
+
+@dataclass(frozen=True)
+class Disc:
+    """A disc, as a material's exact shape (a polygon would only approximate its circle)."""
+
+    centre: tuple
+    radius: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -36,6 +44,11 @@ class ModelInfo:
         Fault tips, where a model has faults.
     extra : dict
         Model-specific objects (fault traces, a geometry's feature names).
+    regions : tuple of (int, shape)
+        The materials' exact shapes, for body-fitted references (:mod:`picfem.reference`):
+        ``(material, shape)`` pairs, painted in order over material 0, which fills the rest of the
+        box; a shape is a Shapely polygon or multipolygon, or a :class:`Disc`. Empty where the
+        model has no such description (a viscosity field).
     """
 
     model: str
@@ -45,6 +58,7 @@ class ModelInfo:
     units: dict = field(default_factory=dict)
     tips: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
+    regions: tuple = ()
 
 
 @dataclass(frozen=True, eq=False)

@@ -22,7 +22,7 @@ from ..stokes.bc import Dirichlet
 from ..stokes.discretisation import PAIRS
 from .base import ModelInfo, ModelSpec, Problem, mesh_shape, register_model
 
-__all__ = ["define_model", "register", "SIDES"]
+__all__ = ["define_model", "register", "SIDES", "half_box"]
 
 SIDES = ("left", "right", "bottom", "top")
 _NORMAL = {"left": 0, "right": 0, "bottom": 1, "top": 1}
@@ -84,6 +84,7 @@ def define_model(
     units: dict | None = None,
     tips=None,
     extra: dict | None = None,
+    regions=None,
 ) -> Problem:
     """A model, ready to run.
 
@@ -136,6 +137,10 @@ def define_model(
         velocity (or periodic), where the pressure is defined only up to a constant.
     units, tips, extra
         Physical units, fault tips and model-specific objects (see :class:`Problem`).
+    regions : sequence of (int, shape), optional
+        The materials' exact shapes, ``(material, shape)`` painted in order over material 0
+        (Shapely polygons or :class:`~picfem.models.base.Disc`): what ``picfem reference``
+        meshes (see :class:`~picfem.models.base.ModelInfo`). ``materials`` must agree with them.
 
     Raises
     ------
@@ -153,11 +158,25 @@ def define_model(
         sides = {"bottom", "top"} if mesh.periodic_x else set(SIDES)
         normalise_pressure = sides <= fixed
     info = ModelInfo(model=name, exact=exact, interface=interface, parameters=dict(parameters or {}),
-                     units=dict(units or {}), tips=tips, extra=dict(extra or {}))
+                     units=dict(units or {}), tips=tips, extra=dict(extra or {}),
+                     regions=tuple(regions or ()))
     return Problem(mesh=mesh, bcs=bcs, material_viscosity=table, material_at=material_at, info=info,
                    body_force=body_force, normalise_pressure=normalise_pressure, viscosity_at=viscosity_at,
                    material_density=None if material_density is None else np.asarray(material_density, dtype=float),
                    gravity=g, element=element)
+
+
+def half_box(box, normal, offset: float = 0.0, origin=(0.0, 0.0)):
+    """The part of ``box`` where ``(x - origin) . normal >= offset``, as a Shapely polygon (a region's shape)."""
+    import shapely
+
+    xmin, xmax, ymin, ymax = box
+    n = np.asarray(normal, dtype=float) / np.hypot(*normal)
+    t = np.array([n[1], -n[0]])
+    big = 4.0 * max(xmax - xmin, ymax - ymin) + np.abs(origin).sum() + abs(offset)
+    base = np.asarray(origin, dtype=float) + offset * n
+    plane = shapely.Polygon([base - big * t, base + big * t, base + big * t + big * n, base - big * t + big * n])
+    return shapely.box(xmin, ymin, xmax, ymax).intersection(plane)
 
 
 def _box_or_mesh(mesh, element, n, box, periodic_x):

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Fault", "read_faults", "place_faults", "distance_to_polyline", "fault_material", "EXAMPLE"]
+__all__ = ["Fault", "read_faults", "place_faults", "distance_to_polyline", "fault_material", "fault_shape", "EXAMPLE"]
 
 EARTH_RADIUS_KM = 6371.0
 EXAMPLE = "california.geojson"
@@ -178,3 +178,14 @@ def fault_material(faults: list[Fault], points: np.ndarray) -> np.ndarray:
     for f in faults:
         inside |= distance_to_polyline(points, f.xy, reach=0.5 * f.width) <= 0.5 * f.width
     return inside.astype(np.int64)
+
+
+def fault_shape(faults: list[Fault], *, quad_segs: int = 8):
+    """The widened traces as one Shapely (multi)polygon: :func:`fault_material`'s region.
+
+    Round ends and bends are polygons of ``quad_segs`` segments per quarter circle (24 m from the
+    circle for a 10 km wide fault at the default).
+    """
+    import shapely
+
+    return shapely.union_all([shapely.LineString(f.xy).buffer(0.5 * f.width, quad_segs=quad_segs) for f in faults])

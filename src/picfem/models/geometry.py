@@ -147,6 +147,13 @@ def _inside(rings, xy) -> np.ndarray:
     return inside
 
 
+def _shape(rings):
+    """A feature's polygons as one Shapely geometry."""
+    import shapely
+
+    return shapely.union_all([shapely.Polygon(poly[0], poly[1:]) for poly in rings])
+
+
 def parse_side(text: str, side: str, box):
     """A side's condition from text (module docstring), as :func:`define_model` takes it."""
     t = text.strip().lower()
@@ -241,7 +248,8 @@ def geometry_model(element: str = "Q1", n=None, interface=None, *, geometry=None
     return define_model("geometry", box=box, n=(nx, ny), element=element, boundary=sides, materials=materials,
                         material_viscosity=table, material_density=densities if has_density else None,
                         gravity=gravity if has_density else None, parameters={"geometry": str(geometry)},
-                        extra={"features": g["labels"]})
+                        extra={"features": g["labels"]}, regions=[(k, _shape(rings)) for k, (rings, _, _) in
+                                                                  enumerate(features, start=1)])
 
 
 register_model(ModelSpec("geometry", geometry_model, None, None,

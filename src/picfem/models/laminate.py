@@ -16,7 +16,7 @@ from ..fem.elements import element_by_name
 from ..mesh import box_mesh
 from .analytic_models import boundary_flux_correction
 from .base import ModelSpec, mesh_shape, register_model
-from .define import define_model
+from .define import define_model, half_box
 
 __all__ = ["laminate", "BOX"]
 
@@ -72,8 +72,9 @@ def laminate(element: str = "Q1", n=None, interface=None, alpha: float | None = 
 
     boundary = {"left": {"vx": comp(0, c), "vy": comp(1)}, "right": {"vx": comp(0, -c), "vy": comp(1)},
                 "bottom": {"vx": comp(0), "vy": comp(1, c)}, "top": {"vx": comp(0), "vy": comp(1, -c)}}
+    regions = [(k, half_box(BOX, exact.n, off)) for k, off in enumerate(exact.offsets, start=1)]
     return define_model("laminate", mesh=mesh, element=element, boundary=boundary, materials=exact.region,
-                        material_viscosity=exact.eta, exact=exact,
+                        material_viscosity=exact.eta, exact=exact, regions=regions,
                         parameters={"angle": float(angle), "flux_correction": c,
                                     **({"alpha": alpha} if alpha is not None else {})})
 

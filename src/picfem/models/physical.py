@@ -17,7 +17,7 @@ from ..fem.elements import element_by_name
 from ..mesh import box_mesh, graded_box_mesh
 from .base import ModelSpec, mesh_shape, register_model
 from .define import define_model
-from .faults import fault_material, place_faults, read_faults
+from .faults import fault_material, fault_shape, place_faults, read_faults
 from .units import ETA_SCALE, physical_units
 
 __all__ = ["shear_zone", "fault_network", "mesh_shape", "SHEAR_ZONE", "FAULT_NETWORK"]
@@ -44,6 +44,15 @@ def _zone_geometry(p):
     tan = np.tan(np.radians(p["angle_deg"]))
     w = p["thickness_km"] / np.cos(np.radians(p["angle_deg"]))  # vertical thickness
     return tan, w, p["half_length_km"]
+
+
+def _shear_zone_shape(p):
+    """The zone as a Shapely parallelogram: vertical ends at x = +-L, faces at y = x tan +- w/2."""
+    import shapely
+
+    tan, w, L = _zone_geometry(p)
+    return shapely.Polygon([(-L, -L * tan - 0.5 * w), (L, L * tan - 0.5 * w), (L, L * tan + 0.5 * w),
+                            (-L, -L * tan + 0.5 * w)])
 
 
 def _shear_zone_material(p):
@@ -110,7 +119,7 @@ def shear_zone(element: str = "Q1", n=None, interface=None, *, reference: bool =
     tips = np.array([[-L, -L * tan], [L, L * tan]])
     return define_model("shear-zone", mesh=mesh, boundary=boundary, materials=_shear_zone_material(p),
                         material_viscosity=[PLATE, WEAK], parameters={"reference": bool(reference)},
-                        units=physical_units(), tips=tips)
+                        units=physical_units(), tips=tips, regions=[(1, _shear_zone_shape(p))])
 
 
 def fault_network(element: str = "Q1", n=None, interface=None, *, faults=None, **options):
@@ -139,7 +148,8 @@ def fault_network(element: str = "Q1", n=None, interface=None, *, faults=None, *
     tips = np.array([xy for f in placed for xy in (f.xy[0], f.xy[-1])])
     return define_model("fault-network", mesh=mesh, boundary=boundary, materials=lambda xy: fault_material(placed, xy),
                         material_viscosity=[PLATE, WEAK], parameters={"faults": [f.name for f in placed]},
-                        units=physical_units(), tips=tips, extra={"traces": placed})
+                        units=physical_units(), tips=tips, extra={"traces": placed},
+                        regions=[(1, fault_shape(placed))])
 
 
 register_model(ModelSpec("shear-zone", shear_zone, None, None,
