@@ -4,16 +4,17 @@ The pair (scikit-fem's ``ElementTriCCR`` with ``ElementTriP1DG``) is inf-sup sta
 pressure jump across an interface; as every triangle holds one material, the viscosity is
 constant per element and the stress ``2 eta sym(grad u)`` is a quadratic polynomial on each
 triangle, discontinuous across interfaces: each side keeps its own. The assembly and the
-elements are scikit-fem's, independent of picfem's quadrilateral kernels; the saddle-point
-system is solved directly (PARDISO's symmetric indefinite factorisation where it is installed,
-else SuperLU) and its residual checked.
+elements are scikit-fem's, independent of picfem's quadrilateral kernels. The saddle point is
+solved by an augmented Lagrangian: the pressure is discontinuous, so its mass matrix (weighted by
+1 / eta) inverts triangle by triangle, ``A + r B^T W^-1 B`` is symmetric positive definite and
+factorised once (PARDISO, CHOLMOD or SuperLU), and a few pressure updates drive the divergence
+to rounding; a residual above :data:`RESIDUAL_TOL` is an error.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import logging
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -87,8 +88,6 @@ def solve_stokes(tri: Triangulation, viscosity: np.ndarray, bcs, box, *, body_fo
     from skfem import Basis, BilinearForm, ElementTriCCR, ElementTriP1DG, ElementVector, LinearForm, MeshTri
     from skfem.helpers import ddot, div, dot, sym_grad
 
-    from ..stokes.linsolve import factorize
-
     mesh = MeshTri(np.ascontiguousarray(tri.nodes.T), np.ascontiguousarray(tri.triangles.T), sort_t=False)
     ub = Basis(mesh, ElementVector(ElementTriCCR()), intorder=_INTORDER)
     pb = ub.with_element(ElementTriP1DG())
@@ -120,53 +119,28 @@ def solve_stokes(tri: Triangulation, viscosity: np.ndarray, bcs, box, *, body_fo
 
         f = force.assemble(ub)
     n_u, n_p = ub.N, pb.N
-    K = sp.bmat([[A, B.T, None], [B, None, sp.csr_matrix(m[:, None])], [None, sp.csr_matrix(m[None, :]), None]],
-                format="csr")
-    rhs = np.concatenate([f, np.zeros(n_p + 1)])
     fixed, values = _dirichlet(ub, bcs, box, exact)
-    x = np.zeros(K.shape[0])
-    x[fixed] = values
-    free = np.setdiff1d(np.arange(K.shape[0]), fixed)
-    # a symmetric scaling makes the blocks comparable whatever the viscosities and element sizes:
-    # velocities by their stiffness diagonal, pressures by eta / area (the Schur complement's size)
-    area = _areas(tri)
-    d = np.ones(K.shape[0])
-    d[:n_u] = 1.0 / np.sqrt(np.maximum(A.diagonal(), np.finfo(float).tiny))
-    pdofs = pb.element_dofs  # (3, m)
-    d[n_u + pdofs] = np.sqrt(eta / area)[None, :]
-    d[-1] = 1.0 / max(np.linalg.norm(m * d[n_u:n_u + n_p]), np.finfo(float).tiny)
-    Ds = sp.diags(d[free])
-    Kff = (Ds @ K[free][:, free] @ Ds).tocsr()
-    b = d[free] * (rhs[free] - K[free][:, fixed] @ values)
-    n_f = len(free)
-    T = sp.triu(Kff, format="coo")
-    idx = np.arange(n_f)
-    U = sp.coo_matrix((np.concatenate([T.data, np.zeros(n_f)]), (np.concatenate([T.row, idx]),
-                       np.concatenate([T.col, idx]))), shape=(n_f, n_f)).tocsr()
-    U.sort_indices()  # the pressure's zero diagonal kept as entries: PARDISO wants every diagonal
-    factor = factorize(U, solver, upper=True, indefinite=True, one_off=True)
-    try:
-        y = factor.solve(b)
-        r = b - Kff @ y
-        # iterative refinement, the pivoting's perturbations undone; stopped where it no longer gains
-        norms = [np.linalg.norm(r)]
-        for _ in range(30):
-            if norms[-1] <= 1e-13 * np.linalg.norm(b) or (len(norms) > 3 and norms[-1] > 0.9 * norms[-2]):
-                break
-            y += factor.solve(r)
-            r = b - Kff @ y
-            norms.append(np.linalg.norm(r))
-        log.debug("refinement: relative residuals %s", [f"{v / np.linalg.norm(b):.1e}" for v in norms])
-    finally:
-        factor.release()
-    scale = max(np.linalg.norm(b), np.linalg.norm(Kff @ y), np.finfo(float).tiny)
-    residual = float(np.linalg.norm(r) / scale)
+    free = np.setdiff1d(np.arange(n_u), fixed)
+    A = A.tocsr()
+    A_ff = A[free][:, free]
+    B_f = B.tocsr()[:, free]
+    f_f = f[free] - A[free][:, fixed] @ values
+    g = -(B.tocsr()[:, fixed] @ values)  # B_f u_f = g: the boundary data's divergence moved over
+    ones = np.ones(n_p)
+    if np.abs(B_f.T @ ones).max() <= 1e-10 * max(abs(B_f).sum(axis=0).max(), np.finfo(float).tiny):
+        # every normal velocity fixed: the pressure is defined up to a constant, and the data's net flux
+        # (a rounding, or the interpolation of curved data) is taken out uniformly
+        g = g - ones * (ones @ g) / n_p
+    Winv = _weights(pb, eta)
+    u_f, p, residual, iterations = _augmented_lagrangian(A_ff, B_f, Winv, f_f, g, solver)
     if not residual <= RESIDUAL_TOL:
-        raise SolveNotConvergedError(f"the body-fitted reference's direct solve left a relative residual of "
-                                     f"{residual:.2e} (at most {RESIDUAL_TOL:g} accepted)", div_residual=residual,
-                                     iterations=0)
-    x[free] = d[free] * y
-    u, p = x[:n_u], x[n_u:n_u + n_p]
+        raise SolveNotConvergedError(f"the body-fitted reference's pressure iteration stopped at a relative "
+                                     f"residual of {residual:.2e} after {iterations} iterations (at most "
+                                     f"{RESIDUAL_TOL:g} accepted)", div_residual=residual, iterations=iterations)
+    x = np.zeros(n_u)
+    x[fixed], x[free] = values, u_f
+    u = x
+    p = p - (m @ p) / m.sum()  # zero mean
     nodes = Basis(mesh, ub.elem, quadrature=(P2_NODES, np.full(6, 1.0 / 6.0)))
     field = nodes.interpolate(u)
     grad = np.asarray(field.grad)  # (2, 2, m, 6): d u_i / d x_j
@@ -174,12 +148,87 @@ def solve_stokes(tri: Triangulation, viscosity: np.ndarray, bcs, box, *, body_fo
     stress = 2.0 * eta[:, None, None] * np.stack([sym[0, 0], sym[1, 1], sym[0, 1]], axis=-1)
     velocity = np.moveaxis(np.asarray(field), 0, -1)  # (m, 6, 2)
     pressure = np.asarray(nodes.with_element(ElementTriP1DG()).interpolate(p))
-    return TriangleSolution(tri, velocity, pressure, stress, eta, residual, int(len(free)))
+    return TriangleSolution(tri, velocity, pressure, stress, eta, residual, int(len(free) + n_p))
 
 
-def _areas(tri: Triangulation) -> np.ndarray:
-    a, b, c = (tri.nodes[tri.triangles[:, i]] for i in range(3))
-    return 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+#: The augmented Lagrangian's penalty, relative to the viscosity (the divergence is weighted by 1 / eta).
+PENALTY = 1e4
+
+
+def _weights(pb, eta):
+    """``W^-1``: the inverse of the pressure mass matrix weighted by 1 / eta, block-diagonal (3 x 3 per triangle)."""
+    from skfem import BilinearForm
+
+    @BilinearForm
+    def mass(p, q, w):
+        return p * q
+
+    M = mass.assemble(pb).tocsr()
+    ed = pb.element_dofs  # (3, m)
+    blocks = np.stack([np.stack([np.asarray(M[ed[i], ed[j]]).ravel() for j in range(3)], axis=-1)
+                       for i in range(3)], axis=-2)  # (m, 3, 3)
+    inv = np.linalg.inv(blocks) * eta[:, None, None]
+    rows = np.repeat(ed.T[:, :, None], 3, axis=2)
+    cols = np.repeat(ed.T[:, None, :], 3, axis=1)
+    return sp.csr_matrix((inv.ravel(), (rows.ravel(), cols.ravel())), shape=M.shape)
+
+
+def _augmented_lagrangian(A, B, Winv, f, g, solver, *, max_iterations: int = 30):
+    """``(u, p, residual, iterations)`` of ``A u + B^T p = f``, ``B u = g`` by Uzawa on the augmented system.
+
+    ``A + r B^T W^-1 B`` is symmetric positive definite: one Cholesky-type factorisation, then a
+    back-solve per pressure update; each update divides the divergence by about ``r``. The
+    factorisation's rounding, amplified by ``r``, is then taken out by defect correction on the
+    saddle point itself (the same iteration applied to its residuals). ``residual`` is the larger
+    of the relative divergence and momentum residuals.
+    """
+    from ..stokes import linsolve
+
+    r = PENALTY
+    BtW = (B.T @ Winv).tocsr()
+    K = (A + r * (BtW @ B)).tocsr()
+    factor = linsolve.factorize(sp.triu(K, format="csr"), solver, upper=True, one_off=True)
+    absA, absB = abs(A), abs(B)
+    tiny = np.finfo(float).tiny
+
+    def uzawa(f, g):
+        p = np.zeros(B.shape[0])
+        shift = f + r * (BtW @ g)
+        last, n = np.inf, 0
+        for n in range(1, max_iterations + 1):
+            u = factor.solve(shift - B.T @ p)
+            res = B @ u - g
+            p = p + r * (Winv @ res)
+            size = np.linalg.norm(res) / max(np.linalg.norm(absB @ np.abs(u)), np.linalg.norm(g), tiny)
+            if size <= 1e-15 or size > 0.5 * last:  # rounding reached, or no more gain
+                break
+            last = size
+        return u, p, n
+
+    def residuals(u, p):
+        rm, rc = f - A @ u - B.T @ p, g - B @ u
+        div = np.linalg.norm(rc) / max(np.linalg.norm(absB @ np.abs(u)), np.linalg.norm(g), tiny)
+        mom = np.linalg.norm(rm) / max(np.linalg.norm(absA @ np.abs(u)), np.linalg.norm(f), tiny)
+        return rm, rc, max(div, mom)
+
+    try:
+        u, p, iterations = uzawa(f, g)
+        rm, rc, size = residuals(u, p)
+        history = [size]
+        for _ in range(4):  # defect correction
+            if size <= 1e-14:
+                break
+            du, dp, n = uzawa(rm, rc)
+            u, p, iterations = u + du, p + dp, iterations + n
+            rm, rc, size = residuals(u, p)
+            history.append(size)
+            if size > 0.5 * history[-2]:
+                break
+    finally:
+        factor.release()
+    log.debug("augmented Lagrangian: %d pressure updates, relative residuals %s", iterations,
+              [f"{h:.1e}" for h in history])
+    return u, p, history[-1], iterations
 
 
 def _dirichlet(ub, bcs, box, exact):
