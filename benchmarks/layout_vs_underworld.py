@@ -1,6 +1,6 @@
 """picfem's space filler beside Underworld2 2.17.3's PerCellSpaceFillerLayout.
 
-Reads Underworld2's particles (the JSON files described in shared/peer/README.md:
+Reads Underworld2's particles (the JSON files described in benchmarks/data/underworld2/README.md:
 cells of unit squares, positions in [0, 1]^2 in creation order) and reports, for
 them and for picfem's ``spacefiller`` on the same cells and particles per cell:
 whether every cell's pattern differs, how many particles each quarter of a cell
@@ -9,7 +9,7 @@ sequence points skipped. It also checks that every one of Underworld2's points
 lies on picfem's Sobol sequence, in order, with single skips.
 
 Writes benchmarks/results/layout.{json,md}.
-Run: python benchmarks/layout_vs_underworld.py [PEER_DIR]   (default ../shared/peer)
+Run: python benchmarks/layout_vs_underworld.py [DATA_DIR]   (default benchmarks/data/underworld2)
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ def positions_on_sequence(points: np.ndarray) -> np.ndarray | None:
 
 
 def main():
-    peer = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[2] / "shared" / "peer"
+    peer = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parent / "data" / "underworld2"
     out = {"machine": machine(), "files": {}}
     table = ["| cells x ppc | code | distinct cells | particles per quarter (min-max, std) | "
              "nearest pair in a cell (min, median) | sequence points skipped |", "|---|---|---|---|---|---|"]

@@ -736,6 +736,20 @@ def _add_study_parsers(sub) -> None:
         p.set_defaults(func=cmd_study_reference)
 
 
+def cmd_plot_fields(args) -> int:
+    from .plot.fields import field_ranges, find_field_files, plot_fields, read_fields
+
+    files = find_field_files(args.run)
+    if args.output and len(files) > 1:
+        raise ValueError(f"--output names one figure, but {args.run} holds {len(files)} runs; name one run's file")
+    for xdmf in files:
+        written = plot_fields(xdmf, args.output)
+        ranges = field_ranges(read_fields(xdmf))
+        print(f"{xdmf.stem}: " + ", ".join(f"{k} [{lo:.4g}, {hi:.4g}]" for k, (lo, hi) in ranges.items()))
+        print("  wrote " + ", ".join(str(w) for w in written))
+    return 0
+
+
 def _add_reference_parser(sub) -> None:
     p = sub.add_parser("reference", help="a converged reference on body-fitted meshes (Gmsh, scikit-fem): fields and "
                                          "its convergence record")
@@ -838,6 +852,13 @@ def _add_plot_parsers(sub) -> None:
     p.add_argument("--strain-rates", action="store_true", help="add the exact strain-rate components (Fig. 13)")
     p.add_argument("--output", default=None, help="file stem (.png and .svg are written)")
     p.set_defaults(func=cmd_plot_error_map)
+    p = psub.add_parser("fields", help="maps of a run's fields (speed, pressure, tau_xy, sigma_II, viscosity) and "
+                                       "their ranges, from its --out folder; any model, exact solution or not")
+    p.add_argument("run", help="a run's folder (every run in it), its .xdmf or .json file, or an evolution's folder "
+                               "(its last step; name fields/step_K.xdmf for another)")
+    p.add_argument("--output", default=None, help="file stem for a single run (default: beside the run, "
+                                                  "<stem>_fields.png and .svg)")
+    p.set_defaults(func=cmd_plot_fields)
 
 
 def main(argv=None) -> int:

@@ -1,4 +1,4 @@
-"""Error measures against exact solutions (paper eq. 22-23, BENCHMARKS.md).
+"""Error measures against exact solutions (paper eq. 22-23; docs/method/benchmarks.md).
 
 The integrals use a composite Gauss rule on every cell, refined further in the
 cells where the exact material changes, so that the jump of the exact fields

@@ -91,7 +91,7 @@ def solcx(element: str = "Q1", n: int = 33, gamma: float | None = 0.5, interface
     ----------
     gamma : float
         Interface position inside the middle column, in cell widths
-        (BENCHMARKS.md's reading of the paper).
+        (the reading of docs/method/benchmarks.md).
     interface : float, optional
         ``x_c`` itself; overrides ``gamma``.
     """

@@ -136,15 +136,10 @@ def read_geometry(path) -> dict:
 
 
 def _inside(rings, xy) -> np.ndarray:
-    from matplotlib.path import Path as MplPath
+    """(n,) bool: the points inside a feature's polygons (holes left out), by Shapely."""
+    import shapely
 
-    inside = np.zeros(len(xy), dtype=bool)
-    for poly in rings:
-        here = MplPath(poly[0]).contains_points(xy)
-        for hole in poly[1:]:
-            here &= ~MplPath(hole).contains_points(xy)
-        inside |= here
-    return inside
+    return shapely.contains_xy(_shape(rings), xy[:, 0], xy[:, 1])
 
 
 def _shape(rings):
@@ -246,7 +241,8 @@ def geometry_model(element: str = "Q1", n=None, interface=None, *, geometry=None
         sides.setdefault(s, "free-slip")
     nx, ny = mesh_shape(n, (64, 64))
     return define_model("geometry", box=box, n=(nx, ny), element=element, boundary=sides, materials=materials,
-                        material_viscosity=table, material_density=densities if has_density else None,
+                        material_viscosity=table,
+                        material_density=densities if has_density and gravity is not None else None,
                         gravity=gravity if has_density else None, parameters={"geometry": str(geometry)},
                         extra={"features": g["labels"]}, regions=[(k, _shape(rings)) for k, (rings, _, _) in
                                                                   enumerate(features, start=1)])

@@ -17,7 +17,6 @@ particle) pair of a block, plus about 16 bytes a particle for making and locatin
 from __future__ import annotations
 
 import math
-import os
 
 __all__ = ["estimate_peak_bytes", "available_bytes", "check_memory", "format_bytes"]
 
@@ -73,17 +72,12 @@ def estimate_peak_bytes(n_cells: int, degree: int, *, n_qp: int | None = None, p
 
 
 def available_bytes() -> int | None:
-    """Memory available for a new process (``MemAvailable``), or ``None`` where unknown."""
+    """Memory available for a new process (psutil's ``available``), or ``None`` where unknown."""
     try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
+        import psutil
+
+        return int(psutil.virtual_memory().available)
+    except (ImportError, OSError, RuntimeError):
         return None
 
 

@@ -309,7 +309,8 @@ def run_model(
     viscosity : str
         Pre-processing scheme by the paper's name (``exact``, ``Direct``,
         ``Node``, ``Element``, ``Gauss-Hm2``, ...).
-    recovery : {"nodal", "l2", "spr", "none"}
+    recovery : {"nodal", "l2", "spr", "sides", "none"}
+        Stress recovery; ``sides`` averages per material side (two values on an interface).
     ppc, layout, seed
         Particles per cell, their layout in each cell and the random seed
         (particle schemes only).

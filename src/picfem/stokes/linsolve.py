@@ -306,6 +306,17 @@ SOLVERS: dict[str, tuple[str | None, Callable]] = {
 PREFERENCE = ("pardiso", "cholmod", "superlu")
 
 
+_ANNOUNCED: set = set()
+
+
+def _announce_fallback(solver: str) -> None:
+    """Say once per process that ``auto`` runs without PARDISO (pypardiso has wheels for x86-64 only)."""
+    if solver != "pardiso" and solver not in _ANNOUNCED:
+        _ANNOUNCED.add(solver)
+        log.warning("pypardiso (MKL PARDISO) is not installed here (its wheels are for x86-64 only): the linear "
+                    "systems are factorised with %s, more slowly", "CHOLMOD" if solver == "cholmod" else "SuperLU")
+
+
 def available_solvers() -> list[str]:
     """Names of the back-ends whose Python package is installed."""
     return [n for n, (mod, _) in SOLVERS.items() if mod is None or importlib.util.find_spec(mod) is not None]
@@ -361,6 +372,7 @@ def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, inde
     avail = available_solvers()
     if solver == "auto":
         solver = next(n for n in PREFERENCE if n in avail and not (indefinite and n == "cholmod"))
+        _announce_fallback(solver)
     if solver not in SOLVERS:
         raise ValueError(f"unknown linear solver {solver!r}; expected 'auto' or one of {sorted(SOLVERS)}")
     if indefinite and solver == "cholmod":
