@@ -165,10 +165,12 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
 def _add_run_args(p: argparse.ArgumentParser) -> None:
     """A model's options (:func:`_add_model_args`) and a run's: scheme, recovery, particles, solver, output."""
     _add_model_args(p)
+    from .viscosity import SCHEMES
+
     p.add_argument("--viscosity", default="exact",
-                   help="pre-processing scheme: exact, Direct, Node, Element, Gauss-Hm<d>, Gauss-Am<d>, Gauss-Gm<d> "
-                        "(d > 0 in element sizes), Fitted (the mesh moved onto the particles' interface); "
-                        "picfem schemes lists them")
+                   help="pre-processing scheme (default exact): " + "; ".join(
+                       f"{name}: {spec.description}" for name, spec in SCHEMES.items())
+                   + " (d > 0, in element sizes); picfem schemes lists them")
     p.add_argument("--averaging", default="none",
                    help="cell-wise averaging of the scheme's quadrature-point viscosity, as ASPECT's material "
                         "averaging: none, arithmetic, harmonic, geometric, pick-largest, project-q1; default none")
@@ -872,7 +874,8 @@ def main(argv=None) -> int:
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],
                         format="%(levelname)s %(name)s: %(message)s")
     # a study's progress lines are worth seeing without -v
-    logging.getLogger("picfem.analysis.study").setLevel(min(logging.INFO, logging.getLogger().level))
+    for name in ("picfem.analysis.study", "picfem.analysis.report"):
+        logging.getLogger(name).setLevel(min(logging.INFO, logging.getLogger().level))
     import sqlite3
 
     from .reference.build import ReferenceNotConvergedError

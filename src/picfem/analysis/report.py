@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import logging
+import time
 from pathlib import Path
 
 from ._files import atomic_open
@@ -59,6 +60,7 @@ def write_study_outputs(summaries, out_dir, *, table_a1: bool = False, beyond: b
                           title="Beyond the paper: orders of accuracy on a curved interface and a smooth viscosity")
         files += [out / "table_beyond.md", out / "table_beyond.csv"]
     if figures:
+        t0 = time.perf_counter()
         jobs = []
         for model, element in sorted({(s["model"], s["element"]) for s in summaries}):
             mine = [s for s in summaries if s["model"] == model and s["element"] == element]
@@ -74,4 +76,6 @@ def write_study_outputs(summaries, out_dir, *, table_a1: bool = False, beyond: b
         else:
             for job in jobs:
                 files += _figure(job)
+        log.info("drew %d figures in %.1f s (%d process%s)", len(jobs), time.perf_counter() - t0,
+                 workers if workers > 1 and len(jobs) > 1 else 1, "es" if workers > 1 and len(jobs) > 1 else "")
     return files

@@ -136,10 +136,18 @@ def read_geometry(path) -> dict:
 
 
 def _inside(rings, xy) -> np.ndarray:
-    """(n,) bool: the points inside a feature's polygons (holes left out), by Shapely."""
+    """(n,) bool: the points inside a feature's polygons (holes left out), by Shapely (prepared, and asked
+    only about the points within the feature's bounding box)."""
     import shapely
 
-    return shapely.contains_xy(_shape(rings), xy[:, 0], xy[:, 1])
+    shape = _shape(rings)
+    xmin, ymin, xmax, ymax = shape.bounds
+    near = np.nonzero((xy[:, 0] >= xmin) & (xy[:, 0] <= xmax) & (xy[:, 1] >= ymin) & (xy[:, 1] <= ymax))[0]
+    inside = np.zeros(len(xy), dtype=bool)
+    if len(near):
+        shapely.prepare(shape)
+        inside[near] = shapely.contains_xy(shape, xy[near, 0], xy[near, 1])
+    return inside
 
 
 def _shape(rings):

@@ -88,11 +88,12 @@ def default_sizes(problem) -> MeshSizes:
 
 def _thickness(poly, L: float) -> float:
     """A polygon's thickness: its widest inscribed circle's diameter, or twice its area over its perimeter where
-    that is less (a long strip of any shape: its width)."""
+    that is less (a long strip of any shape: its width), but never below a quarter of the former (a jagged
+    outline has a long perimeter, not a thin body)."""
     import shapely
 
-    return min(2.0 * shapely.maximum_inscribed_circle(poly, tolerance=1e-4 * L).length,
-               2.0 * poly.area / poly.length)
+    widest = 2.0 * shapely.maximum_inscribed_circle(poly, tolerance=1e-4 * L).length
+    return max(min(widest, 2.0 * poly.area / poly.length), 0.25 * widest)
 
 
 def sample_points(problem) -> np.ndarray:

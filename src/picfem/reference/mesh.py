@@ -155,19 +155,15 @@ def corners(regions, box, *, angle_deg: float = 30.0) -> np.ndarray:
 
 
 def _check_sizes(shapes, sizes: MeshSizes) -> None:
-    """A zone thinner than the interface size cannot be resolved: say which."""
-    import shapely
-
+    """A feature in which no point lies half an interface size inside cannot be meshed at that size: say which."""
     for k, shape in shapes:
         if not isinstance(shape, list):
             continue
         for poly in shape:
-            # the widest inscribed circle's diameter, or for a long strip its width
-            thickness = min(2.0 * shapely.maximum_inscribed_circle(poly, tolerance=1e-3 * sizes.h_interface).length,
-                            2.0 * poly.area / poly.length)
-            if thickness < 0.99 * sizes.h_interface:
-                raise ValueError(f"material {k}: a part of it is {thickness:.3g} thick, thinner than the interface "
-                                 f"element size {sizes.h_interface:.3g}; ask for a smaller h_interface")
+            if poly.buffer(-0.495 * sizes.h_interface).is_empty:
+                raise ValueError(f"material {k}: a part of it (about {poly.centroid.x:.4g}, {poly.centroid.y:.4g}) "
+                                 f"is thinner than the interface element size {sizes.h_interface:.3g} everywhere; "
+                                 "ask for a smaller h_interface")
 
 
 def triangulate(box, regions, sizes: MeshSizes, *, tips=None) -> Triangulation:
