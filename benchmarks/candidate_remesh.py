@@ -2,7 +2,7 @@
 
 The particles' materials are turned into polygons (on a grid of a quarter cell, each point takes its
 nearest particle's material; each material's squares are merged, opened to take off one-square slivers
-and simplified to a quarter cell),
+and simplified to a quarter cell, pieces smaller than a cell dropped),
 meshed with Gmsh (interface size one cell of the quad mesh, twice that far off) and solved with the
 body-fitted solver of ``picfem reference``. Any number of materials, thin zones, corners and crossings
 are represented alike: nothing here knows the model's shapes. Graded as every method is: max |tau_xy
@@ -57,17 +57,51 @@ def reconstruct(swarm, box, h):
         # an opening (in, then out, by 0.3 of the grid) takes off the staircase's one-square slivers
         shape = shapely.union_all(squares).buffer(-0.3 * g, join_style="mitre").buffer(0.3 * g, join_style="mitre")
         shape = shape.simplify(g, preserve_topology=True).buffer(0)
-        if not shape.is_empty:
-            regions.append((k, shape))
+        # specks (a stray particle's squares) go: a piece must hold at least a cell's area
+        pieces = [p for p in getattr(shape, "geoms", [shape]) if p.geom_type == "Polygon" and p.area >= h * h]
+        if pieces:
+            regions.append((k, shapely.union_all(pieces)))
     return regions
 
 
-def candidate(problem, swarm, h):
+def reconstruct_smooth(problem, swarm, h):
+    """``(material, polygon)`` regions: each material's zero contour of picfem's particle level set (the one
+    ``Fitted`` moves its mesh to: the material's smoothed share minus a half), contoured on a quarter-cell grid."""
+    import contourpy
+    import shapely
+
+    from picfem.mesh.fit import material_level_set
+
+    xmin, xmax, ymin, ymax = problem.mesh.bounds
+    g = h / 4.0
+    xs = np.linspace(xmin, xmax, int(round((xmax - xmin) / g)) + 1)
+    ys = np.linspace(ymin, ymax, int(round((ymax - ymin) / g)) + 1)
+    X, Y = np.meshgrid(xs, ys)
+    pts = np.column_stack([X.ravel(), Y.ravel()])
+    regions = []
+    for k in range(1, int(swarm.material.max()) + 1):
+        others = (swarm.material != k).astype(np.int64)  # material k against the rest: share of "0" = k's
+        phi = material_level_set(problem.mesh, swarm.positions, 1 - others, (0, 1))
+        Z = phi(pts).reshape(X.shape)
+        gen = contourpy.contour_generator(xs, ys, Z, fill_type=contourpy.FillType.OuterOffset)
+        points, offsets = gen.filled(0.0, np.inf)
+        polys = []
+        for pp, oo in zip(points, offsets):
+            rings = [pp[a:b] for a, b in zip(oo[:-1], oo[1:])]
+            poly = shapely.Polygon(rings[0], rings[1:]).buffer(0)
+            if poly.area >= h * h:
+                polys.append(poly)
+        if polys:
+            regions.append((k, shapely.union_all(polys).simplify(0.05 * h, preserve_topology=True)))
+    return regions
+
+
+def candidate(problem, swarm, h, smooth=False):
     from picfem.reference import MeshSizes, ReferenceField, solve_stokes, triangulate
 
     box = problem.mesh.bounds
     t0 = time.perf_counter()
-    regions = reconstruct(swarm, box, h)
+    regions = reconstruct_smooth(problem, swarm, h) if smooth else reconstruct(swarm, box, h)
     # a zone thinner than a cell (the laminate's) is meshed at half its thickness, never below the grid's
     # quarter cell
     from picfem.reference.build import _thickness
@@ -102,12 +136,14 @@ def main() -> None:
             h = (xmax - xmin) / problem.mesh.shape[0]
             swarm = make_swarm(problem)
             row = {"model": model, "options": {k: v for k, v in opts.items()}, "n": n}
-            try:
-                s, seconds, n_tri = candidate(problem, swarm, h)
-                row.update(triangles=n_tri, remesh=_node_measures(problem, s, problem.mesh.nodes, h),
-                           remesh_seconds=seconds)
-            except ValueError as exc:  # the reconstruction cannot be meshed: a measured miss
-                row.update(triangles=None, remesh=None, remesh_seconds=None, failure=str(exc))
+            for key, smooth in (("remesh", False), ("levelset", True)):
+                try:
+                    s, seconds, n_tri = candidate(problem, swarm, h, smooth=smooth)
+                    row.update({f"{key}_triangles": n_tri, key: _node_measures(problem, s, problem.mesh.nodes, h),
+                                f"{key}_seconds": seconds})
+                except ValueError as exc:  # the reconstruction cannot be meshed: a measured miss
+                    row.update({f"{key}_triangles": None, key: None, f"{key}_seconds": None,
+                                f"{key}_failure": str(exc)})
             for scheme in ("Element", "Gauss-Hm2"):
                 times = []
                 for _ in range(3):
@@ -120,22 +156,24 @@ def main() -> None:
             print(row, flush=True)
     lines = ["# Candidate: re-meshing the particles' materials (body-fitted triangles)", "",
              f"{machine()['cpus']} cores, {machine()['date']}. Max |τxy error| / max |τxy exact| at the quad mesh's "
-             "nodes; *a cell away*: nodes farther than one cell from the true interface. Element and Gauss-Hm2: "
-             "nodal averaging, median time of 3.", "",
-             "| model | N | triangles | standard: remesh / Element / Gauss-Hm2 | a cell away: remesh / Element / "
-             "Gauss-Hm2 | seconds: remesh / Gauss-Hm2 |", "|---|---|---|---|---|---|"]
+             "nodes, *standard* / *a cell away* (nodes farther than one cell from the true interface). *staircase*: "
+             "nearest-particle squares of a quarter cell; *level set*: the zero contour of Fitted's particle level "
+             "set. Element and Gauss-Hm2: nodal averaging, median time of 3.", "",
+             "| model | N | staircase | level set | Element | Gauss-Hm2 | seconds: staircase / level set / Gauss-Hm2 |",
+             "|---|---|---|---|---|---|---|"]
+
+    def cell(r, key):
+        if r[key] is None:
+            return "fails: " + r[f"{key}_failure"].split(";")[0][:70]
+        return f"{r[key]['standard']:.3g} / {r[key]['cell_away']:.3g}"
+
     for r in rows:
         label = r["model"] + ("" if r["model"] != "laminate" else
                               (" (two layers, 30°)" if "angle" in r["options"] else " (thin zone)"))
-        if r["remesh"] is None:
-            lines.append(f"| {label} | {r['n']} | - | fails: {r['failure'][:90]} / {r['Element']['standard']:.3g} / "
-                         f"{r['Gauss-Hm2']['standard']:.3g} | - / {r['Element']['cell_away']:.3g} / "
-                         f"{r['Gauss-Hm2']['cell_away']:.3g} | - / {r['Gauss-Hm2_seconds']:.2f} |")
-            continue
-        lines.append(f"| {label} | {r['n']} | {r['triangles']} | {r['remesh']['standard']:.3g} / "
-                     f"{r['Element']['standard']:.3g} / {r['Gauss-Hm2']['standard']:.3g} | "
-                     f"{r['remesh']['cell_away']:.3g} / {r['Element']['cell_away']:.3g} / "
-                     f"{r['Gauss-Hm2']['cell_away']:.3g} | {r['remesh_seconds']:.2f} / {r['Gauss-Hm2_seconds']:.2f} |")
+        secs = " / ".join("-" if r.get(f"{k}_seconds") is None else f"{r[f'{k}_seconds']:.2f}"
+                          for k in ("remesh", "levelset", "Gauss-Hm2"))
+        lines.append(f"| {label} | {r['n']} | {cell(r, 'remesh')} | {cell(r, 'levelset')} | {cell(r, 'Element')} | "
+                     f"{cell(r, 'Gauss-Hm2')} | {secs} |")
     write("candidate_remesh", {"machine": machine(), "rows": rows}, "\n".join(lines) + "\n")
 
 

@@ -810,7 +810,9 @@ def cmd_reference(args) -> int:
         d = c["rms_diff"]
         diff = "-" if d is None else f"{d['sxy']:.4g}, {d['sII']:.4g}"
         print(f"{rec['level']:5d} {rec['n_elements']:10d} {rec['n_unknowns']:10d} {rec['seconds']:8.1f}   {diff}")
-    print(("converged" if summary["converged"] else "NOT converged (the differences do not shrink)") +
+    state = {True: "converged", False: "NOT converged (the differences do not shrink)",
+             None: "two levels: their difference, but no trend (three or more show convergence)"}
+    print(state[summary["converged"]] +
           f"; uncertainty (two finest levels): sxy {summary['uncertainty']['sxy']:.4g}, "
           f"sII {summary['uncertainty']['sII']:.4g} {unit}")
     if summary.get("errors"):
@@ -818,7 +820,7 @@ def cmd_reference(args) -> int:
         print("against the exact solution (finest level): " + ", ".join(
             f"max/|exact| {f} {_fmt(e['max_normalised'][f])}" for f in ("vx", "vy", "sxy")))
     print(f"wrote {args.out}/reference.json and level_*.xdmf")
-    return 0 if summary["converged"] else EXIT_FAILED
+    return EXIT_FAILED if summary["converged"] is False else 0
 
 
 def _add_compare_parser(sub) -> None:

@@ -115,13 +115,18 @@ def test_a_record_that_does_not_converge_is_refused(tmp_path):
     assert load_reference(tmp_path, allow_unconverged=True).summary["converged"] is False
 
 
-def test_convergence_flag_follows_the_differences(tmp_path):
-    """Three levels whose differences grow are marked not converged (a mesh made coarser, not finer)."""
+def test_convergence_flag_follows_the_differences():
+    from picfem.reference.build import judge_convergence
+
+    d = lambda a, b: {"sxy": a, "sII": b}  # noqa: E731
+    assert judge_convergence([d(4.0, 4.0), d(1.0, 1.0)]) is True
+    assert judge_convergence([d(4.0, 4.0), d(1.0, 3.5)]) is False  # sII does not shrink
+    assert judge_convergence([d(1.0, 1.0), d(1.2, 1.2)]) is False
+    assert judge_convergence([d(1e-14, 1e-14), d(3e-14, 3e-14)], floor=1e-12) is True  # exact: rounding
+    assert judge_convergence([d(1.0, 1.0)]) is None  # two levels: no trend
     p = _problem("solcx", n=8)
     rec = build_reference(p, None, levels=3, sizes=MeshSizes(0.05, 0.05, 0.05, grading=1.0))
-    assert rec["converged"]
-    rates = rec["rates"][0]
-    assert rates["sxy"] > 1.0
+    assert rec["converged"] is True and rec["rates"][0]["sxy"] > 1.0
 
 
 @pytest.mark.parametrize("shape, match", [
@@ -164,6 +169,7 @@ def test_cli_reference_json(tmp_path):
     assert first["n_elements"] > 0 and set(first["rms_diff"]) == {"sxy", "sII"}
     assert first["rms_diff"]["sxy"] < 1e-8  # both levels exact
     assert rec["errors"]["max_normalised"]["sxy"] < 1e-8
+    assert rec["converged"] is None  # two levels: a difference, no trend
     assert (tmp_path / "level_1.xdmf").exists() and (tmp_path / "level_1.h5").exists()
 
 

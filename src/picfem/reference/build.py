@@ -24,7 +24,8 @@ from .field import ReferenceField, read_field, write_field
 from .mesh import MeshSizes, interface_distance, triangulate
 from .solver import solve_stokes
 
-__all__ = ["build_reference", "load_reference", "default_sizes", "Reference", "ReferenceNotConvergedError",
+__all__ = ["build_reference", "load_reference", "default_sizes", "judge_convergence", "Reference",
+           "ReferenceNotConvergedError",
            "estimate_reference_bytes", "sample_points", "CONVERGED_RATIO"]
 
 log = logging.getLogger(__name__)
@@ -112,6 +113,15 @@ def estimate_reference_bytes(n_elements: int) -> float:
     return 4.0e8 + 3.2e3 * n * max(np.log2(n), 1.0) / 16.0
 
 
+def judge_convergence(diffs: list, floor: float = 0.0):
+    """Whether successive differences (``[{"sxy": .., "sII": ..}, ...]``, coarsest first) shrink: each below
+    :data:`CONVERGED_RATIO` of the one before, or at the rounding ``floor``; ``None`` for fewer than two
+    (a difference, but no trend)."""
+    if len(diffs) < 2:
+        return None
+    return all(b[f] <= max(CONVERGED_RATIO * a[f], floor) for a, b in zip(diffs, diffs[1:]) for f in a)
+
+
 def _tip_mask(problem, xy, tip_radius):
     tips = problem.info.tips
     near = np.zeros(len(xy), dtype=bool)
@@ -191,7 +201,8 @@ def build_reference(problem, out_dir=None, *, levels: int = 3, sizes: MeshSizes 
         ``n_unknowns``, ``seconds``, ``residual``), ``convergence`` (coarsest first: ``level``,
         ``n_elements``, ``rms_diff`` and ``max_diff`` -> ``sxy``, ``sII`` away from the tips,
         ``rms_diff_tips``; from the next finer level; ``None`` for the finest), ``rates``,
-        ``uncertainty``, ``converged``; ``errors`` per level where the model has an exact solution.
+        ``uncertainty``, ``converged`` (``None`` with two levels: a difference, no trend); ``errors`` per
+        level where the model has an exact solution.
 
     Raises
     ------
@@ -274,13 +285,15 @@ def build_reference(problem, out_dir=None, *, levels: int = 3, sizes: MeshSizes 
         convergence.append(entry)
     diffs = [c["rms_diff"] for c in convergence if c["rms_diff"] is not None]
     rates = [{f: float(np.log2(a[f] / b[f])) if b[f] > 0 else None for f in a} for a, b in zip(diffs, diffs[1:])]
-    converged = all(b[f] <= CONVERGED_RATIO * a[f] for a, b in zip(diffs, diffs[1:]) for f in a)
+    finest = stresses[-1][~near] if (~near).any() else stresses[-1]
+    floor = 1e-9 * max(float(np.sqrt(np.mean(finest[:, 2] ** 2))), float(np.sqrt(np.mean(_sII(finest) ** 2))))
+    converged = judge_convergence(diffs, floor)
     summary = {"version": _VERSION, "model": problem.model, "parameters": problem.parameters,
                "units": problem.units.get("stress", "") if problem.units else "", "box": list(box),
                "tips": None if problem.info.tips is None else np.asarray(problem.info.tips).tolist(),
                "tip_radius": tip_radius, "n_sample_points": int(len(xy)), "n_at_tips": int(near.sum()),
                "levels": records, "convergence": convergence, "rates": rates, "uncertainty": diffs[-1],
-               "converged": bool(converged), "reference_level": levels - 1}
+               "converged": converged, "reference_level": levels - 1}
     if problem.exact is not None:
         summary["errors"] = records[-1]["errors"]
     if out is not None:
@@ -296,7 +309,8 @@ def load_reference(folder, *, allow_unconverged: bool = False) -> Reference:
     ValueError
         For a folder without ``reference.json`` or its field.
     ReferenceNotConvergedError
-        For a record marked not converged, unless ``allow_unconverged``.
+        For a record marked not converged, unless ``allow_unconverged`` (two levels, whose trend is
+        unknown, are accepted).
     """
     folder = Path(folder)
     path = folder / "reference.json"
@@ -304,7 +318,7 @@ def load_reference(folder, *, allow_unconverged: bool = False) -> Reference:
         summary = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise ValueError(f"{folder} holds no readable reference record (reference.json): {exc}") from None
-    if not summary.get("converged") and not allow_unconverged:
+    if summary.get("converged") is False and not allow_unconverged:
         raise ReferenceNotConvergedError(
             f"the reference in {folder} did not converge: its successive levels differ by "
             f"{[c['rms_diff'] for c in summary['convergence'][:-1]]}; build it with more levels or finer sizes")
