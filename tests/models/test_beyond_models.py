@@ -184,3 +184,23 @@ def test_geometry_option_errors(tmp_path, capsys):
     path = _geojson(tmp_path, [_square(0.2, 0.2, 0.4, 0.4, viscosity=10.0)], {"box": [0, 1, 0, 1]})
     assert main(["run", "geometry", "--geometry", str(path), "--bc-top", "vz=3"]) == 2
     assert "--bc-top" in capsys.readouterr().err
+
+
+def test_features_of_the_same_properties_are_one_material(tmp_path):
+    """A plate and its slab drawn as two polygons of one viscosity: one material, so Fitted fits it."""
+    plate = _square(0.0, 0.6, 1.0, 0.75, viscosity=100.0, name="plate")
+    slab = {"type": "Feature", "properties": {"viscosity": 100.0, "name": "slab"},
+            "geometry": {"type": "Polygon", "coordinates": [[[0.55, 0.6], [0.7, 0.6], [0.45, 0.3], [0.35, 0.35],
+                                                             [0.55, 0.6]]]}}
+    path = _geojson(tmp_path, [plate, slab], {"background": 1.0, "box": [0, 1, 0, 1]})
+    pr = build_problem("geometry", n=16, geometry=path, boundary={"top": "vx=1,vy=0"})
+    assert list(pr.material_viscosity) == [1.0, 100.0]
+    assert [k for k, _ in pr.info.regions] == [1, 1]
+    assert np.array_equal(pr.material_at(np.array([[0.5, 0.7], [0.45, 0.4], [0.1, 0.1]])), [1, 1, 0])
+    r = run_model(pr, viscosity="Fitted", recovery="sides")
+    assert r.summary["viscosity_used"] == "Fitted"  # two materials: no fallback to Direct
+    # a feature painted over by a later one is still found out, by feature, not by material
+    hidden = _square(0.1, 0.62, 0.2, 0.7, viscosity=5.0, name="hidden")
+    path2 = _geojson(tmp_path, [hidden, plate], {"background": 1.0, "box": [0, 1, 0, 1]})
+    with pytest.raises(ValueError, match="hidden"):
+        run_model("geometry", n=16, viscosity="Direct", model_options={"geometry": path2})

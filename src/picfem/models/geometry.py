@@ -222,7 +222,6 @@ def geometry_model(element: str = "Q1", n=None, interface=None, *, geometry=None
         pts = np.concatenate([r for poly in rings for r in poly])
         if pts[:, 0].max() < xmin or pts[:, 0].min() > xmax or pts[:, 1].max() < ymin or pts[:, 1].min() > ymax:
             raise ValueError(f"feature {i} lies wholly outside the box {box}")
-    table = [bg] + [eta for _, eta, _ in features]
     has_density = any(rho is not None for _, _, rho in features) or g["background_density"] is not None
     if gravity is not None and not has_density:
         raise ValueError("--gravity needs densities: give the features a 'density' property and the file a "
@@ -235,25 +234,40 @@ def geometry_model(element: str = "Q1", n=None, interface=None, *, geometry=None
         if unset:
             raise ValueError(f"{unset[0]}: has no 'density' while other features have one; give every feature a "
                              "density under gravity")
-    densities = [g["background_density"] or 0.0] + [rho or 0.0 for _, _, rho in features]
+    # features of the same viscosity (and density, where it acts) are one material: a plate and its slab
+    # drawn as two polygons are one body to every scheme (Fitted sees two materials, not three)
+    use_rho = has_density and gravity is not None
+    props = [(bg, g["background_density"] or 0.0 if use_rho else 0.0)]
+    feature_material = []
+    for _, eta, rho in features:
+        key = (eta, (rho or 0.0) if use_rho else 0.0)
+        if key not in props:
+            props.append(key)
+        feature_material.append(props.index(key))
+    table = [eta for eta, _ in props]
+    densities = [rho for _, rho in props]
+    to_material = np.array([0] + feature_material, dtype=np.int64)
+
+    def feature_at(xy):
+        """(n,) the feature painted last at each point, from 1 (0: the background)."""
+        xy = np.asarray(xy, dtype=float)
+        which = np.zeros(len(xy), dtype=np.int64)
+        for k, (rings, _, _) in enumerate(features, start=1):
+            which[_inside(rings, xy)] = k
+        return which
 
     def materials(xy):
-        xy = np.asarray(xy, dtype=float)
-        mat = np.zeros(len(xy), dtype=np.int64)
-        for k, (rings, _, _) in enumerate(features, start=1):
-            mat[_inside(rings, xy)] = k
-        return mat
+        return to_material[feature_at(xy)]
 
     sides = {s: parse_side(t, s, box) for s, t in (boundary or {}).items()}
     for s in SIDES:
         sides.setdefault(s, "free-slip")
     nx, ny = mesh_shape(n, (64, 64))
     return define_model("geometry", box=box, n=(nx, ny), element=element, boundary=sides, materials=materials,
-                        material_viscosity=table,
-                        material_density=densities if has_density and gravity is not None else None,
+                        material_viscosity=table, material_density=densities if use_rho else None,
                         gravity=gravity if has_density else None, parameters={"geometry": str(geometry)},
-                        extra={"features": g["labels"]}, regions=[(k, _shape(rings)) for k, (rings, _, _) in
-                                                                  enumerate(features, start=1)])
+                        extra={"features": g["labels"], "feature_at": feature_at},
+                        regions=[(m, _shape(rings)) for m, (rings, _, _) in zip(feature_material, features)])
 
 
 register_model(ModelSpec("geometry", geometry_model, None, None,

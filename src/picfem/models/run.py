@@ -197,18 +197,21 @@ def check_particle_options(ppc, layout, seed) -> None:
 
 
 def check_features_resolved(problem: Problem, disc, swarm=None) -> None:
-    """Refuse a geometry whose feature (``problem.extra["features"]``, material 1, 2, ...) no particle sees.
+    """Refuse a geometry whose feature (``problem.extra["features"]``, 1, 2, ... as ``extra["feature_at"]``
+    numbers them, else as materials) no particle sees.
 
     Without particles (the ``exact`` scheme) the quadrature points are what must see it.
     """
     names = problem.extra.get("features")
     if not names:
         return
+    # the feature painted last at each particle (or point): features may share a material
+    feature_at = problem.extra.get("feature_at", problem.material_at)
     if swarm is not None:
-        material, what = swarm.material, "particle"
+        where, what = swarm.positions, "particle"
     else:
-        material, what = np.asarray(problem.material_at(disc.qp.x.reshape(-1, 2)), dtype=np.int64), "quadrature point"
-    seen = np.bincount(material, minlength=len(names) + 1)
+        where, what = disc.qp.x.reshape(-1, 2), "quadrature point"
+    seen = np.bincount(np.asarray(feature_at(where), dtype=np.int64), minlength=len(names) + 1)
     for k, name in enumerate(names, start=1):
         if seen[k] == 0:
             dx, dy = problem.mesh.cell_size
