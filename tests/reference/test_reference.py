@@ -189,3 +189,14 @@ def test_cli_compare_against_a_reference_folder(tmp_path):
     # Element at 8 x 8 is off the converged solution by far more than the reference's uncertainty
     assert res["exceeds_uncertainty"] == {"sxy": True, "sII": True}
     assert res["difference"]["rms"]["sxy"] > 10 * res["reference_uncertainty"]["sxy"]
+
+
+def test_a_net_inflow_is_refused():
+    from picfem.stokes.modes import IncompatibleBoundaryError
+
+    p = define_model("inflow", n=8, boundary={"left": {"vx": 1.0, "vy": 0.0}, "right": "no-slip",
+                                              "bottom": "no-slip", "top": "no-slip"},
+                     materials=lambda xy: (xy[:, 0] > 0.5).astype(np.int64), material_viscosity=[1.0, 10.0],
+                     regions=[(1, shapely.box(0.5, 0.0, 1.0, 1.0))])
+    with pytest.raises(IncompatibleBoundaryError, match="net inflow"):
+        build_reference(p, None, levels=2, sizes=MeshSizes(0.1, 0.1, 0.1))

@@ -84,6 +84,8 @@ def solve_stokes(tri: Triangulation, viscosity: np.ndarray, bcs, box, *, body_fo
     ------
     SolveNotConvergedError
         When the solved system's relative residual exceeds :data:`RESIDUAL_TOL`.
+    IncompatibleBoundaryError
+        When every normal velocity is prescribed and the data carry a net inflow.
     """
     from skfem import Basis, BilinearForm, ElementTriCCR, ElementTriP1DG, ElementVector, LinearForm, MeshTri
     from skfem.helpers import ddot, div, dot, sym_grad
@@ -128,9 +130,17 @@ def solve_stokes(tri: Triangulation, viscosity: np.ndarray, bcs, box, *, body_fo
     g = -(B.tocsr()[:, fixed] @ values)  # B_f u_f = g: the boundary data's divergence moved over
     ones = np.ones(n_p)
     if np.abs(B_f.T @ ones).max() <= 1e-10 * max(abs(B_f).sum(axis=0).max(), np.finfo(float).tiny):
-        # every normal velocity fixed: the pressure is defined up to a constant, and the data's net flux
-        # (a rounding, or the interpolation of curved data) is taken out uniformly
-        g = g - ones * (ones @ g) / n_p
+        # every normal velocity fixed: the pressure is defined up to a constant, and the data must carry no
+        # net flux; a rounding's worth (or the interpolation of curved data) is taken out, more is an error
+        B_x = B.tocsr()[:, fixed]
+        flux, size = ones @ g, np.abs(B_x).sum(axis=0).A1 @ np.abs(values)
+        if abs(flux) > 1e-3 * max(size, np.finfo(float).tiny):  # an incompatible set: O(1); rounding: <= 1e-5
+            from ..stokes.modes import IncompatibleBoundaryError
+
+            raise IncompatibleBoundaryError(f"every normal velocity on the boundary is prescribed, and together they "
+                                            f"carry a net inflow of {-flux:.3e} ({abs(flux) / size:.1e} of the "
+                                            "total |flux|): an incompressible flow cannot take them")
+        g = g - ones * flux / n_p
     Winv = _weights(pb, eta)
     u_f, p, residual, iterations = _augmented_lagrangian(A_ff, B_f, Winv, f_f, g, solver)
     if not residual <= RESIDUAL_TOL:
