@@ -84,8 +84,8 @@ def main() -> None:
                          f"{e['rms']['vx']:.2e} | {e['rms']['sxy']:.2e} | {e['max_normalised']['vx']:.2e} | "
                          f"{e['max_normalised']['sxy']:.2e} |")
     lines += ["", "A laminate's velocity is piecewise linear: in the element's space, so exact to rounding. SolCx's "
-              "interface is straight: velocity O(h^3), stress O(h^2). The inclusion's circle is met by straight-sided "
-              "triangles: O(h^2) in velocity, O(h) in the maximum stress next to the circle.", ""]
+              "interface is straight: velocity O(h^3), stress O(h^2). The inclusion's circle is followed by quadratic "
+              "(isoparametric) triangles: the same rates.", ""]
     write("reference", data, "\n".join(lines) + "\n")
 
 

@@ -13,6 +13,7 @@ from picfem.models.base import get_model
 from picfem.reference import (MeshSizes, ReferenceNotConvergedError, build_reference, load_reference, solve_stokes,
                               triangulate)
 from picfem.reference.field import ReferenceField, read_field, write_field
+from picfem.reference.field import _p2_values as _p2
 from picfem.reference.mesh import corners, interface_distance
 from picfem.stokes.bc import Dirichlet
 
@@ -79,9 +80,11 @@ def test_solcx_converges_at_the_optimal_rates():
 def test_inclusion_record_converges_and_carries_the_exact_errors(tmp_path):
     p = _problem("inclusion", n=16)
     rec = build_reference(p, tmp_path, levels=3, sizes=MeshSizes(0.1, 0.4, 0.1, grading=1.0))
-    rms = [lv["errors"]["rms"]["vx"] for lv in rec["levels"]]
-    # straight-sided triangles on a circle: velocity O(h^2) (measured 1.8-2.0 per halving)
-    assert np.log2(rms[0] / rms[1]) > 1.5 and np.log2(rms[1] / rms[2]) > 1.5, rms
+    # quadratic triangles follow the circle: the optimal rates (measured per halving: RMS vx 2.64, 2.93;
+    # RMS sxy 1.61, 1.93; max sxy 1.74, 1.91)
+    for field, norm, rate in (("vx", "rms", 2.4), ("sxy", "rms", 1.5), ("sxy", "max_normalised", 1.5)):
+        e = np.array([lv["errors"][norm][field] for lv in rec["levels"]])
+        assert (np.log2(e[:-1] / e[1:]) > rate).all(), (field, norm, e)
     assert rec["converged"] and len(rec["convergence"]) == 3
     assert rec["convergence"][-1]["rms_diff"] is None
     d = [c["rms_diff"]["sxy"] for c in rec["convergence"][:-1]]
@@ -92,6 +95,13 @@ def test_inclusion_record_converges_and_carries_the_exact_errors(tmp_path):
     # the field read back is the one written, at any point
     xy = np.array([[0.5, 0.5], [-0.3, 0.7], [0.0, 0.0]])
     assert np.allclose(ref.stress_at(xy), p.exact.stress(xy)[:, [0, 1, 0], [0, 1, 1]], atol=0.05)
+    # on the curved triangles a point is found in the triangle that holds it, sliver beside the chord included
+    curved = ref.field._curved  # read back from the triangle6 file: its edge nodes on the circle
+    assert 0 < curved.sum() < len(curved)
+    X = ref.field.positions[curved]
+    mid = X[:, 3:].reshape(-1, 2)  # nodes on the circle (and other edge nodes of curved triangles)
+    cell, lam = ref.field.locate(mid)
+    assert np.allclose(np.einsum("na,nad->nd", _p2(lam), ref.field.positions[cell]), mid, atol=1e-12)
 
 
 def test_field_files_round_trip(tmp_path):

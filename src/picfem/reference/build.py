@@ -144,19 +144,19 @@ def _exact_errors(problem, field: ReferenceField, stress_factor: float) -> dict:
     a1, b1, a2, b2 = 0.445948490915965, 0.108103018168070, 0.091576213509771, 0.816847572980459
     lam = np.array([[a1, a1, b1], [a1, b1, a1], [b1, a1, a1], [a2, a2, b2], [a2, b2, a2], [b2, a2, a2]])
     w = np.array([0.223381589678011] * 3 + [0.109951743655322] * 3)
-    tri = field.mesh
-    P = tri.nodes[tri.triangles]  # (m, 3, 2)
-    area = 0.5 * np.abs((P[:, 1, 0] - P[:, 0, 0]) * (P[:, 2, 1] - P[:, 0, 1]) -
-                        (P[:, 1, 1] - P[:, 0, 1]) * (P[:, 2, 0] - P[:, 0, 0]))
-    xy = np.einsum("qk,mkd->mqd", lam, P).reshape(-1, 2)
-    from .field import _p2_values
+    from .field import _p2_gradients, _p2_values
 
+    tri = field.mesh
+    X = field.positions  # (m, 6, 2): the quadratic map of every triangle (straight or curved)
     N = _p2_values(lam)  # (6 points, 6 nodes)
+    xy = np.einsum("qa,mad->mqd", N, X).reshape(-1, 2)
+    J = np.einsum("mad,qae->mqde", X, _p2_gradients(lam))
+    jac = 0.5 * np.abs(J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0])  # (m, q): area scale
     num = np.concatenate([np.einsum("qa,mad->mqd", N, field.velocity), np.einsum("qa,ma->mq", N, field.pressure)[..., None],
                           np.einsum("qa,mad->mqd", N, field.stress)], axis=-1).reshape(-1, 6)
     ex = problem.exact.fields(xy, region=np.repeat(tri.material, len(w)))
     ex[:, 2:] *= stress_factor
-    weights = (area[:, None] * w[None, :]).reshape(-1)
+    weights = (jac * w[None, :]).reshape(-1)
     if problem.normalise_pressure:
         shift = np.sum(weights * (num[:, 2] - ex[:, 2])) / weights.sum()
         num[:, 2] -= shift

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .mesh import Triangulation
-from .solver import P2_NODES, TriangleSolution
+from .solver import TriangleSolution
 
 __all__ = ["ReferenceField", "write_field", "read_field"]
 
@@ -26,6 +26,15 @@ def _p2_values(lam: np.ndarray) -> np.ndarray:
                     axis=1)
 
 
+def _p2_gradients(lam: np.ndarray) -> np.ndarray:
+    """(..., 6, 2) the P2 shape functions' derivatives along (lambda_1, lambda_2) at ``lam`` (..., 3)."""
+    l0, l1, l2 = lam[..., 0], lam[..., 1], lam[..., 2]
+    z = np.zeros_like(l0)
+    d1 = np.stack([1 - 4 * l0, 4 * l1 - 1, z, 4 * (l0 - l1), 4 * l2, -4 * l2], axis=-1)
+    d2 = np.stack([1 - 4 * l0, z, 4 * l2 - 1, -4 * l1, 4 * l1, 4 * (l0 - l2)], axis=-1)
+    return np.stack([d1, d2], axis=-1)
+
+
 @dataclass
 class ReferenceField:
     """Fields per triangle at its P2 nodes, in output units.
@@ -33,6 +42,8 @@ class ReferenceField:
     Attributes
     ----------
     mesh : Triangulation
+    positions : (m, 6, 2) ndarray
+        Every triangle's six nodes; a triangle is the quadratic map of them (curved where a region is a disc).
     stress : (m, 6, 3) ndarray
         ``tau_xx, tau_yy, tau_xy``.
     velocity : (m, 6, 2) ndarray
@@ -40,21 +51,47 @@ class ReferenceField:
     """
 
     mesh: Triangulation
+    positions: np.ndarray
     stress: np.ndarray
     velocity: np.ndarray
     pressure: np.ndarray
 
     def __post_init__(self):
         self._tree = None
+        corners = self.positions[:, :3]
+        straight = 0.5 * (corners + np.roll(corners, -1, axis=1))  # midpoints of edges 01, 12, 20
+        size = np.abs(corners - corners.mean(axis=1, keepdims=True)).max()
+        self._curved = np.abs(self.positions[:, 3:] - straight).max(axis=(1, 2)) > 1e-12 * max(size, 1e-300)
 
     @classmethod
     def from_solution(cls, sol: TriangleSolution, *, stress_factor: float = 1.0) -> "ReferenceField":
-        return cls(sol.mesh, sol.stress * stress_factor, sol.velocity, sol.pressure * stress_factor)
+        return cls(sol.mesh, sol.positions, sol.stress * stress_factor, sol.velocity, sol.pressure * stress_factor)
 
     def node_positions(self) -> np.ndarray:
         """(m, 6, 2) every triangle's P2 nodes."""
-        a, b, c = (self.mesh.nodes[self.mesh.triangles[:, i]] for i in range(3))
-        return a[:, None] + P2_NODES[0][None, :, None] * (b - a)[:, None] + P2_NODES[1][None, :, None] * (c - a)[:, None]
+        return self.positions
+
+    def _coordinates(self, p: np.ndarray, cand: np.ndarray) -> np.ndarray:
+        """(n, k, 3) barycentric coordinates of points ``p`` (n, 2) in candidate triangles ``cand`` (n, k):
+        of the straight triangle, then, in a curved one, Newton steps on its quadratic map."""
+        X = self.positions[cand]  # (n, k, 6, 2)
+        a, b, c = X[..., 0, :], X[..., 1, :], X[..., 2, :]
+        q = p[:, None, :]
+        det = (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
+        l1 = ((q[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (q[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])) / det
+        l2 = ((b[..., 0] - a[..., 0]) * (q[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (q[..., 0] - a[..., 0])) / det
+        lam = np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
+        bent = self._curved[cand]
+        if bent.any():
+            Xc, qc, lc = X[bent], np.broadcast_to(q, bent.shape + (2,))[bent], lam[bent]
+            for _ in range(6):
+                r = qc - np.einsum("ja,jad->jd", _p2_values(lc.reshape(-1, 3)).reshape(len(lc), 6), Xc)
+                J = np.einsum("jad,jae->jde", Xc, _p2_gradients(lc))  # d x_d / d lambda_e
+                step = np.linalg.solve(J, r[..., None])[..., 0]
+                lc = np.column_stack([1.0 - lc[:, 1] - step[:, 0] - lc[:, 2] - step[:, 1],
+                                      lc[:, 1] + step[:, 0], lc[:, 2] + step[:, 1]])
+            lam[bent] = lc
+        return lam
 
     def locate(self, xy: np.ndarray, *, sides: bool = False):
         """``(triangle, barycentric)`` of each point; a point in no triangle is a ``ValueError``.
@@ -65,10 +102,9 @@ class ReferenceField:
         from scipy.spatial import cKDTree
 
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        tri = self.mesh.triangles
-        P = self.mesh.nodes
+        n_tri = len(self.positions)
         if self._tree is None:
-            self._tree = cKDTree(P[tri].mean(axis=1))
+            self._tree = cKDTree(self.positions[:, :3].mean(axis=1))
         cell = np.full(len(xy), -1, dtype=np.int64)
         lam = np.zeros((len(xy), 3))
         two = np.zeros(len(xy), dtype=bool)
@@ -76,25 +112,19 @@ class ReferenceField:
         for k in (8, 32, 128):
             if len(todo) == 0:
                 break
-            k = min(k, len(tri))
+            k = min(k, n_tri)
             _, cand = self._tree.query(xy[todo], k=k)
             cand = np.asarray(cand).reshape(len(todo), k)
-            a, b, c = P[tri[cand, 0]], P[tri[cand, 1]], P[tri[cand, 2]]
-            p = xy[todo][:, None, :]
-            det = (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
-            l1 = ((p[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (p[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])) / det
-            l2 = ((b[..., 0] - a[..., 0]) * (p[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (p[..., 0] - a[..., 0])) / det
-            l0 = 1.0 - l1 - l2
-            tol = -1e-10
-            inside = (l0 >= tol) & (l1 >= tol) & (l2 >= tol)
+            L = self._coordinates(xy[todo], cand)
+            inside = (L >= -1e-10).all(axis=-1)
             found = inside.any(axis=1)
             first = inside.argmax(axis=1)
             rows = np.nonzero(found)[0]
-            near = (l0 >= -1e-9) & (l1 >= -1e-9) & (l2 >= -1e-9)
+            near = (L >= -1e-9).all(axis=-1)
             mat = self.mesh.material[cand]
             two[todo] = np.where(near, mat, np.iinfo(np.int64).max).min(axis=1) < np.where(near, mat, -1).max(axis=1)
             cell[todo[rows]] = cand[rows, first[rows]]
-            lam[todo[rows]] = np.stack([l0[rows, first[rows]], l1[rows, first[rows]], l2[rows, first[rows]]], axis=1)
+            lam[todo[rows]] = L[rows, first[rows]]
             todo = todo[~found]
         if len(todo):
             raise ValueError(f"{len(todo)} point(s) lie outside the reference's triangulation, e.g. "
@@ -153,5 +183,5 @@ def read_field(path) -> ReferenceField:
     nodes, inverse = np.unique(np.round(corners, 12), axis=0, return_inverse=True)
     tri = Triangulation(nodes, inverse.reshape(-1, 3), np.asarray(m.cell_data["material"][0], dtype=np.int64))
     pd = m.point_data
-    return ReferenceField(tri, np.asarray(pd["stress"])[conn], np.asarray(pd["velocity"])[conn],
+    return ReferenceField(tri, pts, np.asarray(pd["stress"])[conn], np.asarray(pd["velocity"])[conn],
                           np.asarray(pd["pressure"])[conn])

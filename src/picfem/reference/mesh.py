@@ -4,7 +4,9 @@ The box and every region (:attr:`picfem.models.base.ModelInfo.regions`) are frag
 into conforming surfaces (Gmsh's OpenCASCADE kernel), so that no triangle straddles an
 interface; the element size is ``h_interface`` on every interface curve, ``h_tip`` at the
 model's tips, and grows from there at ``grading`` per unit distance up to ``h_far``.
-Each triangle's material is read off the regions at its centroid, in their painting order.
+Each triangle's material is read off the regions at its centroid, in their painting order. Where a
+region is a disc the triangles are quadratic (six nodes, those on an edge along the circle placed on it),
+so that the solver's isoparametric map follows the circle.
 """
 
 from __future__ import annotations
@@ -48,11 +50,16 @@ class MeshSizes:
 
 @dataclass(frozen=True)
 class Triangulation:
-    """A conforming triangulation: ``nodes`` (n, 2), ``triangles`` (m, 3) counter-clockwise, ``material`` (m,)."""
+    """A conforming triangulation: ``nodes`` (n, 2), ``triangles`` (m, 3) counter-clockwise, ``material`` (m,).
+
+    ``curved`` (m, 6), where a region is a disc: each triangle's three vertices and the nodes of its edges
+    01, 12, 20 (indices into ``nodes``), those on a circle placed on it: quadratic (isoparametric) triangles.
+    """
 
     nodes: np.ndarray
     triangles: np.ndarray
     material: np.ndarray
+    curved: np.ndarray | None = None
 
     @property
     def n_elements(self) -> int:
@@ -213,27 +220,32 @@ def triangulate(box, regions, sizes: MeshSizes, *, tips=None) -> Triangulation:
             gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
             gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
             gmsh.model.mesh.generate(2)
+            curved = any(not isinstance(shape, list) for _, shape in shapes)
+            if curved:  # a circle: quadratic triangles, their edge nodes on it
+                gmsh.model.mesh.setOrder(2)
             tags, coords, _ = gmsh.model.mesh.getNodes()
             etypes, _, enodes = gmsh.model.mesh.getElements(2)
         except Exception as exc:  # Gmsh raises plain Exceptions with its own message
             raise ValueError(f"Gmsh could not mesh the geometry: {exc}") from None
         finally:
             gmsh.finalize()
-    if 2 not in list(etypes):
+    kind, width = (9, 6) if curved else (2, 3)  # Gmsh's 6-node and 3-node triangles
+    if kind not in list(etypes):
         raise ValueError("Gmsh made no triangles of the geometry")
     index = np.full(int(tags.max()) + 1, -1, dtype=np.int64)
     index[tags.astype(np.int64)] = np.arange(len(tags))
     nodes = coords.reshape(-1, 3)[:, :2].copy()
-    tri = index[np.asarray(enodes[list(etypes).index(2)], dtype=np.int64).reshape(-1, 3)]
-    used = np.unique(tri)
+    conn = index[np.asarray(enodes[list(etypes).index(kind)], dtype=np.int64).reshape(-1, width)]
+    used = np.unique(conn)
     renumber = np.full(len(nodes), -1, dtype=np.int64)
     renumber[used] = np.arange(len(used))
-    nodes, tri = nodes[used], renumber[tri]
-    a, b, c = nodes[tri[:, 0]], nodes[tri[:, 1]], nodes[tri[:, 2]]
+    nodes, conn = nodes[used], renumber[conn]
+    a, b, c = nodes[conn[:, 0]], nodes[conn[:, 1]], nodes[conn[:, 2]]
     area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-    tri[area2 < 0] = tri[area2 < 0][:, [0, 2, 1]]
+    flip = area2 < 0  # counter-clockwise: vertices 0, 2, 1, and their edges 20, 21, 10
+    conn[flip] = conn[flip][:, [0, 2, 1, 5, 4, 3][:width]]
     material = material_of(regions, (a + b + c) / 3.0)
-    return Triangulation(nodes, tri, material)
+    return Triangulation(nodes, conn[:, :3].copy(), material, conn if curved else None)
 
 
 def _polygon(occ, poly) -> int:

@@ -39,6 +39,8 @@ class TriangleSolution:
     Attributes
     ----------
     mesh : Triangulation
+    positions : (m, 6, 2) ndarray
+        The six nodes of every triangle (on a circle where its edge is curved).
     velocity : (m, 6, 2) ndarray
     pressure : (m, 6) ndarray
     stress : (m, 6, 3) ndarray
@@ -50,6 +52,7 @@ class TriangleSolution:
     """
 
     mesh: Triangulation
+    positions: np.ndarray
     velocity: np.ndarray
     pressure: np.ndarray
     stress: np.ndarray
@@ -87,10 +90,13 @@ def solve_stokes(tri: Triangulation, viscosity: np.ndarray, bcs, box, *, body_fo
     IncompatibleBoundaryError
         When every normal velocity is prescribed and the data carry a net inflow.
     """
-    from skfem import Basis, BilinearForm, ElementTriCCR, ElementTriP1DG, ElementVector, LinearForm, MeshTri
+    from skfem import Basis, BilinearForm, ElementTriCCR, ElementTriP1DG, ElementVector, LinearForm, MeshTri, MeshTri2
     from skfem.helpers import ddot, div, dot, sym_grad
 
-    mesh = MeshTri(np.ascontiguousarray(tri.nodes.T), np.ascontiguousarray(tri.triangles.T), sort_t=False)
+    if tri.curved is not None:  # quadratic triangles: the isoparametric map follows the circle
+        mesh = MeshTri2(np.ascontiguousarray(tri.nodes.T), np.ascontiguousarray(tri.curved.T), sort_t=False)
+    else:
+        mesh = MeshTri(np.ascontiguousarray(tri.nodes.T), np.ascontiguousarray(tri.triangles.T), sort_t=False)
     ub = Basis(mesh, ElementVector(ElementTriCCR()), intorder=_INTORDER)
     pb = ub.with_element(ElementTriP1DG())
     eta = np.asarray(viscosity, dtype=float)
@@ -158,7 +164,8 @@ def solve_stokes(tri: Triangulation, viscosity: np.ndarray, bcs, box, *, body_fo
     stress = 2.0 * eta[:, None, None] * np.stack([sym[0, 0], sym[1, 1], sym[0, 1]], axis=-1)
     velocity = np.moveaxis(np.asarray(field), 0, -1)  # (m, 6, 2)
     pressure = np.asarray(nodes.with_element(ElementTriP1DG()).interpolate(p))
-    return TriangleSolution(tri, velocity, pressure, stress, eta, residual, int(len(free) + n_p))
+    positions = np.moveaxis(np.asarray(nodes.global_coordinates()), 0, -1)  # (m, 6, 2)
+    return TriangleSolution(tri, positions, velocity, pressure, stress, eta, residual, int(len(free) + n_p))
 
 
 #: The augmented Lagrangian's penalty, relative to the viscosity (the divergence is weighted by 1 / eta).
