@@ -23,5 +23,7 @@ def save_figure(fig, path_stem, *, dpi: int = 130) -> list[Path]:
         f = stem.parent / f"{stem.name}.{ext}"  # not with_suffix: names like Gauss-Hm0.5 hold a dot
         fig.savefig(f, dpi=dpi)
         files.append(f)
+        # the layout (constrained layout costs as much as drawing) is kept for the second format
+        fig.set_layout_engine("none")
     plt.close(fig)
     return files
