@@ -1,4 +1,4 @@
-"""``Fitted`` against the converging-method issue's targets, from the recorded studies' runs.
+"""``Fitted`` against the targets set for an accurate method, from the recorded studies' runs.
 
 Reads docs/table_a1/ and docs/beyond/ (``runs.csv``, ``rates.csv``, written by ``picfem study table-a1 --methods
 ...,Fitted`` and ``picfem study beyond --methods ...,Fitted``) and writes, per benchmark and element, the rate of the

@@ -446,8 +446,9 @@ def _fit_graph(mesh, lat, fv, phi, mats):
 
     One lattice row (column) is moved onto the interface, whose crossings of the
     columns (rows) are smoothed by a local quadratic regression over
-    ``WIDTH_FACTOR N^WIDTH_POWER`` cells; :data:`RESPACED` rows on either side are re-spaced between it and the
-    unmoved rows beyond, keeping their order. No cell is then cut.
+    ``WIDTH_FACTOR N^WIDTH_POWER`` cells; :data:`RESPACED` rows on either side (fewer, at least one, where the
+    box's side is nearer) are re-spaced between it and the unmoved rows beyond, keeping their order. No cell is
+    then cut.
     """
     nx, ny = mesh.shape
     p = mesh.degree
@@ -465,7 +466,9 @@ def _fit_graph(mesh, lat, fv, phi, mats):
         cross, t = _bisect(phi, xy[va], xy[vb], F[k, lines])
         row = int(np.bincount(np.where(t < 0.5, k, k + 1)).argmax())  # the vertex row most lines would pick
         periodic = mesh.periodic_x and axis == 0
-        if row - RESPACED - 1 < 0 or row + RESPACED + 1 > n_along - 1:
+        # RESPACED rows on either side where the box has them, fewer (at least one) near its sides
+        respaced = min(RESPACED, row - 1, n_along - 2 - row)
+        if respaced < 1:
             continue  # too near the box's side to re-space
         comp = 1 - axis  # the coordinate that moves (y for axis 0)
         along = xy[L[::p, ::p][row, lines], axis]  # where each line sits along the interface
@@ -475,7 +478,7 @@ def _fit_graph(mesh, lat, fv, phi, mats):
         R = p * row
         full_along = xy[L[R], axis]
         target = _local_quadratic(along, cross[:, comp], full_along, width, span)
-        lo_fixed, hi_fixed = p * (row - RESPACED - 1), p * (row + RESPACED + 1)
+        lo_fixed, hi_fixed = p * (row - respaced - 1), p * (row + respaced + 1)
         col = xy[L, comp]  # (n_full_along, n_full_lines) the moving coordinate
         old_r = col[R]
         if np.any(target <= col[lo_fixed]) or np.any(target >= col[hi_fixed]):
