@@ -144,3 +144,13 @@ def test_fields_are_written_on_the_moved_mesh(tmp_path):
     assert np.allclose(m.points[:, :2], r.problem.mesh.nodes)
     assert np.any(np.abs(m.points[:, :2] - original.nodes) > 1e-6)
     assert r.summary["fit"]["vertices_moved"] > 0
+
+
+def test_graph_rule_near_the_box_sides_respaces_fewer_rows():
+    """Q2 at N = 7 has room for one re-spaced row beside the interface's, not three: the graph rule still fits
+    (it snapped before, leaving 2 cut cells and a max tau_xy error of 13.3 at alpha 0.5)."""
+    from picfem.models import run_model
+
+    r = run_model("simple-shear", element="Q2", n=7, param=0.5, viscosity="Fitted", recovery="sides")
+    assert r.summary["viscosity_used"] == "Fitted" and r.summary["fit"]["cut_cells"] == 0
+    assert r.summary["errors"]["max_normalised"]["sxy"] < 0.1  # measured 0.054
