@@ -745,8 +745,9 @@ def cmd_plot_fields(args) -> int:
     if args.output and len(files) > 1:
         raise ValueError(f"--output names one figure, but {args.run} holds {len(files)} runs; name one run's file")
     for xdmf in files:
-        written = plot_fields(xdmf, args.output)
-        ranges = field_ranges(read_fields(xdmf))
+        fields = read_fields(xdmf)
+        written = plot_fields(xdmf, args.output, fields=fields)
+        ranges = field_ranges(fields)
         print(f"{xdmf.stem}: " + ", ".join(f"{k} [{lo:.4g}, {hi:.4g}]" for k, (lo, hi) in ranges.items()))
         print("  wrote " + ", ".join(str(w) for w in written))
     return 0

@@ -17,7 +17,8 @@ from ..fem.quadrature import composite_rule
 from ..recovery.field import StressField
 from ..stokes.solve import StokesSolution
 
-__all__ = ["FIELDS", "ErrorRule", "ErrorEvaluator", "compute_errors", "numerical_fields", "exact_fields"]
+__all__ = ["FIELDS", "ErrorRule", "ErrorEvaluator", "compute_errors", "error_measures", "numerical_fields",
+           "exact_fields"]
 
 FIELDS = ("vx", "vy", "p", "sxx", "syy", "sxy")
 
@@ -294,19 +295,21 @@ class ErrorEvaluator:
         for b, keep in enumerate(self._band_nodes[per_cell]):
             band_emax[b, has] = np.maximum(band_emax[b, has], column_max(dn_has * keep))
 
-        out = _measures(err2, ana2, emax, amax, self.area)
+        out = error_measures(err2, ana2, emax, amax, self.area)
         out["aspect"] = {"u_L1": float(aspect[0]), "p_L1": float(aspect[1]), "u_L2": float(np.sqrt(aspect[2])),
                          "p_L2": float(np.sqrt(aspect[3]))}
         for b, k in enumerate(BANDS):
             # relative to the whole domain's exact field, as the standard figures are: a band's figures are the
             # part of the standard ones that lies away from the interface (never larger)
-            out[f"band_{k}h"] = (_measures(band_err2[b], ana2, band_emax[b], amax, band_area[b]) if band_area[b] > 0
+            out[f"band_{k}h"] = (error_measures(band_err2[b], ana2, band_emax[b], amax, band_area[b]) if band_area[b] > 0
                                  else None)
         return out
 
 
-def _measures(err2, ana2, emax, amax, area) -> dict:
-    """``rms``, ``rms_abs``, ``max``, ``max_normalised`` per field from the sums of one set of points."""
+def error_measures(err2, ana2, emax, amax, area) -> dict:
+    """``rms``, ``rms_abs``, ``max``, ``max_normalised`` per field of :data:`FIELDS` from the sums of one set of
+    points: ``err2`` and ``ana2`` the integrals of the squared error and exact field, ``emax`` and ``amax``
+    their largest absolute values, ``area`` the set's area."""
     tiny = 1e-14
     out = {"rms": {}, "rms_abs": {}, "max": {}, "max_normalised": {}}
     for i, f in enumerate(FIELDS):

@@ -135,26 +135,26 @@ def read_geometry(path) -> dict:
             "background_density": rho_bg, "box": box}
 
 
-def _inside(rings, xy) -> np.ndarray:
-    """(n,) bool: the points inside a feature's polygons (holes left out), by Shapely (prepared, and asked
-    only about the points within the feature's bounding box)."""
+def _inside(shape, xy) -> np.ndarray:
+    """(n,) bool: the points inside a feature's shape (:func:`_shape`; holes left out), asking Shapely only
+    about the points within its bounding box."""
     import shapely
 
-    shape = _shape(rings)
     xmin, ymin, xmax, ymax = shape.bounds
     near = np.nonzero((xy[:, 0] >= xmin) & (xy[:, 0] <= xmax) & (xy[:, 1] >= ymin) & (xy[:, 1] <= ymax))[0]
     inside = np.zeros(len(xy), dtype=bool)
     if len(near):
-        shapely.prepare(shape)
         inside[near] = shapely.contains_xy(shape, xy[near, 0], xy[near, 1])
     return inside
 
 
 def _shape(rings):
-    """A feature's polygons as one Shapely geometry."""
+    """A feature's polygons as one Shapely geometry, prepared for point queries."""
     import shapely
 
-    return shapely.union_all([shapely.Polygon(poly[0], poly[1:]) for poly in rings])
+    shape = shapely.union_all([shapely.Polygon(poly[0], poly[1:]) for poly in rings])
+    shapely.prepare(shape)
+    return shape
 
 
 def parse_side(text: str, side: str, box):
@@ -247,13 +247,14 @@ def geometry_model(element: str = "Q1", n=None, interface=None, *, geometry=None
     table = [eta for eta, _ in props]
     densities = [rho for _, rho in props]
     to_material = np.array([0] + feature_material, dtype=np.int64)
+    shapes = [_shape(rings) for rings, _, _ in features]  # built once, for every query and the regions
 
     def feature_at(xy):
         """(n,) the feature painted last at each point, from 1 (0: the background)."""
         xy = np.asarray(xy, dtype=float)
         which = np.zeros(len(xy), dtype=np.int64)
-        for k, (rings, _, _) in enumerate(features, start=1):
-            which[_inside(rings, xy)] = k
+        for k, shape in enumerate(shapes, start=1):
+            which[_inside(shape, xy)] = k
         return which
 
     def materials(xy):
@@ -267,7 +268,7 @@ def geometry_model(element: str = "Q1", n=None, interface=None, *, geometry=None
                         material_viscosity=table, material_density=densities if use_rho else None,
                         gravity=gravity if has_density else None, parameters={"geometry": str(geometry)},
                         extra={"features": g["labels"], "feature_at": feature_at},
-                        regions=[(m, _shape(rings)) for m, (rings, _, _) in zip(feature_material, features)])
+                        regions=list(zip(feature_material, shapes)))
 
 
 register_model(ModelSpec("geometry", geometry_model, None, None,

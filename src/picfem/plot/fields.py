@@ -76,9 +76,10 @@ def field_ranges(f: dict) -> dict:
     return out
 
 
-def plot_fields(xdmf, path_stem=None, *, title: str | None = None) -> list[Path]:
+def plot_fields(xdmf, path_stem=None, *, title: str | None = None, fields: dict | None = None) -> list[Path]:
     """One figure of a run's fields (speed with arrows, pressure, tau_xy, sigma_II, log10 viscosity).
 
+    ``fields`` is the file as :func:`read_fields` gives it, where the caller has read it already.
     Returns the files written (``.png`` and ``.svg``; ``path_stem`` defaults to the field file's stem
     with ``_fields`` in its folder).
     """
@@ -91,7 +92,7 @@ def plot_fields(xdmf, path_stem=None, *, title: str | None = None) -> list[Path]
     from . import save_figure
 
     xdmf = Path(xdmf)
-    f = read_fields(xdmf)
+    f = read_fields(xdmf) if fields is None else fields
     corners = f["cells"][:, :4]
     tri = mtri.Triangulation(f["points"][:, 0], f["points"][:, 1],
                              np.concatenate([corners[:, [0, 1, 2]], corners[:, [0, 2, 3]]]))

@@ -20,8 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io.fields import second_invariant
 from .field import ReferenceField, read_field, write_field
-from .mesh import MeshSizes, interface_distance, triangulate
+from .mesh import MeshSizes, interface_distance, shapes_in_box, triangulate
 from .solver import solve_stokes
 
 __all__ = ["build_reference", "load_reference", "default_sizes", "judge_convergence", "Reference",
@@ -61,28 +62,17 @@ class Reference:
         return self.summary["uncertainty"]
 
 
-def _sII(s):
-    return np.sqrt(0.5 * (s[..., 0] ** 2 + s[..., 1] ** 2) + s[..., 2] ** 2)
-
-
 def default_sizes(problem) -> MeshSizes:
     """The coarsest level's sizes: half the thinnest feature on interfaces, a 16th of it at tips and corners,
     growing by half the distance from them, up to a 50th of the box's longer side."""
-    import shapely
-
-    from ..models.base import Disc
-
     xmin, xmax, ymin, ymax = problem.mesh.bounds
     L = max(xmax - xmin, ymax - ymin)
     thinnest = L / 25.0
-    for _, shape in problem.info.regions:
-        if isinstance(shape, Disc):
+    for _, shape in shapes_in_box(problem.info.regions, problem.mesh.bounds):
+        if isinstance(shape, list):
+            thinnest = min([thinnest] + [_thickness(poly, L) for poly in shape])
+        else:  # a disc
             thinnest = min(thinnest, shape.radius)
-            continue
-        clipped = shape.intersection(shapely.box(xmin, ymin, xmax, ymax))
-        for poly in getattr(clipped, "geoms", [clipped]):
-            if poly.geom_type == "Polygon" and poly.area > 0:
-                thinnest = min(thinnest, _thickness(poly, L))
     h_i = min(thinnest / 2.0, L / 50.0)
     return MeshSizes(h_i, L / 50.0, h_i / 8.0, grading=0.5)
 
@@ -144,6 +134,7 @@ def _exact_errors(problem, field: ReferenceField, stress_factor: float) -> dict:
     a1, b1, a2, b2 = 0.445948490915965, 0.108103018168070, 0.091576213509771, 0.816847572980459
     lam = np.array([[a1, a1, b1], [a1, b1, a1], [b1, a1, a1], [a2, a2, b2], [a2, b2, a2], [b2, a2, a2]])
     w = np.array([0.223381589678011] * 3 + [0.109951743655322] * 3)
+    from ..measures.errors import error_measures
     from .field import _p2_gradients, _p2_values
 
     tri = field.mesh
@@ -160,18 +151,9 @@ def _exact_errors(problem, field: ReferenceField, stress_factor: float) -> dict:
     if problem.normalise_pressure:
         shift = np.sum(weights * (num[:, 2] - ex[:, 2])) / weights.sum()
         num[:, 2] -= shift
-    err = num - ex
-    names = ("vx", "vy", "p", "sxx", "syy", "sxy")
-    out = {"rms": {}, "rms_abs": {}, "max": {}, "max_normalised": {}}
-    total = weights.sum()
-    for i, f in enumerate(names):
-        e2, a2_ = np.sum(weights * err[:, i] ** 2), np.sum(weights * ex[:, i] ** 2)
-        emax, amax = float(np.abs(err[:, i]).max()), float(np.abs(ex[:, i]).max())
-        out["rms_abs"][f] = float(np.sqrt(e2 / total))
-        out["rms"][f] = float(np.sqrt(e2 / a2_)) if a2_ > 0 else None
-        out["max"][f] = emax
-        out["max_normalised"][f] = emax / amax if amax > 0 else None
-    return out
+    err = num - ex  # columns in the order of measures.errors.FIELDS
+    return error_measures(weights @ err**2, weights @ ex**2, np.abs(err).max(axis=0), np.abs(ex).max(axis=0),
+                          weights.sum())
 
 
 def build_reference(problem, out_dir=None, *, levels: int = 3, sizes: MeshSizes | None = None,
@@ -275,8 +257,8 @@ def build_reference(problem, out_dir=None, *, levels: int = 3, sizes: MeshSizes 
         entry = {"level": k, "n_elements": rec["n_elements"], "rms_diff": None, "max_diff": None, "rms_diff_tips": None}
         if k + 1 < len(records):
             a, b = stresses[k], stresses[k + 1]
-            fa = {"sxy": a[:, 2], "sII": _sII(a)}
-            fb = {"sxy": b[:, 2], "sII": _sII(b)}
+            fa = {"sxy": a[:, 2], "sII": second_invariant(a)}
+            fb = {"sxy": b[:, 2], "sII": second_invariant(b)}
             away = {f: _diff(fa[f], fb[f], ~near) for f in fa}
             tips = {f: _diff(fa[f], fb[f], near) for f in fa}
             entry["rms_diff"] = {f: away[f]["rms"] for f in fa}
@@ -286,7 +268,7 @@ def build_reference(problem, out_dir=None, *, levels: int = 3, sizes: MeshSizes 
     diffs = [c["rms_diff"] for c in convergence if c["rms_diff"] is not None]
     rates = [{f: float(np.log2(a[f] / b[f])) if b[f] > 0 else None for f in a} for a, b in zip(diffs, diffs[1:])]
     finest = stresses[-1][~near] if (~near).any() else stresses[-1]
-    floor = 1e-9 * max(float(np.sqrt(np.mean(finest[:, 2] ** 2))), float(np.sqrt(np.mean(_sII(finest) ** 2))))
+    floor = 1e-9 * max(float(np.sqrt(np.mean(finest[:, 2] ** 2))), float(np.sqrt(np.mean(second_invariant(finest) ** 2))))
     converged = judge_convergence(diffs, floor)
     summary = {"version": _VERSION, "model": problem.model, "parameters": problem.parameters,
                "units": problem.units.get("stress", "") if problem.units else "", "box": list(box),

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Triangulation", "MeshSizes", "triangulate", "material_of", "interface_distance", "corners"]
+__all__ = ["Triangulation", "MeshSizes", "triangulate", "material_of", "interface_distance", "corners",
+           "shapes_in_box"]
 
 _GMSH_LOCK = threading.Lock()  # Gmsh keeps one global model
 
@@ -66,7 +67,7 @@ class Triangulation:
         return len(self.triangles)
 
 
-def _shapes_in_box(regions, box):
+def shapes_in_box(regions, box):
     """``(material, polygon or Disc)`` pairs clipped to the box; a region wholly outside is an error."""
     import shapely
 
@@ -138,15 +139,18 @@ def corners(regions, box, *, angle_deg: float = 30.0) -> np.ndarray:
 
     The stress is singular there, as at a fault's tip; a polygon's rounding of a curve turns by less.
     """
-    import shapely
+    return _corners(shapes_in_box(regions, box), box, angle_deg)
 
-    from ..models.base import Disc
+
+def _corners(shapes, box, angle_deg: float = 30.0) -> np.ndarray:
+    """:func:`corners` of shapes already clipped to the box (:func:`shapes_in_box`)."""
+    import shapely
 
     xmin, xmax, ymin, ymax = box
     eps = 1e-9 * max(xmax - xmin, ymax - ymin)
     out = []
-    for _, shape in _shapes_in_box(regions, box):
-        if isinstance(shape, Disc):
+    for _, shape in shapes:
+        if not isinstance(shape, list):  # a disc has no corner
             continue
         for poly in shape:
             for ring in [poly.exterior, *poly.interiors]:
@@ -193,7 +197,7 @@ def triangulate(box, regions, sizes: MeshSizes, *, tips=None) -> Triangulation:
     """
     import gmsh
 
-    shapes = _shapes_in_box(regions, box)
+    shapes = shapes_in_box(regions, box)
     _check_sizes(shapes, sizes)
     xmin, xmax, ymin, ymax = (float(b) for b in box)
     with _GMSH_LOCK:
@@ -213,7 +217,7 @@ def triangulate(box, regions, sizes: MeshSizes, *, tips=None) -> Triangulation:
                 occ.fragment([(2, rect)], tools)
             occ.synchronize()
             # the box's corners too: where two sides' conditions meet, the stress may be singular
-            sharp = np.vstack([corners(regions, box), [(xmin, ymin), (xmax, ymin), (xmin, ymax), (xmax, ymax)]])
+            sharp = np.vstack([_corners(shapes, box), [(xmin, ymin), (xmax, ymin), (xmin, ymax), (xmax, ymax)]])
             _size_field(box, sizes, sharp if tips is None else np.vstack([np.reshape(tips, (-1, 2)), sharp]))
             gmsh.option.setNumber("Mesh.Algorithm", 6)  # Frontal-Delaunay
             gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)

@@ -129,16 +129,15 @@ def solve_stokes(tri: Triangulation, viscosity: np.ndarray, bcs, box, *, body_fo
     n_u, n_p = ub.N, pb.N
     fixed, values = _dirichlet(ub, bcs, box, exact)
     free = np.setdiff1d(np.arange(n_u), fixed)
-    A = A.tocsr()
+    A, B = A.tocsr(), B.tocsr()
     A_ff = A[free][:, free]
-    B_f = B.tocsr()[:, free]
+    B_f, B_x = B[:, free], B[:, fixed]
     f_f = f[free] - A[free][:, fixed] @ values
-    g = -(B.tocsr()[:, fixed] @ values)  # B_f u_f = g: the boundary data's divergence moved over
+    g = -(B_x @ values)  # B_f u_f = g: the boundary data's divergence moved over
     ones = np.ones(n_p)
     if np.abs(B_f.T @ ones).max() <= 1e-10 * max(abs(B_f).sum(axis=0).max(), np.finfo(float).tiny):
         # every normal velocity fixed: the pressure is defined up to a constant, and the data must carry no
         # net flux; a rounding's worth (or the interpolation of curved data) is taken out, more is an error
-        B_x = B.tocsr()[:, fixed]
         flux, size = ones @ g, np.abs(B_x).sum(axis=0).A1 @ np.abs(values)
         if abs(flux) > 1e-3 * max(size, np.finfo(float).tiny):  # an incompatible set: O(1); rounding: <= 1e-5
             from ..stokes.modes import IncompatibleBoundaryError
@@ -153,9 +152,8 @@ def solve_stokes(tri: Triangulation, viscosity: np.ndarray, bcs, box, *, body_fo
         raise SolveNotConvergedError(f"the body-fitted reference's pressure iteration stopped at a relative "
                                      f"residual of {residual:.2e} after {iterations} iterations (at most "
                                      f"{RESIDUAL_TOL:g} accepted)", div_residual=residual, iterations=iterations)
-    x = np.zeros(n_u)
-    x[fixed], x[free] = values, u_f
-    u = x
+    u = np.zeros(n_u)
+    u[fixed], u[free] = values, u_f
     p = p - (m @ p) / m.sum()  # zero mean
     nodes = Basis(mesh, ub.elem, quadrature=(P2_NODES, np.full(6, 1.0 / 6.0)))
     field = nodes.interpolate(u)
@@ -206,7 +204,10 @@ def _augmented_lagrangian(A, B, Winv, f, g, solver, *, max_iterations: int = 30)
     K = (A + r * (BtW @ B)).tocsr()
     factor = linsolve.factorize(sp.triu(K, format="csr"), solver, upper=True, one_off=True)
     absA, absB = abs(A), abs(B)
-    tiny = np.finfo(float).tiny
+
+    def relative(r, absM, u, rhs):
+        """``|r|`` over the larger of ``| |M| |u| |`` and ``|rhs|``: a residual of ``M u = rhs``, relative."""
+        return np.linalg.norm(r) / max(np.linalg.norm(absM @ np.abs(u)), np.linalg.norm(rhs), np.finfo(float).tiny)
 
     def uzawa(f, g):
         p = np.zeros(B.shape[0])
@@ -216,7 +217,7 @@ def _augmented_lagrangian(A, B, Winv, f, g, solver, *, max_iterations: int = 30)
             u = factor.solve(shift - B.T @ p)
             res = B @ u - g
             p = p + r * (Winv @ res)
-            size = np.linalg.norm(res) / max(np.linalg.norm(absB @ np.abs(u)), np.linalg.norm(g), tiny)
+            size = relative(res, absB, u, g)
             if size <= 1e-15 or size > 0.5 * last:  # rounding reached, or no more gain
                 break
             last = size
@@ -224,9 +225,7 @@ def _augmented_lagrangian(A, B, Winv, f, g, solver, *, max_iterations: int = 30)
 
     def residuals(u, p):
         rm, rc = f - A @ u - B.T @ p, g - B @ u
-        div = np.linalg.norm(rc) / max(np.linalg.norm(absB @ np.abs(u)), np.linalg.norm(g), tiny)
-        mom = np.linalg.norm(rm) / max(np.linalg.norm(absA @ np.abs(u)), np.linalg.norm(f), tiny)
-        return rm, rc, max(div, mom)
+        return rm, rc, max(relative(rc, absB, u, g), relative(rm, absA, u, f))
 
     try:
         u, p, iterations = uzawa(f, g)
