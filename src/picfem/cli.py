@@ -201,11 +201,19 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
 
 
 def _param_of(args):
+    """The ensemble parameter's value given on the command line (``None``: none given); one that the model
+    does not take is an error naming the one it does."""
+    from .models import get_model
+
     for name in ("alpha", "beta", "gamma", "delta"):
         v = getattr(args, name, None)
         if v is not None:
-            return name, v
-    return None, None
+            spec = get_model(args.model)
+            if name != spec.param:
+                raise ValueError(f"--{name} does not apply to model {args.model!r}"
+                                 + (f"; it takes --{spec.param}" if spec.param else ""))
+            return v
+    return None
 
 
 def _fmt(v):
@@ -262,13 +270,9 @@ def _summary_text(s: dict) -> str:
 
 def _run_from_args(args):
     """The run that the options of ``_add_run_args`` describe."""
-    from .models import get_model, run_model
+    from .models import run_model
 
-    spec = get_model(args.model)
-    name, value = _param_of(args)
-    if name is not None and name != spec.param:
-        raise ValueError(f"--{name} does not apply to model {args.model!r}"
-                         + (f"; it takes --{spec.param}" if spec.param else ""))
+    value = _param_of(args)
     return run_model(
         args.model,
         element=args.element,
@@ -333,7 +337,7 @@ def cmd_run(args) -> int:
 def cmd_evolve(args) -> int:
     from .evolve import EvolveSettings, evolve
 
-    name, value = _param_of(args)
+    value = _param_of(args)
     settings = EvolveSettings(t0=args.t0, t_end=args.t_end, steps=args.steps, courant=args.courant, dt=args.dt,
                               integrator=args.integrator, min_ppc=args.min_ppc, max_ppc=args.max_ppc,
                               every=args.every, checkpoint_every=args.checkpoint_every, max_dt=args.max_dt)
@@ -579,13 +583,12 @@ def cmd_compare(args) -> int:
         from .reference import load_reference
 
         reference = load_reference(ref_path)
-    elif ref_path.is_dir():
-        refs = find_runs(ref_path)
-        if len(refs) != 1:
-            raise ValueError(f"{ref_path} holds {len(refs)} runs; name the reference's .json file instead")
-        ref_path = refs[0]
-        reference = load_run(ref_path)
     else:
+        if ref_path.is_dir():
+            refs = find_runs(ref_path)
+            if len(refs) != 1:
+                raise ValueError(f"{ref_path} holds {len(refs)} runs; name the reference's .json file instead")
+            ref_path = refs[0]
         reference = load_run(ref_path)
     tests = find_runs(args.results)
     tests = [t for t in tests if t.resolve() != ref_path.resolve()]
@@ -784,12 +787,11 @@ def cmd_reference(args) -> int:
     from .models.run import build_problem
     from .reference import build_reference, default_sizes
 
-    spec_param, value = _param_of(args)
+    value = _param_of(args)
     problem = build_problem(args.model, element=args.element, n=args.n, param=value, interface=args.interface,
                             **_model_options(args))
     sizes = default_sizes(problem)
-    given = {k: getattr(args, a) for k, a in (("h_interface", "h_interface"), ("h_far", "h_far"), ("h_tip", "h_tip"),
-                                               ("grading", "grading")) if getattr(args, a) is not None}
+    given = {k: getattr(args, k) for k in ("h_interface", "h_far", "h_tip", "grading") if getattr(args, k) is not None}
     for k, v in given.items():
         if not (math.isfinite(v) and v > 0):
             raise ValueError(f"--{k.replace('_', '-')} must be positive, got {v!r}")
