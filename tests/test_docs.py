@@ -45,7 +45,7 @@ def test_readme_is_short_and_links_resolve():
             assert (ROOT / target).exists(), target
 
 
-@pytest.mark.parametrize("words", ["this session", "an hour earlier", "two releases ago", "the issue's",
+@pytest.mark.parametrize("words", ["this session", "an hour earlier", "two releases ago", "the issue's", "issue's",
                                    "BENCHMARKS.md", "previous code"])
 def test_no_words_of_its_making(words):
     pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md")), *sorted((ROOT / "src").rglob("*.py"))]
