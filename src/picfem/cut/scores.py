@@ -1,0 +1,94 @@
+"""Each material's score at any point, the input of :func:`picfem.cut.cut_geometry`: a point takes the largest.
+
+Two sources: a model's exact shapes (signed distances, for measuring the method apart from its
+reconstruction), and the particles (the method as it runs: the smoothed share of each material).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["region_scores", "particle_scores"]
+
+
+def region_scores(regions, bounds, n_materials: int):
+    """Scores from exact shapes: each shaped material's signed distance to its interface (positive inside).
+
+    ``regions``: ``(material, shape)`` pairs, a Shapely polygon or a disc (``centre``, ``radius``), later
+    ones painted over earlier ones; materials without a shape fill the rest (background), their score
+    minus the largest shaped one. The box's sides are no interface: distances are to the part of a
+    polygon's boundary inside the box.
+    """
+    import shapely
+
+    xmin, xmax, ymin, ymax = bounds
+    box = shapely.box(xmin, ymin, xmax, ymax)
+    sides = box.exterior.buffer(1e-9 * max(xmax - xmin, ymax - ymin))
+    shaped = []
+    for material, shape in regions:
+        if hasattr(shape, "radius"):
+            shaped.append((int(material), ("disc", np.asarray(shape.centre, dtype=float), float(shape.radius))))
+        else:
+            shape = shapely.intersection(shape, box)
+            interface = _extended(shapely.line_merge(shapely.difference(shape.boundary, sides)), sides,
+                                  2.0 * np.hypot(xmax - xmin, ymax - ymin))
+            shapely.prepare(shape)
+            shaped.append((int(material), ("polygon", shape, interface)))
+    has_shape = {m for m, _ in shaped}
+    background = [m for m in range(n_materials) if m not in has_shape]
+
+    def scores(points):
+        points = np.asarray(points, dtype=float)
+        S = np.full((len(points), n_materials), -np.inf)
+        for m, (kind, a, b) in shaped:
+            if kind == "disc":
+                s = b - np.hypot(points[:, 0] - a[0], points[:, 1] - a[1])
+            else:
+                inside = shapely.intersects_xy(a, points[:, 0], points[:, 1])  # the box's sides count as inside
+                d = shapely.distance(b, shapely.points(points)) if not b.is_empty else np.full(len(points), np.inf)
+                s = np.where(inside, d, -d)
+            S[:, m] = np.maximum(S[:, m], s)
+        if background:
+            rest = -np.max(np.where(np.isfinite(S), S, -np.inf), axis=1) if has_shape else np.zeros(len(points))
+            for m in background:
+                S[:, m] = rest
+        return S
+
+    return scores
+
+
+def _extended(lines, sides, length):
+    """The interface's lines, each end on the box's sides carried on straight beyond it by ``length``: the
+    distance inside the box is then the distance to the line, not to its end (whose cone would bend the
+    zero level of an interpolated distance where the interface meets a side)."""
+    import shapely
+
+    parts = list(getattr(lines, "geoms", [lines])) if not lines.is_empty else []
+    out = []
+    for line in parts:
+        xy = np.asarray(line.coords, dtype=float)
+        if len(xy) < 2:
+            continue
+        for end, nxt in ((0, 1), (-1, -2)):
+            if shapely.intersects(sides, shapely.Point(xy[end])):
+                d = xy[end] - xy[nxt]
+                d /= max(np.hypot(*d), 1e-300)
+                if end == 0:
+                    xy = np.vstack([xy[0] + length * d, xy])
+                else:
+                    xy = np.vstack([xy, xy[-1] + length * d])
+        out.append(shapely.LineString(xy))
+    return shapely.MultiLineString(out) if out else lines
+
+
+def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float | None = None, weights=None):
+    """Scores from particles: each material's smoothed share (:func:`picfem.mesh.fit.material_level_set`)."""
+    from ..mesh.fit import material_level_set
+
+    phis = [material_level_set(mesh, positions, material, (-1, m), sigma=sigma, weights=weights)
+            for m in range(n_materials)]
+
+    def scores(points):
+        return np.column_stack([phi(points) for phi in phis])
+
+    return scores

@@ -1,0 +1,591 @@
+"""The cut finite element method: doubled unknowns, Nitsche coupling, ghost penalties, one direct solve.
+
+For pieces ``Omega_m`` (:mod:`picfem.cut.geometry`) with viscosities ``eta_m`` and interfaces ``Gamma_ab``
+(normal ``n`` from ``a`` into ``b``, jump ``[v] = v_a - v_b``, weighted average
+``{w} = kappa_a w_a + kappa_b w_b``), find ``u_m``, ``p_m`` with
+
+    sum_m int 2 eta_m e(u_m):e(v_m) - p_m div v_m  -  int_Gamma {2 eta e(u) n}.[v] + {2 eta e(v) n}.[u]
+        + int_Gamma {p} n.[v]  +  int_Gamma lambda [u].[v]  +  g_u(u, v)          =  sum_m int f.v_m
+    - sum_m int q_m div u_m  +  int_Gamma {q} n.[u]  -  g_p(p, q)                   =  0
+
+The weights are those of Annavarapu, Hautefeuille and Dolbow (2012), robust in both the viscosity
+contrast and the cut's position: per cut cell ``kappa_a = (|K_a| / eta_a) / (|K_a| / eta_a + |K_b| / eta_b)``
+and ``lambda = penalty |Gamma_K| / (|K_a| / eta_a + |K_b| / eta_b)``. The ghost penalties act on the
+faces between two cells that both hold material ``m``, at least one of them cut: ``g_u`` penalises the
+jump of the normal derivative of ``u_m`` (``gamma_u eta_m h``), ``g_p`` the jump of the pressure
+(``gamma_p h / eta_m``) and of its normal derivative (``gamma_p h^3 / eta_m``), so that a small piece
+is held by its neighbours (Burman 2010; Massing, Larson, Logg and Rognes 2014). Each pair of the mesh
+keeps its pressure space per piece: ``Q1`` a constant, ``Q2`` ``1, x, y``, ``Q2-Q1`` a bilinear field
+per material.
+
+The saddle point is solved directly, its pressure block regularised by ``1e-10`` of the
+(``1 / eta``-weighted) pressure mass so that the factorisation never meets the pressure's null modes,
+and refined against the unregularised system until its residual is at rounding.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..fem.elements import lagrange_element
+from ..fem.quadrature import gauss_legendre
+from ..stokes.bc import constrained_dofs
+from ..stokes.discretisation import DEFAULT_QUADRATURE, PAIRS, pair_name, pressure_basis
+from ..stokes.errors import SolveNotConvergedError
+from ..stokes.linsolve import factorize
+from .geometry import TIE_BREAK, CutGeometry
+
+__all__ = ["CutSolution", "solve_cut", "CUT_DEFAULTS"]
+
+log = logging.getLogger(__name__)
+
+#: Default constants: Nitsche's penalty and the ghost penalties' weights (chosen on simple shear and the
+#: centred inclusions; see docs/method/cut.md).
+CUT_DEFAULTS = {"penalty": 8.0, "gamma_u": 0.05, "gamma_p": 0.05}
+_REGULARISATION = 1e-10
+_RESIDUAL_TOL = 1e-9
+_REFINEMENTS = 20
+
+
+def _basis(mesh, cells, xi):
+    """Shape functions, physical gradients, points, Jacobians and determinants at one point per entry."""
+    el = mesh.element
+    N = el.values(xi)
+    dNr = el.gradients(xi)
+    C = mesh.cell_coords[cells]
+    J = np.einsum("nbi,nbj->nij", C, dNr)
+    det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+    inv = np.empty_like(J)
+    inv[:, 0, 0], inv[:, 1, 1] = J[:, 1, 1], J[:, 0, 0]
+    inv[:, 0, 1], inv[:, 1, 0] = -J[:, 0, 1], -J[:, 1, 0]
+    inv /= det[:, None, None]
+    G = dNr @ inv
+    x = np.einsum("nb,nbi->ni", N, C)
+    return N, G, x, J, det, inv
+
+
+@dataclass(eq=False)
+class _Spaces:
+    """The unknowns: (dof node, material) velocity pairs and per-piece pressure, numbered."""
+
+    vel: np.ndarray  # (n_pieces, nb) velocity pair of each piece's local node
+    n_vel_pairs: int
+    pres: np.ndarray  # (n_pieces, n_p) pressure unknowns of each piece
+    n_pres: int
+    pressure_space: str
+
+
+def _spaces(mesh, geom: CutGeometry, pair: str) -> _Spaces:
+    M = geom.n_materials
+    nodes = mesh.cell_dof_nodes[geom.piece_cell]
+    _, vel = np.unique(nodes * M + geom.piece_material[:, None], return_inverse=True)
+    vel = vel.reshape(nodes.shape)
+    space = PAIRS[pair][1]
+    if space == "dQ0":
+        pres = np.arange(geom.n_pieces)[:, None]
+    elif space == "dPc1":
+        pres = 3 * np.arange(geom.n_pieces)[:, None] + np.arange(3)[None]
+    else:  # continuous bilinear per material
+        corners = mesh.cell_dof_nodes[geom.piece_cell][:, :4]
+        _, pres = np.unique(corners * M + geom.piece_material[:, None], return_inverse=True)
+        pres = pres.reshape(corners.shape)
+    return _Spaces(vel, int(vel.max()) + 1, pres, int(pres.max()) + 1, space)
+
+
+def _pressure_values(mesh, space, cells, xi, x, inv):
+    """Pressure basis values (n, n_p) and physical gradients (n, n_p, 2) at points."""
+    n = len(cells)
+    if space == "dQ0":
+        return np.ones((n, 1)), np.zeros((n, 1, 2))
+    if space == "dPc1":
+        psi = pressure_basis(mesh, x[:, None, :], cells)[:, 0, :]
+        dx, dy = mesh.cell_size
+        g = np.zeros((n, 3, 2))
+        g[:, 1, 0], g[:, 2, 1] = 2.0 / dx, 2.0 / dy
+        return psi, g
+    q1 = lagrange_element(1)
+    return q1.values(xi), q1.gradients(xi) @ inv
+
+
+def _vector_dofs(pairs):
+    """(n, nb) velocity pairs -> (n, 2 nb) unknowns, interleaved ``2 j + component``."""
+    return (2 * pairs[:, :, None] + np.arange(2)[None, None]).reshape(len(pairs), -1)
+
+
+def _viscous(G, w):
+    """Local ``2 eta e(u):e(v)`` per point: G (n, nb, 2), w (n,) = weight x eta -> (n, 2 nb, 2 nb)."""
+    n, nb, _ = G.shape
+    GG = np.einsum("nja,nia->nji", G, G)
+    K = np.einsum("njb,nia->njaib", G, G)  # the transposed gradient's part
+    for a in range(2):
+        K[:, :, a, :, a] += GG
+    return (K * w[:, None, None, None, None]).reshape(n, 2 * nb, 2 * nb)
+
+
+def _traction(G, n, eta):
+    """(n, 2, 2 nb): ``2 eta e(phi) n`` of each basis function ``phi = N_j e_b``."""
+    m, nb, _ = G.shape
+    Gn = np.einsum("nja,na->nj", G, n)
+    T = np.einsum("nb,nji->nijb", n, G)  # n_b d_i N_j
+    for i in range(2):
+        T[:, i, :, i] += Gn
+    return (T * eta[:, None, None, None]).reshape(m, 2, 2 * nb)
+
+
+def _jump(N):
+    """(n, 2, 4 nb): the jump ``v_a - v_b`` of the two pieces' velocities (both from one cell's basis)."""
+    n, nb = N.shape
+    J = np.zeros((n, 2, 2, nb, 2))
+    for c in range(2):
+        J[:, c, 0, :, c] = N
+        J[:, c, 1, :, c] = -N
+    return J.reshape(n, 2, 4 * nb)
+
+
+class _Triplets:
+    """COO triplets gathered block by block."""
+
+    def __init__(self):
+        self.r, self.c, self.v = [], [], []
+
+    def add(self, rows, cols, local):
+        self.r.append(np.broadcast_to(rows[:, :, None], local.shape).ravel())
+        self.c.append(np.broadcast_to(cols[:, None, :], local.shape).ravel())
+        self.v.append(local.ravel())
+
+    def matrix(self, shape):
+        if not self.r:
+            return sp.csr_matrix(shape)
+        return sp.coo_matrix((np.concatenate(self.v), (np.concatenate(self.r), np.concatenate(self.c))),
+                             shape=shape).tocsr()
+
+
+def _reduce(piece, local, n_pieces):
+    """Sum per-point local matrices into per-piece ones (``piece`` sorted)."""
+    starts = np.flatnonzero(np.r_[True, piece[1:] != piece[:-1]])
+    out = np.add.reduceat(local, starts, axis=0)
+    return piece[starts], out
+
+
+@dataclass(eq=False)
+class CutSolution:
+    """A solved cut model: velocity and pressure per material piece.
+
+    Attributes
+    ----------
+    mesh : Mesh
+    geometry : CutGeometry
+    viscosity : (n_materials,) ndarray
+    velocity : (n_vel_pairs, 2) ndarray
+        Per (dof node, material) pair.
+    pressure : (n_pres,) ndarray
+    timings : dict
+    info : dict
+        Unknowns, pieces, cut cells, the residual reached.
+    """
+
+    mesh: object
+    geometry: CutGeometry
+    viscosity: np.ndarray
+    spaces: _Spaces
+    velocity: np.ndarray
+    pressure: np.ndarray
+    scores: object
+    timings: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    def material_at(self, points) -> np.ndarray:
+        """The reconstructed material of each point (the largest score)."""
+        return np.asarray(self.scores(np.asarray(points, dtype=float))).argmax(axis=1)
+
+    def fields(self, cells, xi, material=None) -> np.ndarray:
+        """(n, 6) ``vx, vy, p, tau_xx, tau_yy, tau_xy`` at reference points ``xi`` (n, 2) of ``cells``.
+
+        ``material`` (n,): the piece to evaluate; by default each point's reconstructed material. Where
+        the cell holds no piece of it (a sliver the sub-grid did not see), the cell's first piece.
+        """
+        cells = np.asarray(cells)
+        N, G, x, _, _, inv = _basis(self.mesh, cells, xi)
+        if material is None:
+            material = self.material_at(x)
+        piece = self.geometry.piece_of(cells, material)
+        missing = piece < 0
+        if missing.any():
+            order = np.argsort(self.geometry.piece_cell, kind="stable")
+            idx = np.searchsorted(self.geometry.piece_cell[order], cells[missing])
+            piece[missing] = order[idx]
+        u = self.velocity[self.spaces.vel[piece]]  # (n, nb, 2)
+        v = np.einsum("nb,nbc->nc", N, u)
+        grad = np.einsum("nbc,nbk->nck", u, G)  # d u_c / d x_k
+        eta = self.viscosity[self.geometry.piece_material[piece]]
+        psi, _ = _pressure_values(self.mesh, self.spaces.pressure_space, cells, xi, x, inv)
+        p = (psi * self.pressure[self.spaces.pres[piece]]).sum(axis=1)
+        txx = 2 * eta * grad[:, 0, 0]
+        tyy = 2 * eta * grad[:, 1, 1]
+        txy = eta * (grad[:, 0, 1] + grad[:, 1, 0])
+        return np.column_stack([v[:, 0], v[:, 1], p, txx, tyy, txy])
+
+
+def _faces(mesh, cut):
+    """Interior faces beside a cut cell: (cell 1, cell 2, reference points in each (2 arrays), which)."""
+    nx, ny = mesh.shape
+    cid = np.arange(nx * ny).reshape(ny, nx)
+    right = np.column_stack([cid[:, :-1].ravel(), cid[:, 1:].ravel()])
+    if mesh.periodic_x:
+        right = np.vstack([right, np.column_stack([cid[:, -1], cid[:, 0]])])
+    top = np.column_stack([cid[:-1].ravel(), cid[1:].ravel()])
+    out = []
+    for pairs, kind in ((right, 0), (top, 1)):
+        sel = pairs[cut[pairs[:, 0]] | cut[pairs[:, 1]]]
+        out.append((sel, kind))
+    return out
+
+
+#: Each side of the box: the reference coordinate fixed on it, its value there, and the outward normal.
+_SIDES = {"left": (0, -1.0, (-1.0, 0.0)), "right": (0, 1.0, (1.0, 0.0)), "bottom": (1, -1.0, (0.0, -1.0)),
+          "top": (1, 1.0, (0.0, 1.0))}
+_EDGE_SUBDIVISIONS = 8
+
+
+def _edge_parts(mesh, cells, side, scores, n_gauss):
+    """Quadrature on each material's part of the cells' edges on ``side``: (cell, material, xi, weight)."""
+    axis, at, _ = _SIDES[side]
+    t = np.linspace(-1.0, 1.0, _EDGE_SUBDIVISIONS + 1)
+    xi = np.zeros((len(t), 2))
+    xi[:, axis] = at
+    xi[:, 1 - axis] = t
+    x = mesh.element.values(xi)[None] @ mesh.cell_coords[cells]  # (cells, k + 1, 2)
+    S = np.asarray(scores(x.reshape(-1, 2)), dtype=float).reshape(len(cells), len(t), -1)
+    S = S + (TIE_BREAK * max(float(np.ptp(S)), 1e-300)) * np.arange(S.shape[2])
+    gp, gw = np.polynomial.legendre.leggauss(n_gauss)
+    out_c, out_m, out_t, out_w = [], [], [], []
+    for i in range(len(t) - 1):
+        s0, s1 = S[:, i], S[:, i + 1]  # (cells, M)
+        for m in range(S.shape[2]):
+            lo, hi = np.zeros(len(cells)), np.ones(len(cells))
+            for j in range(S.shape[2]):
+                if j == m:
+                    continue
+                g0, g1 = s0[:, m] - s0[:, j], s1[:, m] - s1[:, j]  # g(r) = g0 + r (g1 - g0) >= 0
+                d = g1 - g0
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    rz = np.where(d != 0, -g0 / d, 0.0)
+                lo = np.where(d > 0, np.maximum(lo, rz), lo)
+                hi = np.where(d < 0, np.minimum(hi, rz), hi)
+                hi = np.where((d == 0) & (g0 < 0), -1.0, hi)
+            live = hi > lo
+            if not live.any():
+                continue
+            a = t[i] + lo[live] * (t[i + 1] - t[i])
+            b = t[i] + hi[live] * (t[i + 1] - t[i])
+            r = 0.5 * (a[:, None] + b[:, None]) + 0.5 * (b - a)[:, None] * gp[None]
+            out_c.append(np.repeat(cells[live], n_gauss))
+            out_m.append(np.full(live.sum() * n_gauss, m))
+            out_t.append(r.ravel())
+            out_w.append((0.5 * (b - a)[:, None] * gw[None]).ravel())
+    if not out_c:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros(0)
+    tt = np.concatenate(out_t)
+    xi = np.zeros((len(tt), 2))
+    xi[:, axis] = at
+    xi[:, 1 - axis] = tt
+    return np.concatenate(out_c), np.concatenate(out_m), xi, np.concatenate(out_w)
+
+
+def _weak_dirichlet(mesh, bcs, g: CutGeometry, spaces: _Spaces, scores, eta_m, pen, h, vdofs):
+    """Nitsche's terms for the boundary conditions on the sides of cut cells (each material on its part)."""
+    nv, npr = 2 * spaces.n_vel_pairs, spaces.n_pres
+    A, B = _Triplets(), _Triplets()
+    rhs = np.zeros(nv + npr)
+    nx, ny = mesh.shape
+    cid = np.arange(nx * ny).reshape(ny, nx)
+    side_cells = {"left": cid[:, 0], "right": cid[:, -1], "bottom": cid[0], "top": cid[-1]}
+    nb = mesh.element.n_basis
+    for bc in bcs:
+        cells = side_cells[bc.boundary]
+        cells = cells[g.cut[cells]]
+        if len(cells) == 0:
+            continue
+        axis, _, normal = _SIDES[bc.boundary]
+        c, m, xi, w = _edge_parts(mesh, cells, bc.boundary, scores, mesh.degree + 2)
+        piece = g.piece_of(c, m)
+        ok = piece >= 0
+        c, m, xi, w, piece = c[ok], m[ok], xi[ok], w[ok], piece[ok]
+        if len(c) == 0:
+            continue
+        N, G, x, J, _, inv = _basis(mesh, c, xi)
+        tang = J[:, :, 1 - axis]
+        ds = np.hypot(tang[:, 0], tang[:, 1]) * w
+        n = np.broadcast_to(np.asarray(normal), (len(c), 2))
+        eta = eta_m[m]
+        comp = bc.component
+        Nc = np.zeros((len(c), nb, 2))
+        Nc[:, :, comp] = N
+        Nc = Nc.reshape(len(c), 2 * nb)
+        Tc = _traction(G, n, eta)[:, comp, :]
+        lam = pen * eta / h
+        K = (-np.einsum("ni,nj->nij", Nc, Tc) - np.einsum("ni,nj->nij", Tc, Nc)
+             + lam[:, None, None] * np.einsum("ni,nj->nij", Nc, Nc)) * ds[:, None, None]
+        dofs = vdofs[piece]
+        A.add(dofs, dofs, K)
+        psi, _ = _pressure_values(mesh, spaces.pressure_space, c, xi, x, inv)
+        Bl = np.einsum("nk,ni->nki", psi * n[:, comp:comp + 1], Nc) * ds[:, None, None]
+        pd = spaces.pres[piece]
+        B.add(pd, dofs, Bl)
+        gval = (np.broadcast_to(np.asarray(bc.value(x), dtype=float), (len(c),)) if callable(bc.value)
+                else np.full(len(c), float(bc.value)))
+        np.add.at(rhs, dofs.ravel(), ((-Tc + lam[:, None] * Nc) * (gval * ds)[:, None]).ravel())
+        np.add.at(rhs, nv + pd.ravel(), (psi * (n[:, comp] * gval * ds)[:, None]).ravel())
+    return A.matrix((nv, nv)), B.matrix((npr, nv)), rhs
+
+
+def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = None, penalty: float | None = None,
+              gamma_u: float | None = None, gamma_p: float | None = None, solver: str = "auto",
+              quadrature: int | None = None) -> CutSolution:
+    """Solve ``problem`` with the cut finite element method on its unmoved mesh (module docstring).
+
+    Parameters
+    ----------
+    problem : Problem
+        A model with materials (``material_viscosity``); its mesh, boundary conditions and body force.
+    geometry : CutGeometry
+        The pieces, from :func:`picfem.cut.cut_geometry` with the same ``scores``.
+    scores : callable
+        The level sets the geometry was cut with (kept to tell a point's material).
+    element : str, optional
+        ``"Q1"``, ``"Q2"`` or ``"Q2-Q1"`` (default: the model's, else the mesh's).
+    penalty, gamma_u, gamma_p : float, optional
+        Nitsche's penalty and the ghost penalties' weights (:data:`CUT_DEFAULTS`).
+
+    Raises
+    ------
+    ValueError
+        For a model without materials, or materials the geometry does not have.
+    SolveNotConvergedError
+        When the refined solve does not reach a relative residual of 1e-9.
+    """
+    t0 = time.perf_counter()
+    mesh = problem.mesh
+    if problem.viscosity_at is not None:
+        raise ValueError(f"model {problem.model!r} has a viscosity field, not materials: the cut method needs "
+                         "materials with interfaces between them")
+    eta_m = np.asarray(problem.material_viscosity, dtype=float)
+    if len(eta_m) < geometry.n_materials:
+        raise ValueError(f"the geometry has {geometry.n_materials} materials, the model {len(eta_m)}")
+    pen = CUT_DEFAULTS["penalty"] if penalty is None else float(penalty)
+    gu = CUT_DEFAULTS["gamma_u"] if gamma_u is None else float(gamma_u)
+    gp = CUT_DEFAULTS["gamma_p"] if gamma_p is None else float(gamma_p)
+    pair = pair_name(element or problem.element, mesh.degree)
+    spaces = _spaces(mesh, geometry, pair)
+    g = geometry
+    nb = mesh.element.n_basis
+    nv = 2 * spaces.n_vel_pairs
+    npr = spaces.n_pres
+    h = max(mesh.cell_size)
+
+    # volume points: whole cells on the mesh's Gauss rule, cut pieces on their sub-triangles
+    rule = gauss_legendre(quadrature or DEFAULT_QUADRATURE[mesh.degree])
+    whole = np.nonzero(~g.cut)[0]
+    whole_piece = np.arange(len(whole))  # whole cells are the first pieces, in cell order
+    nq = len(rule.weights)
+    pt_piece = np.concatenate([np.repeat(whole_piece, nq), g.vol_piece])
+    pt_xi = np.concatenate([np.tile(rule.points, (len(whole), 1)), g.vol_xi])
+    pt_w = np.concatenate([np.tile(rule.weights, len(whole)), g.vol_w])
+    order = np.argsort(pt_piece, kind="stable")
+    pt_piece, pt_xi, pt_w = pt_piece[order], pt_xi[order], pt_w[order]
+    pt_cell = g.piece_cell[pt_piece]
+    N, G, x, _, det, inv = _basis(mesh, pt_cell, pt_xi)
+    dV = pt_w * det
+    eta_pt = eta_m[g.piece_material[pt_piece]]
+    area = np.bincount(pt_piece, weights=dV, minlength=g.n_pieces)
+
+    A = _Triplets()
+    B = _Triplets()
+    C = _Triplets()
+    vdofs = _vector_dofs(spaces.vel)  # (n_pieces, 2 nb)
+    pieces, K = _reduce(pt_piece, _viscous(G, dV * eta_pt), g.n_pieces)
+    A.add(vdofs[pieces], vdofs[pieces], K)
+    psi, _ = _pressure_values(mesh, spaces.pressure_space, pt_cell, pt_xi, x, inv)
+    div = -np.einsum("nk,njb->nkjb", psi, G).reshape(len(pt_piece), psi.shape[1], 2 * nb) * dV[:, None, None]
+    pieces, Bl = _reduce(pt_piece, div, g.n_pieces)
+    B.add(spaces.pres[pieces], vdofs[pieces], Bl)
+    mass = np.einsum("nk,nl->nkl", psi, psi) * (dV / eta_pt)[:, None, None]
+    pieces, Ml = _reduce(pt_piece, mass, g.n_pieces)
+    Mreg = _Triplets()
+    Mreg.add(spaces.pres[pieces], spaces.pres[pieces], Ml)
+    rhs = np.zeros(nv + npr)
+    if problem.body_force is not None:
+        if problem.material_density is not None and problem.gravity is not None:
+            f = problem.material_density[g.piece_material[pt_piece]][:, None] * np.asarray(problem.gravity)[None]
+        else:
+            f = problem.body_force(x)
+        loc = (N[:, :, None] * f[:, None, :]).reshape(len(pt_piece), 2 * nb) * dV[:, None]
+        np.add.at(rhs, vdofs[pt_piece].ravel(), loc.ravel())
+
+    # Nitsche on the interface segments
+    if len(g.seg_cell):
+        Ns, Gs, _, Js, _, invs = _basis(mesh, g.seg_cell, g.seg_xi)
+        t = np.einsum("nij,nj->ni", Js, g.seg_dxi)
+        ds = np.hypot(t[:, 0], t[:, 1])
+        nrm = -np.einsum("nji,nj->ni", invs, g.seg_grad)  # -J^-T grad_ref(s_a - s_b): into b
+        nrm /= np.hypot(nrm[:, 0], nrm[:, 1])[:, None]
+        pa, pb = g.seg_a, g.seg_b
+        ea, eb = eta_m[g.piece_material[pa]], eta_m[g.piece_material[pb]]
+        # per (cell, pair) weights from the pieces' areas and the interface's length in the cell
+        key = pa * g.n_pieces + pb
+        ukey, inv_k = np.unique(key, return_inverse=True)
+        length = np.bincount(inv_k, weights=ds)[inv_k]
+        wa, wb = area[pa] / ea, area[pb] / eb
+        ka, kb = wa / (wa + wb), wb / (wa + wb)
+        lam = pen * length / (wa + wb)
+        Jm = _jump(Ns)
+        Avg = np.concatenate([ka[:, None, None] * _traction(Gs, nrm, ea), kb[:, None, None] * _traction(Gs, nrm, eb)],
+                             axis=2)
+        JA = np.einsum("nci,ncj->nij", Jm, Avg)
+        Kn = (-JA - np.swapaxes(JA, 1, 2) + lam[:, None, None] * np.einsum("nci,ncj->nij", Jm, Jm)) * ds[:, None, None]
+        dofs = np.concatenate([vdofs[pa], vdofs[pb]], axis=1)
+        A.add(dofs, dofs, Kn)
+        xs = np.einsum("nb,nbi->ni", Ns, mesh.cell_coords[g.seg_cell])
+        psis, _ = _pressure_values(mesh, spaces.pressure_space, g.seg_cell, g.seg_xi, xs, invs)
+        Q = np.concatenate([ka[:, None] * psis, kb[:, None] * psis], axis=1)
+        nJ = np.einsum("nc,nci->ni", nrm, Jm)
+        Bn = np.einsum("nk,ni->nki", Q, nJ) * ds[:, None, None]
+        pd = np.concatenate([spaces.pres[pa], spaces.pres[pb]], axis=1)
+        B.add(pd, dofs, Bn)
+
+    # ghost penalties on the faces beside cut cells, per material both cells hold
+    s1, w1 = np.polynomial.legendre.leggauss(mesh.degree + 2)
+    for pairs, kind in _faces(mesh, g.cut):
+        if len(pairs) == 0:
+            continue
+        for m in range(g.n_materials):
+            p1 = g.piece_of(pairs[:, 0], np.full(len(pairs), m))
+            p2 = g.piece_of(pairs[:, 1], np.full(len(pairs), m))
+            ok = (p1 >= 0) & (p2 >= 0)
+            if not ok.any():
+                continue
+            c1, c2, p1, p2 = pairs[ok, 0], pairs[ok, 1], p1[ok], p2[ok]
+            nf = len(c1)
+            tq = np.tile(s1, nf)
+            wq = np.tile(w1, nf)
+            ones = np.ones_like(tq)
+            xi1 = np.column_stack([ones, tq]) if kind == 0 else np.column_stack([tq, ones])
+            xi2 = np.column_stack([-ones, tq]) if kind == 0 else np.column_stack([tq, -ones])
+            r1, r2 = np.repeat(c1, len(s1)), np.repeat(c2, len(s1))
+            q1, q2 = np.repeat(p1, len(s1)), np.repeat(p2, len(s1))
+            N1, G1, x1, J1, _, inv1 = _basis(mesh, r1, xi1)
+            N2, G2, x2, _, _, inv2 = _basis(mesh, r2, xi2)
+            tang = J1[:, :, 1] if kind == 0 else J1[:, :, 0]
+            ds = np.hypot(tang[:, 0], tang[:, 1]) * wq
+            nrm = (np.column_stack([tang[:, 1], -tang[:, 0]]) if kind == 0
+                   else np.column_stack([-tang[:, 1], tang[:, 0]])) / (ds / wq)[:, None]
+            eta = eta_m[m]
+            # velocity: [d_n u]
+            Gn1 = np.einsum("nja,na->nj", G1, nrm)
+            Gn2 = np.einsum("nja,na->nj", G2, nrm)
+            D = np.zeros((len(tq), 2, 2, nb, 2))
+            for c in range(2):
+                D[:, c, 0, :, c] = Gn1
+                D[:, c, 1, :, c] = -Gn2
+            D = D.reshape(len(tq), 2, 4 * nb)
+            Kg = np.einsum("nci,ncj->nij", D, D) * (gu * eta * h * ds)[:, None, None]
+            dofs = np.concatenate([vdofs[q1], vdofs[q2]], axis=1)
+            A.add(dofs, dofs, Kg)
+            # pressure: [p] (discontinuous spaces) and [d_n p]
+            ps1, gp1 = _pressure_values(mesh, spaces.pressure_space, r1, xi1, x1, inv1)
+            ps2, gp2 = _pressure_values(mesh, spaces.pressure_space, r2, xi2, x2, inv2)
+            P = np.concatenate([ps1, -ps2], axis=1)
+            Pn = np.concatenate([np.einsum("nka,na->nk", gp1, nrm), -np.einsum("nka,na->nk", gp2, nrm)], axis=1)
+            Cl = np.einsum("nk,nl->nkl", Pn, Pn) * (gp * h**3 / eta * ds)[:, None, None]
+            if spaces.pressure_space != "Q1":
+                Cl += np.einsum("nk,nl->nkl", P, P) * (gp * h / eta * ds)[:, None, None]
+            pd = np.concatenate([spaces.pres[q1], spaces.pres[q2]], axis=1)
+            C.add(pd, pd, Cl)
+
+    Am = A.matrix((nv, nv))
+    Bm = B.matrix((npr, nv))
+    Cm = C.matrix((npr, npr))
+    Mm = Mreg.matrix((npr, npr))
+    t1 = time.perf_counter()
+
+    # Dirichlet conditions: strongly on a material's copy of a node that a whole cell of that material holds,
+    # weakly (Nitsche) on the cut cells' sides, where a copy may lie outside its material
+    fixed_dofs, fixed_vals = constrained_dofs(mesh, problem.bcs)
+    node_value = np.full(2 * mesh.n_dof_nodes, np.nan)
+    node_value[fixed_dofs] = fixed_vals
+    pair_node = np.zeros(spaces.n_vel_pairs, dtype=np.int64)
+    pair_node[spaces.vel.ravel()] = mesh.cell_dof_nodes[g.piece_cell].ravel()
+    in_whole = np.zeros(spaces.n_vel_pairs, dtype=bool)
+    in_whole[spaces.vel[whole_piece].ravel()] = True
+    value = node_value[(2 * pair_node[:, None] + np.arange(2)[None]).ravel()]
+    fixed = np.isfinite(value) & np.repeat(in_whole, 2)
+    Ab, Bb, rhs_b = _weak_dirichlet(mesh, problem.bcs, g, spaces, scores, eta_m, pen, h, vdofs)
+    Am = Am + Ab
+    Bm = Bm + Bb
+    rhs += rhs_b
+    x_all = np.zeros(nv + npr)
+    x_all[:nv][fixed] = value[fixed]
+    # the pressure's mean, where the boundaries leave it free, by a multiplier: it also takes up the small
+    # net inflow that interpolated boundary velocities leave, instead of a residual that cannot vanish
+    total = np.zeros(npr)
+    np.add.at(total, spaces.pres[pt_piece].ravel(), (psi * dV[:, None]).ravel())
+    border = bool(problem.normalise_pressure)
+    if border:
+        col = sp.csr_matrix(np.r_[np.zeros(nv), total / area.sum()][:, None])
+        K0 = sp.bmat([[sp.bmat([[Am, Bm.T], [Bm, -Cm]]), col], [col.T, None]], format="csr")
+        x_all = np.r_[x_all, 0.0]
+        rhs = np.r_[rhs, 0.0]
+    else:
+        K0 = sp.bmat([[Am, Bm.T], [Bm, -Cm]], format="csr")
+    free = np.concatenate([~fixed, np.ones(npr + border, dtype=bool)])
+    b = rhs - K0 @ x_all
+    Kff = K0[free][:, free]
+    # (the multiplier's diagonal must be stored for PARDISO: a value far below any other)
+    regm = sp.block_diag([sp.csr_matrix((nv, nv)), -_REGULARISATION * Mm]
+                         + ([sp.csr_matrix([[-1e-300]])] if border else []), format="csr")
+    reg = regm[free][:, free]
+    d = np.abs(Kff.diagonal())
+    d = np.where(d > 0, d, 1.0)
+    s = 1.0 / np.sqrt(d)
+    S = sp.diags(s)
+    Ks = (S @ (Kff + reg) @ S).tocsr()
+    Kfs = (S @ Kff @ S).tocsr()
+    bs = s * b[free]
+    upper = sp.triu(Ks, format="csr")
+    upper.sort_indices()
+    fac = factorize(upper, solver, upper=True, indefinite=True, one_off=True)
+    y = fac.solve(bs)
+    bnorm = max(np.linalg.norm(bs), 1e-300)
+    res = np.linalg.norm(bs - Kfs @ y) / bnorm
+    it = 0
+    while res > 1e-13 and it < _REFINEMENTS:
+        y += fac.solve(bs - Kfs @ y)
+        new = np.linalg.norm(bs - Kfs @ y) / bnorm
+        it += 1
+        if new > 0.5 * res:
+            res = new
+            break
+        res = new
+    fac.release()
+    if not res <= _RESIDUAL_TOL:
+        raise SolveNotConvergedError(f"the cut solve's relative residual is {res:.3g} after {it} refinement(s), above "
+                                     f"{_RESIDUAL_TOL:g}", div_residual=float(res), iterations=it)
+    x_all[free] = s * y
+    vel = x_all[:nv].reshape(-1, 2)
+    pres = x_all[nv:nv + npr]
+    if problem.normalise_pressure:
+        # the constant's coefficients: every one where the basis sums to one, the first of 1, x, y
+        const = np.ones(npr)
+        if spaces.pressure_space == "dPc1":
+            const[:] = 0.0
+            const[spaces.pres[:, 0]] = 1.0
+        pres = pres - const * (total @ pres) / area.sum()
+    t2 = time.perf_counter()
+    info = {"element": pair, "pieces": int(g.n_pieces), "cut_cells": int(g.cut.sum()), "velocity_unknowns": int(nv),
+            "pressure_unknowns": int(npr), "residual": float(res), "refinements": it}
+    return CutSolution(mesh, g, eta_m, spaces, vel, pres, scores, {"assemble": t1 - t0, "solve": t2 - t1}, info)
