@@ -8,7 +8,7 @@ import picfem
 ROOT = Path(picfem.__file__).resolve().parent
 
 #: The README's picture, lowest first; packages of one layer do not import one another.
-LAYERS = [("fem",), ("mesh",), ("stokes", "particles", "analytic"), ("viscosity", "recovery", "cut"), ("measures",),
+LAYERS = [("fem",), ("mesh",), ("stokes", "particles", "analytic"), ("viscosity", "recovery"), ("cut",), ("measures",),
           ("models",), ("io", "plot"), ("evolve", "reference"), ("analysis",), ("cli",)]
 RANK = {pkg: i for i, layer in enumerate(LAYERS) for pkg in layer}
 

@@ -239,9 +239,14 @@ def _summary_text(s: dict) -> str:
             lines.append(f"{s['viscosity']} ran {s['viscosity_used']}: {f['fallback']}")
         else:
             lines.append(f"fitted mesh: {f['vertices_moved']} vertices moved, {f['cut_cells']} cells still cut")
+    if s.get("cut"):
+        c = s["cut"]
+        lines.append(f"cut cells: {c['cut_cells']}, each material's piece with its own unknowns ({c['pieces']} "
+                     f"pieces, {c['unknowns']} unknowns, {c['gmres_iterations']} GMRES iterations)")
     if s.get("interface_error"):
         ie = s["interface_error"]
-        lines.append(f"fitted interface off the true one by {ie['max_cells']:.3g} cells at most "
+        kind = "reconstructed" if s.get("cut") else "fitted"
+        lines.append(f"{kind} interface off the true one by {ie['max_cells']:.3g} cells at most "
                      f"({ie['rms_cells']:.3g} RMS)")
     if s.get("ranges"):
         g = s["ranges"]

@@ -8,5 +8,8 @@ and small pieces are held by ghost penalties on the faces of the cut cells. See
 """
 
 from .geometry import CutGeometry, cut_geometry
+from .scores import particle_scores, region_scores
+from .solve import CUT_DEFAULTS, CutSolution, CutStressField, solve_cut
 
-__all__ = ["CutGeometry", "cut_geometry"]
+__all__ = ["CutGeometry", "cut_geometry", "particle_scores", "region_scores", "CUT_DEFAULTS", "CutSolution",
+           "CutStressField", "solve_cut"]

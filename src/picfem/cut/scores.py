@@ -81,14 +81,50 @@ def _extended(lines, sides, length):
     return shapely.MultiLineString(out) if out else lines
 
 
-def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float | None = None, weights=None):
-    """Scores from particles: each material's smoothed share (:func:`picfem.mesh.fit.material_level_set`)."""
-    from ..mesh.fit import material_level_set
+#: The curvature's extra smoothing, in smoothing widths.
+CURVATURE_SMOOTHING = 1.0
 
-    phis = [material_level_set(mesh, positions, material, (-1, m), sigma=sigma, weights=weights)
-            for m in range(n_materials)]
+
+def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float | None = None, weights=None,
+                    curvature: bool = True):
+    """Scores from particles: each material's smoothed share (:func:`picfem.mesh.fit.share_grid`).
+
+    Smoothing a curved region's indicator moves its half level towards the centre of curvature by
+    ``s^2 kappa / 2`` (``s^2`` the smoothing's variance: the Gaussian's ``(sigma h)^2`` and the bins'
+    ``h^2 / 12`` per axis); with ``curvature`` each share is corrected by ``s^2 kappa |grad f| / 2``, with
+    ``kappa = -div(grad f / |grad f|)`` from the smoothed field itself.
+    """
+    from ..mesh.fit import default_sigma, grid_interpolant, share_grid
+
+    sig = default_sigma(mesh) if sigma is None else float(sigma)
+    dx, dy = mesh.cell_size
+    fields = []
+    for m in range(n_materials):
+        f = share_grid(mesh, positions, material, m, sigma=sig, weights=weights)
+        if curvature and f.shape[0] > 2 and f.shape[1] > 2:
+            f = f + _curvature_shift(f, dx, dy, sig)
+        fields.append(grid_interpolant(mesh, f))
 
     def scores(points):
-        return np.column_stack([phi(points) for phi in phis])
+        return np.column_stack([f(points) for f in fields])
 
     return scores
+
+
+def _curvature_shift(f, dx, dy, sigma):
+    """``s^2 kappa |grad f| / 2`` on the grid (see :func:`particle_scores`); the curvature from the field
+    smoothed once more by the same width (a second derivative of the particles' noise would otherwise
+    put wiggles into a straight interface), and no larger than one over three smoothing widths."""
+    from scipy.ndimage import gaussian_filter
+
+    fy, fx = np.gradient(f, dy, dx)
+    fs = gaussian_filter(f, sigma * CURVATURE_SMOOTHING, mode="nearest", truncate=3.0)
+    gy, gx = np.gradient(fs, dy, dx)
+    gmag = np.hypot(gx, gy)
+    gt = 1e-12 * max(float(gmag.max()), 1e-300)
+    kappa = -(np.gradient(gx / np.maximum(gmag, gt), dx, axis=1) + np.gradient(gy / np.maximum(gmag, gt), dy, axis=0))
+    cap = 1.0 / (3.0 * sigma * max(dx, dy))
+    kappa = np.clip(kappa, -cap, cap)
+    mag = np.hypot(fx, fy)
+    s2 = (sigma**2 + 1.0 / 12.0) * dx * dy
+    return 0.5 * s2 * kappa * mag

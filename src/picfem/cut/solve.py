@@ -28,19 +28,21 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
 
 from ..fem.elements import lagrange_element
-from ..fem.quadrature import gauss_legendre
+from ..recovery.field import StressField
+from ..stokes.assembly import divergence_local, load_local, pressure_mass_local, viscous_local
 from ..stokes.bc import constrained_dofs
-from ..stokes.discretisation import DEFAULT_QUADRATURE, PAIRS, pair_name, pressure_basis
+from ..stokes.discretisation import PAIRS, discretise, pair_name, pressure_basis
 from ..stokes.errors import SolveNotConvergedError
 from ..stokes.linsolve import factorize
 from .geometry import TIE_BREAK, CutGeometry
 
-__all__ = ["CutSolution", "solve_cut", "CUT_DEFAULTS"]
+__all__ = ["CutSolution", "CutStressField", "solve_cut", "interface_points", "CUT_DEFAULTS"]
 
 log = logging.getLogger(__name__)
 
@@ -172,63 +174,199 @@ def _reduce(piece, local, n_pieces):
     return piece[starts], out
 
 
+@dataclass(frozen=True, eq=False)
+class CutStressField(StressField):
+    """A cut solution's recovered stress: per cell's node (each cell's own piece, two-valued across an
+    interface) for output, with the per (node, material) values it interpolates in each piece (``pairs``)."""
+
+    pairs: np.ndarray = None
+
+
 @dataclass(eq=False)
 class CutSolution:
     """A solved cut model: velocity and pressure per material piece.
 
+    The views a run's reports and outputs read (``velocity``, ``node_velocity``, ``cell_pressure``,
+    ``eta_qp``, ``stress_qp``) are those of :class:`~picfem.stokes.StokesSolution`, each node taking its
+    own material's copy; the error measures evaluate every point in its own piece (:meth:`fields`).
+
     Attributes
     ----------
-    mesh : Mesh
+    disc : Discretisation
+        The mesh (unmoved) and element pair.
     geometry : CutGeometry
     viscosity : (n_materials,) ndarray
-    velocity : (n_vel_pairs, 2) ndarray
+    pair_velocity : (n_vel_pairs, 2) ndarray
         Per (dof node, material) pair.
     pressure : (n_pres,) ndarray
+        Per piece (``dQ0``, ``dPc1``) or per (corner, material) pair (``Q1``).
     timings : dict
     info : dict
-        Unknowns, pieces, cut cells, the residual reached.
+        Unknowns, pieces, cut cells, the residual reached, GMRES's iterations.
     """
 
-    mesh: object
+    disc: object
     geometry: CutGeometry
     viscosity: np.ndarray
     spaces: _Spaces
-    velocity: np.ndarray
+    pair_velocity: np.ndarray
     pressure: np.ndarray
     scores: object
     timings: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
 
+    @property
+    def mesh(self):
+        return self.disc.mesh
+
+    @property
+    def div_residual(self) -> float:
+        """The relative residual of the whole system reached (continuity and momentum together)."""
+        return float(self.info["residual"])
+
+    @property
+    def iterations(self) -> int:
+        return int(self.info["iterations"])
+
+    @property
+    def pressure_modes(self) -> list:
+        return []
+
+    @cached_property
+    def _node_pair(self) -> np.ndarray:
+        """(n_dof_nodes,) each node's own material's pair (the reconstructed material at the node)."""
+        mesh, g = self.mesh, self.geometry
+        nodes = mesh.cell_dof_nodes[g.piece_cell]  # (n_pieces, nb)
+        M = g.n_materials
+        key_pairs = np.full((mesh.n_dof_nodes, M), -1)
+        key_pairs[nodes.ravel(), np.repeat(g.piece_material, nodes.shape[1])] = self.spaces.vel.ravel()
+        xy = np.zeros((mesh.n_dof_nodes, 2))
+        xy[mesh.node_dof] = mesh.nodes
+        own = self.material_at(xy)
+        pair = key_pairs[np.arange(mesh.n_dof_nodes), own]
+        missing = pair < 0  # the node's own material has no piece about it: any copy it has
+        pair[missing] = key_pairs[missing].max(axis=1)
+        return pair
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """(n_dof_nodes, 2) each node's own material's velocity (the advected field of an evolution)."""
+        return self.pair_velocity[self._node_pair]
+
+    @property
+    def node_velocity(self) -> np.ndarray:
+        """(n_nodes, 2) at every mesh node."""
+        return self.velocity[self.mesh.node_dof]
+
+    def cell_velocity(self) -> np.ndarray:
+        """(n_cells, n_basis, 2) each cell's nodal velocities (its nodes' own materials')."""
+        return self.velocity[self.mesh.cell_dof_nodes]
+
+    def cell_pressure(self) -> np.ndarray:
+        """(n_cells,) the pressure at each cell's centre, in the cell's largest piece."""
+        g = self.geometry
+        order = np.lexsort((-self.info["piece_area"], g.piece_cell))
+        first = order[np.r_[True, g.piece_cell[order][1:] != g.piece_cell[order][:-1]]]
+        centre = np.zeros((len(first), 2))
+        return self.fields(g.piece_cell[first], centre, g.piece_material[first])[:, 2]
+
+    def nodal_pressure(self):
+        return None
+
+    @cached_property
+    def eta_qp(self) -> np.ndarray:
+        """(n_cells, n_qp) the viscosity of each quadrature point's reconstructed material."""
+        x = self.disc.qp.x
+        return self.viscosity[self.material_at(x.reshape(-1, 2))].reshape(x.shape[:2])
+
+    def stress_qp(self) -> np.ndarray:
+        """(n_cells, n_qp, 2, 2) the raw deviatoric stress at the quadrature points, in their own pieces."""
+        f = self.fields_in_cells(np.arange(self.mesh.n_cells), self.disc.quadrature.points)
+        out = np.empty(f.shape[:2] + (2, 2))
+        out[..., 0, 0], out[..., 1, 1] = f[..., 3], f[..., 4]
+        out[..., 0, 1] = out[..., 1, 0] = f[..., 5]
+        return out
+
     def material_at(self, points) -> np.ndarray:
         """The reconstructed material of each point (the largest score)."""
         return np.asarray(self.scores(np.asarray(points, dtype=float))).argmax(axis=1)
 
-    def fields(self, cells, xi, material=None) -> np.ndarray:
+    def fields(self, cells, xi, material=None, stress=None) -> np.ndarray:
         """(n, 6) ``vx, vy, p, tau_xx, tau_yy, tau_xy`` at reference points ``xi`` (n, 2) of ``cells``.
 
         ``material`` (n,): the piece to evaluate; by default each point's reconstructed material. Where
         the cell holds no piece of it (a sliver the sub-grid did not see), the cell's first piece.
+        ``stress``: a recovered stress (:meth:`recover_nodal`) to interpolate instead of the raw one.
         """
         cells = np.asarray(cells)
         N, G, x, _, _, inv = _basis(self.mesh, cells, xi)
         if material is None:
             material = self.material_at(x)
-        piece = self.geometry.piece_of(cells, material)
-        missing = piece < 0
-        if missing.any():
-            order = np.argsort(self.geometry.piece_cell, kind="stable")
-            idx = np.searchsorted(self.geometry.piece_cell[order], cells[missing])
-            piece[missing] = order[idx]
-        u = self.velocity[self.spaces.vel[piece]]  # (n, nb, 2)
+        piece = self._pieces(cells, material)
+        pairs = self.spaces.vel[piece]
+        u = self.pair_velocity[pairs]  # (n, nb, 2)
         v = np.einsum("nb,nbc->nc", N, u)
-        grad = np.einsum("nbc,nbk->nck", u, G)  # d u_c / d x_k
-        eta = self.viscosity[self.geometry.piece_material[piece]]
         psi, _ = _pressure_values(self.mesh, self.spaces.pressure_space, cells, xi, x, inv)
         p = (psi * self.pressure[self.spaces.pres[piece]]).sum(axis=1)
+        if stress is not None:
+            tau = np.einsum("nb,nbc->nc", N, getattr(stress, "pairs", stress)[pairs])
+            return np.column_stack([v, p, tau])
+        grad = np.einsum("nbc,nbk->nck", u, G)  # d u_c / d x_k
+        eta = self.viscosity[self.geometry.piece_material[piece]]
         txx = 2 * eta * grad[:, 0, 0]
         tyy = 2 * eta * grad[:, 1, 1]
         txy = eta * (grad[:, 0, 1] + grad[:, 1, 0])
         return np.column_stack([v[:, 0], v[:, 1], p, txx, tyy, txy])
+
+    def _pieces(self, cells, material):
+        g = self.geometry
+        piece = g.piece_of(cells, material)
+        missing = piece < 0
+        if missing.any():
+            order = np.argsort(g.piece_cell, kind="stable")
+            piece[missing] = order[np.searchsorted(g.piece_cell[order], cells[missing])]
+        return piece
+
+    def recover_nodal(self) -> "CutStressField":
+        """``tau_xx, tau_yy, tau_xy`` averaged to each (node, material) pair: every piece's own stress at its
+        cell's nodes, weighted by the piece's area (the ``sides`` idea, per material piece)."""
+        g = self.geometry
+        el = self.mesh.element
+        nb = el.n_basis
+        cells = np.repeat(g.piece_cell, nb)
+        xi = np.tile(el.nodes, (g.n_pieces, 1))
+        mats = np.repeat(g.piece_material, nb)
+        f = self.fields(cells, xi, mats)[:, 3:]
+        w = np.repeat(self.info["piece_area"], nb)
+        pairs = self.spaces.vel.ravel()
+        total = np.zeros((self.spaces.n_vel_pairs, 3))
+        np.add.at(total, pairs, f * w[:, None])
+        weight = np.bincount(pairs, weights=w, minlength=self.spaces.n_vel_pairs)
+        values = total / np.maximum(weight, 1e-300)[:, None]
+        mesh = self.mesh
+        at_nodes = self.fields_in_cells(np.arange(mesh.n_cells), el.nodes, values)[..., 3:]
+        return CutStressField(at_nodes, mesh, values)
+
+    def fields_in_cells(self, cells, ref_points, stress=None) -> np.ndarray:
+        """(len(cells), n_pts, 6) the fields at the same reference points of each cell (the error rule's)."""
+        c = np.repeat(np.asarray(cells), len(ref_points))
+        xi = np.tile(ref_points, (len(cells), 1))
+        return self.fields(c, xi, stress=stress).reshape(len(cells), len(ref_points), 6)
+
+    def cell_node_fields(self, stress=None) -> np.ndarray:
+        """(n_cells * n_basis, 6) the fields at each cell's nodes, in that cell (two-valued on interfaces);
+        the pressure ``nan`` (it lives in cells)."""
+        out = self.fields_in_cells(np.arange(self.mesh.n_cells), self.mesh.element.nodes, stress).reshape(-1, 6)
+        out[:, 2] = np.nan
+        return out
+
+
+def interface_points(mesh, geometry: CutGeometry) -> np.ndarray:
+    """(n, 2) the physical points of the geometry's interface quadrature."""
+    if len(geometry.seg_cell) == 0:
+        return np.zeros((0, 2))
+    N = mesh.element.values(geometry.seg_xi)
+    return np.einsum("nb,nbi->ni", N, mesh.cell_coords[geometry.seg_cell])
 
 
 def _faces(mesh, cut):
@@ -297,8 +435,11 @@ def _edge_parts(mesh, cells, side, scores, n_gauss):
     return np.concatenate(out_c), np.concatenate(out_m), xi, np.concatenate(out_w)
 
 
-def _weak_dirichlet(mesh, bcs, g: CutGeometry, spaces: _Spaces, scores, eta_m, pen, h, vdofs):
-    """Nitsche's terms for the boundary conditions on the sides of cut cells (each material on its part)."""
+def _weak_dirichlet(mesh, bcs, g: CutGeometry, spaces: _Spaces, scores, eta_m, pen, area, vdofs):
+    """Nitsche's terms for the boundary conditions on the sides of cut cells (each material on its part).
+
+    The penalty of a piece is ``penalty eta |side part| / |piece|``, the bound of its trace inequality, so
+    that a small piece on the side stays coercive as on the interface."""
     nv, npr = 2 * spaces.n_vel_pairs, spaces.n_pres
     A, B = _Triplets(), _Triplets()
     rhs = np.zeros(nv + npr)
@@ -328,7 +469,8 @@ def _weak_dirichlet(mesh, bcs, g: CutGeometry, spaces: _Spaces, scores, eta_m, p
         Nc[:, :, comp] = N
         Nc = Nc.reshape(len(c), 2 * nb)
         Tc = _traction(G, n, eta)[:, comp, :]
-        lam = pen * eta / h
+        length = np.bincount(piece, weights=ds, minlength=g.n_pieces)
+        lam = pen * eta * length[piece] / area[piece]
         K = (-np.einsum("ni,nj->nij", Nc, Tc) - np.einsum("ni,nj->nij", Tc, Nc)
              + lam[:, None, None] * np.einsum("ni,nj->nij", Nc, Nc)) * ds[:, None, None]
         dofs = vdofs[piece]
@@ -344,9 +486,184 @@ def _weak_dirichlet(mesh, bcs, g: CutGeometry, spaces: _Spaces, scores, eta_m, p
     return A.matrix((nv, nv)), B.matrix((npr, nv)), rhs
 
 
+def _ghost_penalties(mesh, disc, g: CutGeometry, spaces: _Spaces, vdofs, eta_m, gu, gp, h, A: _Triplets,
+                     C: _Triplets):
+    """The patch ghost penalties: on each pair of neighbouring cells, one of them cut, that both hold material
+    ``m``, each cell's polynomial against its neighbour's continued over it,
+    ``gamma_u eta_m / h^2 int (u_1 - E u_2)^2`` and ``gamma_p / eta_m int (p_1 - E p_2)^2`` over both cells
+    (``E``: the same polynomial, continued). They vanish for a field that is one polynomial over the pair,
+    and hold every derivative of a piece that its own material barely touches (Preuss 2018; Lehrenfeld and
+    Olshanskii 2019)."""
+    el = mesh.element
+    xi = disc.quadrature.points
+    q1 = lagrange_element(1)
+    for pairs, kind in _faces(mesh, g.cut):
+        if len(pairs) == 0:
+            continue
+        shift = np.array([2.0, 0.0]) if kind == 0 else np.array([0.0, 2.0])
+        for m in range(g.n_materials):
+            p1 = g.piece_of(pairs[:, 0], np.full(len(pairs), m))
+            p2 = g.piece_of(pairs[:, 1], np.full(len(pairs), m))
+            ok = (p1 >= 0) & (p2 >= 0)
+            if not ok.any():
+                continue
+            c1, c2, p1, p2 = pairs[ok, 0], pairs[ok, 1], p1[ok], p2[ok]
+            eta = eta_m[m]
+            vd = np.concatenate([vdofs[p1], vdofs[p2]], axis=1)
+            pd = np.concatenate([spaces.pres[p1], spaces.pres[p2]], axis=1)
+            K = 0.0
+            Cl = 0.0
+            # over cell 1 (cell 2's polynomial continued back by the shift), then over cell 2
+            for own, other, sign in ((c1, c2, -1.0), (c2, c1, 1.0)):
+                xo = xi + sign * shift  # the same points in the other cell's reference coordinates
+                Na, Nb = el.values(xi), el.values(xo)
+                first = sign < 0
+                N1, N2 = (Na, Nb) if first else (Nb, Na)  # the basis of cell 1's piece, of cell 2's
+                nb = el.n_basis
+                D = np.zeros((len(xi), 2, 2, nb, 2))
+                for c in range(2):
+                    D[:, c, 0, :, c] = N1
+                    D[:, c, 1, :, c] = -N2
+                D = D.reshape(len(xi), 2, 4 * nb)
+                per_point = np.einsum("qci,qcj->qij", D, D).reshape(len(xi), -1)
+                dV = disc.qp.dV[own]
+                K = K + (dV @ per_point).reshape(len(own), 4 * nb, 4 * nb) * (gu * eta / h**2)
+                x = disc.qp.x[own]
+                if spaces.pressure_space == "Q1":
+                    Pa, Pb = q1.values(xi), q1.values(xo)
+                    P1, P2 = (Pa, Pb) if first else (Pb, Pa)
+                    Pj = np.broadcast_to(np.concatenate([P1, -P2], axis=1), (len(own),) + (len(xi), 8))
+                else:
+                    cells1, cells2 = (own, other) if first else (other, own)
+                    P1 = pressure_basis(mesh, x, cells1)
+                    P2 = pressure_basis(mesh, x, cells2)
+                    Pj = np.concatenate([np.broadcast_to(P1, P2.shape), -P2], axis=2)
+                Cl = Cl + np.einsum("nqk,nql,nq->nkl", Pj, Pj, dV) * (gp / eta)
+            A.add(vd, vd, K)
+            C.add(pd, pd, Cl)
+
+
+def _solve_direct(Am, Bm, Cm, Mm, rhs, x_all, fixed, mean, border, solver):
+    """The saddle point factorised whole (symmetric indefinite), its pressure block regularised by a tiny
+    multiple of the pressure mass, refined against the unregularised system; the pressure's mean, where the
+    boundaries leave it free, fixed by a multiplier, which also takes up the small net inflow that
+    interpolated boundary velocities leave (a residual that could not vanish otherwise)."""
+    nv, npr = Am.shape[0], Cm.shape[0]
+    if border:
+        col = sp.csr_matrix(np.r_[np.zeros(nv), mean][:, None])
+        K0 = sp.bmat([[sp.bmat([[Am, Bm.T], [Bm, -Cm]]), col], [col.T, None]], format="csr")
+        x_all = np.r_[x_all, 0.0]
+        rhs = np.r_[rhs, 0.0]
+    else:
+        K0 = sp.bmat([[Am, Bm.T], [Bm, -Cm]], format="csr")
+    free = np.concatenate([~fixed, np.ones(npr + border, dtype=bool)])
+    b = rhs - K0 @ x_all
+    Kff = K0[free][:, free]
+    # (the multiplier's diagonal must be stored for PARDISO: a value far below any other)
+    regm = sp.block_diag([sp.csr_matrix((nv, nv)), -_REGULARISATION * Mm]
+                         + ([sp.csr_matrix([[-1e-300]])] if border else []), format="csr")
+    d = np.abs(Kff.diagonal())
+    s = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
+    S = sp.diags(s)
+    Ks = (S @ (Kff + regm[free][:, free]) @ S).tocsr()
+    Kfs = (S @ Kff @ S).tocsr()
+    bs = s * b[free]
+    upper = sp.triu(Ks, format="csr")
+    upper.sort_indices()
+    fac = factorize(upper, solver, upper=True, indefinite=True)
+    try:
+        y = fac.solve(bs)
+        bnorm = max(np.linalg.norm(bs), 1e-300)
+        res = np.linalg.norm(bs - Kfs @ y) / bnorm
+        it = 0
+        while res > 1e-13 and it < _REFINEMENTS:
+            y += fac.solve(bs - Kfs @ y)
+            new = np.linalg.norm(bs - Kfs @ y) / bnorm
+            it += 1
+            if new > 0.5 * res:
+                res = new
+                break
+            res = new
+    finally:
+        fac.release()
+    x_all[free] = s * y
+    return x_all[:nv + npr], res, it
+
+
+#: The augmented Lagrangian's weight: the pressure block of the preconditioner is ``W / r + C``.
+_AUGMENTATION = 1e4
+_GMRES_ITERATIONS = 200
+
+
+def _solve_augmented(Am, Bm, Cm, Mm, rhs, x_all, fixed, total, const, spaces, solver, cell_mass):
+    """GMRES on the saddle point, preconditioned by its augmented-Lagrangian block factorisation.
+
+    With ``D = W / r + C_piece`` (the ``1 / eta``-weighted pressure mass over ``r``, and the ghost penalty's
+    block of each piece) block diagonal, the preconditioner ``[[A, B^T], [B, -D]]`` is inverted exactly
+    through one Cholesky factorisation of ``A + B^T D^-1 B`` (symmetric positive definite, of the velocity's
+    pattern); the ghost penalty's coupling between pieces and the ``W / r`` left are what GMRES iterates on.
+    Where the boundaries leave the pressure's constant free, the small net inflow of interpolated boundary
+    velocities is taken off the continuity equation's data (spread as the constant's own mass), so that
+    the system is consistent, and the solution's constant is fixed afterwards.
+    """
+    import scipy.sparse.linalg as spla
+
+    nv = Am.shape[0]
+    fu = np.flatnonzero(~fixed)
+    bu = rhs[:nv] - Am @ x_all[:nv]
+    bp = rhs[nv:] - Bm @ x_all[:nv]
+    bu = bu[fu]
+    A = Am[fu][:, fu].tocsr()
+    B = Bm[:, fu].tocsr()
+    if const is not None:
+        bp = bp - total * (const @ bp) / (const @ total)
+    # the per-piece blocks of W / r + C
+    P = spaces.pres  # (n_pieces, n_p)
+    k = P.shape[1]
+    D = (Mm / _AUGMENTATION + Cm).tocsr()
+    rows = np.repeat(P, k, axis=1).ravel()
+    cols = np.tile(P, (1, k)).ravel()
+    blocks = np.asarray(D[rows, cols]).reshape(len(P), k, k)
+    # a floor under each block, a millionth of a whole cell's W / r, keeps D^-1 (and so A + B^T D^-1 B)
+    # well-conditioned where a sliver's 1, x, y are nearly dependent; D only preconditions
+    blocks += np.eye(k)[None] * (1e-6 * cell_mass / _AUGMENTATION)[:, None, None]
+    inv = np.linalg.inv(blocks)
+    Dinv = sp.csr_matrix((inv.ravel(), (rows, cols)), shape=D.shape)
+    Ar = (A + B.T @ Dinv @ B).tocsr()
+    upper = sp.triu(Ar, format="csr")
+    upper.sort_indices()
+    fac = factorize(upper, solver, upper=True)
+    K = sp.bmat([[A, B.T], [B, -Cm]], format="csr")
+    n_u = len(fu)
+
+    def prec(r):
+        ru, rp = r[:n_u], r[n_u:]
+        u = fac.solve(ru + B.T @ (Dinv @ rp))
+        return np.concatenate([u, Dinv @ (B @ u - rp)])
+
+    b = np.concatenate([bu, bp])
+    bnorm = max(np.linalg.norm(b), 1e-300)
+    M = spla.LinearOperator(K.shape, matvec=prec, dtype=float)
+    count = [0]
+
+    def tick(_):
+        count[0] += 1
+
+    try:
+        y, _ = spla.gmres(K, b, M=M, rtol=1e-12, atol=0.0, restart=_GMRES_ITERATIONS, maxiter=1,
+                          callback=tick, callback_type="pr_norm")
+        res = np.linalg.norm(b - K @ y) / bnorm
+    finally:
+        fac.release()
+    out = x_all.copy()
+    out[fu] = y[:n_u]
+    out[nv:] = y[n_u:]
+    return out, res, count[0]
+
+
 def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = None, penalty: float | None = None,
               gamma_u: float | None = None, gamma_p: float | None = None, solver: str = "auto",
-              quadrature: int | None = None) -> CutSolution:
+              disc=None) -> CutSolution:
     """Solve ``problem`` with the cut finite element method on its unmoved mesh (module docstring).
 
     Parameters
@@ -360,7 +677,10 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     element : str, optional
         ``"Q1"``, ``"Q2"`` or ``"Q2-Q1"`` (default: the model's, else the mesh's).
     penalty, gamma_u, gamma_p : float, optional
-        Nitsche's penalty and the ghost penalties' weights (:data:`CUT_DEFAULTS`).
+        Nitsche's penalty (times the degree squared: the inverse inequality's constant grows so) and the
+        ghost penalties' weights (:data:`CUT_DEFAULTS`).
+    disc : Discretisation, optional
+        The mesh's discretisation with that element pair (whole cells use its quadrature and kernels).
 
     Raises
     ------
@@ -377,10 +697,16 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     eta_m = np.asarray(problem.material_viscosity, dtype=float)
     if len(eta_m) < geometry.n_materials:
         raise ValueError(f"the geometry has {geometry.n_materials} materials, the model {len(eta_m)}")
-    pen = CUT_DEFAULTS["penalty"] if penalty is None else float(penalty)
+    pen = (CUT_DEFAULTS["penalty"] if penalty is None else float(penalty)) * mesh.degree**2
     gu = CUT_DEFAULTS["gamma_u"] if gamma_u is None else float(gamma_u)
     gp = CUT_DEFAULTS["gamma_p"] if gamma_p is None else float(gamma_p)
     pair = pair_name(element or problem.element, mesh.degree)
+    if disc is None:
+        disc = discretise(mesh, element=pair)
+    elif disc.element_name != pair or (disc.mesh is not mesh and not (
+            disc.mesh.shape == mesh.shape and disc.mesh.degree == mesh.degree
+            and np.array_equal(disc.mesh.nodes, mesh.nodes))):
+        raise ValueError(f"the discretisation given is not the model's mesh with element {pair!r}")
     spaces = _spaces(mesh, geometry, pair)
     g = geometry
     nb = mesh.element.n_basis
@@ -388,44 +714,56 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     npr = spaces.n_pres
     h = max(mesh.cell_size)
 
-    # volume points: whole cells on the mesh's Gauss rule, cut pieces on their sub-triangles
-    rule = gauss_legendre(quadrature or DEFAULT_QUADRATURE[mesh.degree])
+    # whole cells: the mesh's own cell kernels, with their material's viscosity
     whole = np.nonzero(~g.cut)[0]
     whole_piece = np.arange(len(whole))  # whole cells are the first pieces, in cell order
-    nq = len(rule.weights)
-    pt_piece = np.concatenate([np.repeat(whole_piece, nq), g.vol_piece])
-    pt_xi = np.concatenate([np.tile(rule.points, (len(whole), 1)), g.vol_xi])
-    pt_w = np.concatenate([np.tile(rule.weights, len(whole)), g.vol_w])
-    order = np.argsort(pt_piece, kind="stable")
-    pt_piece, pt_xi, pt_w = pt_piece[order], pt_xi[order], pt_w[order]
-    pt_cell = g.piece_cell[pt_piece]
-    N, G, x, _, det, inv = _basis(mesh, pt_cell, pt_xi)
-    dV = pt_w * det
-    eta_pt = eta_m[g.piece_material[pt_piece]]
-    area = np.bincount(pt_piece, weights=dV, minlength=g.n_pieces)
-
-    A = _Triplets()
-    B = _Triplets()
-    C = _Triplets()
     vdofs = _vector_dofs(spaces.vel)  # (n_pieces, 2 nb)
-    pieces, K = _reduce(pt_piece, _viscous(G, dV * eta_pt), g.n_pieces)
-    A.add(vdofs[pieces], vdofs[pieces], K)
-    psi, _ = _pressure_values(mesh, spaces.pressure_space, pt_cell, pt_xi, x, inv)
-    div = -np.einsum("nk,njb->nkjb", psi, G).reshape(len(pt_piece), psi.shape[1], 2 * nb) * dV[:, None, None]
-    pieces, Bl = _reduce(pt_piece, div, g.n_pieces)
-    B.add(spaces.pres[pieces], vdofs[pieces], Bl)
-    mass = np.einsum("nk,nl->nkl", psi, psi) * (dV / eta_pt)[:, None, None]
-    pieces, Ml = _reduce(pt_piece, mass, g.n_pieces)
-    Mreg = _Triplets()
-    Mreg.add(spaces.pres[pieces], spaces.pres[pieces], Ml)
+    A, B, C, Mreg = _Triplets(), _Triplets(), _Triplets(), _Triplets()
     rhs = np.zeros(nv + npr)
+    eta_cell = eta_m[np.maximum(g.whole_material, 0)]
+    eta_qp = np.broadcast_to(eta_cell[:, None], (mesh.n_cells, disc.n_qp))
+    A.add(vdofs[whole_piece], vdofs[whole_piece], viscous_local(disc, eta_qp)[whole])
+    B.add(spaces.pres[whole_piece], vdofs[whole_piece], divergence_local(disc)[whole])
+    Mreg.add(spaces.pres[whole_piece], spaces.pres[whole_piece],
+             pressure_mass_local(disc)[whole] / eta_cell[whole][:, None, None])
+    area = np.zeros(g.n_pieces)
+    area[whole_piece] = disc.qp.dV[whole].sum(axis=1)
+    total = np.zeros(npr)  # int psi per pressure unknown (the pressure's mean)
+    np.add.at(total, spaces.pres[whole_piece].ravel(),
+              (disc.qp.dV[whole][:, :, None] * disc.psi_qp[whole]).sum(axis=1).ravel())
     if problem.body_force is not None:
         if problem.material_density is not None and problem.gravity is not None:
-            f = problem.material_density[g.piece_material[pt_piece]][:, None] * np.asarray(problem.gravity)[None]
+            f_qp = np.broadcast_to((problem.material_density[np.maximum(g.whole_material, 0)][:, None]
+                                    * np.asarray(problem.gravity)[None])[:, None, :], (mesh.n_cells, disc.n_qp, 2))
         else:
-            f = problem.body_force(x)
-        loc = (N[:, :, None] * f[:, None, :]).reshape(len(pt_piece), 2 * nb) * dV[:, None]
-        np.add.at(rhs, vdofs[pt_piece].ravel(), loc.ravel())
+            f_qp = problem.body_force(disc.qp.x.reshape(-1, 2)).reshape(mesh.n_cells, disc.n_qp, 2)
+        np.add.at(rhs, vdofs[whole_piece].ravel(), load_local(disc, np.ascontiguousarray(f_qp))[whole].ravel())
+
+    # cut pieces: their sub-triangles' points
+    if len(g.vol_piece):
+        order = np.argsort(g.vol_piece, kind="stable")
+        pt_piece, pt_xi, pt_w = g.vol_piece[order], g.vol_xi[order], g.vol_w[order]
+        pt_cell = g.piece_cell[pt_piece]
+        N, G, x, _, det, inv = _basis(mesh, pt_cell, pt_xi)
+        dV = pt_w * det
+        eta_pt = eta_m[g.piece_material[pt_piece]]
+        area += np.bincount(pt_piece, weights=dV, minlength=g.n_pieces)
+        pieces, K = _reduce(pt_piece, _viscous(G, dV * eta_pt), g.n_pieces)
+        A.add(vdofs[pieces], vdofs[pieces], K)
+        psi, _ = _pressure_values(mesh, spaces.pressure_space, pt_cell, pt_xi, x, inv)
+        div = -np.einsum("nk,njb->nkjb", psi, G).reshape(len(pt_piece), psi.shape[1], 2 * nb) * dV[:, None, None]
+        pieces, Bl = _reduce(pt_piece, div, g.n_pieces)
+        B.add(spaces.pres[pieces], vdofs[pieces], Bl)
+        pieces, Ml = _reduce(pt_piece, np.einsum("nk,nl->nkl", psi, psi) * (dV / eta_pt)[:, None, None], g.n_pieces)
+        Mreg.add(spaces.pres[pieces], spaces.pres[pieces], Ml)
+        np.add.at(total, spaces.pres[pt_piece].ravel(), (psi * dV[:, None]).ravel())
+        if problem.body_force is not None:
+            if problem.material_density is not None and problem.gravity is not None:
+                f = problem.material_density[g.piece_material[pt_piece]][:, None] * np.asarray(problem.gravity)[None]
+            else:
+                f = problem.body_force(x)
+            loc = (N[:, :, None] * f[:, None, :]).reshape(len(pt_piece), 2 * nb) * dV[:, None]
+            np.add.at(rhs, vdofs[pt_piece].ravel(), loc.ravel())
 
     # Nitsche on the interface segments
     if len(g.seg_cell):
@@ -458,54 +796,8 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         pd = np.concatenate([spaces.pres[pa], spaces.pres[pb]], axis=1)
         B.add(pd, dofs, Bn)
 
-    # ghost penalties on the faces beside cut cells, per material both cells hold
-    s1, w1 = np.polynomial.legendre.leggauss(mesh.degree + 2)
-    for pairs, kind in _faces(mesh, g.cut):
-        if len(pairs) == 0:
-            continue
-        for m in range(g.n_materials):
-            p1 = g.piece_of(pairs[:, 0], np.full(len(pairs), m))
-            p2 = g.piece_of(pairs[:, 1], np.full(len(pairs), m))
-            ok = (p1 >= 0) & (p2 >= 0)
-            if not ok.any():
-                continue
-            c1, c2, p1, p2 = pairs[ok, 0], pairs[ok, 1], p1[ok], p2[ok]
-            nf = len(c1)
-            tq = np.tile(s1, nf)
-            wq = np.tile(w1, nf)
-            ones = np.ones_like(tq)
-            xi1 = np.column_stack([ones, tq]) if kind == 0 else np.column_stack([tq, ones])
-            xi2 = np.column_stack([-ones, tq]) if kind == 0 else np.column_stack([tq, -ones])
-            r1, r2 = np.repeat(c1, len(s1)), np.repeat(c2, len(s1))
-            q1, q2 = np.repeat(p1, len(s1)), np.repeat(p2, len(s1))
-            N1, G1, x1, J1, _, inv1 = _basis(mesh, r1, xi1)
-            N2, G2, x2, _, _, inv2 = _basis(mesh, r2, xi2)
-            tang = J1[:, :, 1] if kind == 0 else J1[:, :, 0]
-            ds = np.hypot(tang[:, 0], tang[:, 1]) * wq
-            nrm = (np.column_stack([tang[:, 1], -tang[:, 0]]) if kind == 0
-                   else np.column_stack([-tang[:, 1], tang[:, 0]])) / (ds / wq)[:, None]
-            eta = eta_m[m]
-            # velocity: [d_n u]
-            Gn1 = np.einsum("nja,na->nj", G1, nrm)
-            Gn2 = np.einsum("nja,na->nj", G2, nrm)
-            D = np.zeros((len(tq), 2, 2, nb, 2))
-            for c in range(2):
-                D[:, c, 0, :, c] = Gn1
-                D[:, c, 1, :, c] = -Gn2
-            D = D.reshape(len(tq), 2, 4 * nb)
-            Kg = np.einsum("nci,ncj->nij", D, D) * (gu * eta * h * ds)[:, None, None]
-            dofs = np.concatenate([vdofs[q1], vdofs[q2]], axis=1)
-            A.add(dofs, dofs, Kg)
-            # pressure: [p] (discontinuous spaces) and [d_n p]
-            ps1, gp1 = _pressure_values(mesh, spaces.pressure_space, r1, xi1, x1, inv1)
-            ps2, gp2 = _pressure_values(mesh, spaces.pressure_space, r2, xi2, x2, inv2)
-            P = np.concatenate([ps1, -ps2], axis=1)
-            Pn = np.concatenate([np.einsum("nka,na->nk", gp1, nrm), -np.einsum("nka,na->nk", gp2, nrm)], axis=1)
-            Cl = np.einsum("nk,nl->nkl", Pn, Pn) * (gp * h**3 / eta * ds)[:, None, None]
-            if spaces.pressure_space != "Q1":
-                Cl += np.einsum("nk,nl->nkl", P, P) * (gp * h / eta * ds)[:, None, None]
-            pd = np.concatenate([spaces.pres[q1], spaces.pres[q2]], axis=1)
-            C.add(pd, pd, Cl)
+    # ghost penalties across the faces beside cut cells, per material both cells hold
+    _ghost_penalties(mesh, disc, g, spaces, vdofs, eta_m, gu, gp, h, A, C)
 
     Am = A.matrix((nv, nv))
     Bm = B.matrix((npr, nv))
@@ -524,68 +816,31 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     in_whole[spaces.vel[whole_piece].ravel()] = True
     value = node_value[(2 * pair_node[:, None] + np.arange(2)[None]).ravel()]
     fixed = np.isfinite(value) & np.repeat(in_whole, 2)
-    Ab, Bb, rhs_b = _weak_dirichlet(mesh, problem.bcs, g, spaces, scores, eta_m, pen, h, vdofs)
+    Ab, Bb, rhs_b = _weak_dirichlet(mesh, problem.bcs, g, spaces, scores, eta_m, pen, area, vdofs)
     Am = Am + Ab
     Bm = Bm + Bb
     rhs += rhs_b
     x_all = np.zeros(nv + npr)
     x_all[:nv][fixed] = value[fixed]
-    # the pressure's mean, where the boundaries leave it free, by a multiplier: it also takes up the small
-    # net inflow that interpolated boundary velocities leave, instead of a residual that cannot vanish
-    total = np.zeros(npr)
-    np.add.at(total, spaces.pres[pt_piece].ravel(), (psi * dV[:, None]).ravel())
-    border = bool(problem.normalise_pressure)
-    if border:
-        col = sp.csr_matrix(np.r_[np.zeros(nv), total / area.sum()][:, None])
-        K0 = sp.bmat([[sp.bmat([[Am, Bm.T], [Bm, -Cm]]), col], [col.T, None]], format="csr")
-        x_all = np.r_[x_all, 0.0]
-        rhs = np.r_[rhs, 0.0]
+    const = np.ones(npr)  # the constant pressure's coefficients: every one, or the first of 1, x, y
+    if spaces.pressure_space == "dPc1":
+        const[:] = 0.0
+        const[spaces.pres[:, 0]] = 1.0
+    if spaces.pressure_space == "Q1":
+        x_all, res, it = _solve_direct(Am, Bm, Cm, Mm, rhs, x_all, fixed, total / area.sum(),
+                                       bool(problem.normalise_pressure), solver)
     else:
-        K0 = sp.bmat([[Am, Bm.T], [Bm, -Cm]], format="csr")
-    free = np.concatenate([~fixed, np.ones(npr + border, dtype=bool)])
-    b = rhs - K0 @ x_all
-    Kff = K0[free][:, free]
-    # (the multiplier's diagonal must be stored for PARDISO: a value far below any other)
-    regm = sp.block_diag([sp.csr_matrix((nv, nv)), -_REGULARISATION * Mm]
-                         + ([sp.csr_matrix([[-1e-300]])] if border else []), format="csr")
-    reg = regm[free][:, free]
-    d = np.abs(Kff.diagonal())
-    d = np.where(d > 0, d, 1.0)
-    s = 1.0 / np.sqrt(d)
-    S = sp.diags(s)
-    Ks = (S @ (Kff + reg) @ S).tocsr()
-    Kfs = (S @ Kff @ S).tocsr()
-    bs = s * b[free]
-    upper = sp.triu(Ks, format="csr")
-    upper.sort_indices()
-    fac = factorize(upper, solver, upper=True, indefinite=True, one_off=True)
-    y = fac.solve(bs)
-    bnorm = max(np.linalg.norm(bs), 1e-300)
-    res = np.linalg.norm(bs - Kfs @ y) / bnorm
-    it = 0
-    while res > 1e-13 and it < _REFINEMENTS:
-        y += fac.solve(bs - Kfs @ y)
-        new = np.linalg.norm(bs - Kfs @ y) / bnorm
-        it += 1
-        if new > 0.5 * res:
-            res = new
-            break
-        res = new
-    fac.release()
+        x_all, res, it = _solve_augmented(Am, Bm, Cm, Mm, rhs, x_all, fixed, total,
+                                          const if problem.normalise_pressure else None, spaces, solver,
+                                          disc.qp.dV.sum(axis=1)[g.piece_cell] / eta_m[g.piece_material])
     if not res <= _RESIDUAL_TOL:
-        raise SolveNotConvergedError(f"the cut solve's relative residual is {res:.3g} after {it} refinement(s), above "
+        raise SolveNotConvergedError(f"the cut solve's relative residual is {res:.3g} after {it} iteration(s), above "
                                      f"{_RESIDUAL_TOL:g}", div_residual=float(res), iterations=it)
-    x_all[free] = s * y
     vel = x_all[:nv].reshape(-1, 2)
     pres = x_all[nv:nv + npr]
     if problem.normalise_pressure:
-        # the constant's coefficients: every one where the basis sums to one, the first of 1, x, y
-        const = np.ones(npr)
-        if spaces.pressure_space == "dPc1":
-            const[:] = 0.0
-            const[spaces.pres[:, 0]] = 1.0
         pres = pres - const * (total @ pres) / area.sum()
     t2 = time.perf_counter()
-    info = {"element": pair, "pieces": int(g.n_pieces), "cut_cells": int(g.cut.sum()), "velocity_unknowns": int(nv),
-            "pressure_unknowns": int(npr), "residual": float(res), "refinements": it}
-    return CutSolution(mesh, g, eta_m, spaces, vel, pres, scores, {"assemble": t1 - t0, "solve": t2 - t1}, info)
+    info = {"piece_area": area, "element": pair, "pieces": int(g.n_pieces), "cut_cells": int(g.cut.sum()),
+            "velocity_unknowns": int(nv), "pressure_unknowns": int(npr), "residual": float(res), "iterations": it}
+    return CutSolution(disc, g, eta_m, spaces, vel, pres, scores, {"assemble": t1 - t0, "solve": t2 - t1}, info)

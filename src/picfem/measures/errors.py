@@ -97,6 +97,10 @@ def numerical_fields(sol: StokesSolution, stress: StressField | None, cells: np.
     xy : (n, n_pts, 2) ndarray
     values : (n, n_pts, 6) ndarray
     """
+    if hasattr(sol, "fields_in_cells"):  # a cut solution: its pieces' fields, each point in its own material
+        if cv is None:
+            cv = cell_values(sol.mesh.cell_coords[cells], sol.mesh.element, ref_points, gradients=False)
+        return cv, sol.fields_in_cells(cells, ref_points, stress)
     disc = sol.disc
     mesh = disc.mesh
     if cv is None or (stress is None and cv.dN is None):
@@ -230,9 +234,11 @@ class ErrorEvaluator:
             every cell, mixed or not.
         """
         mesh = self.mesh
-        if sol.disc.mesh.n_cells != mesh.n_cells:
+        cut = hasattr(sol, "fields_in_cells")
+        if (sol.mesh if cut else sol.disc.mesh).n_cells != mesh.n_cells:
             raise ValueError("the solution lives on another mesh than this error rule")
-        stress = StressField.of(stress, sol.disc.mesh)
+        if not cut:
+            stress = StressField.of(stress, sol.disc.mesh)
         err2 = np.zeros(6)
         ana2 = np.zeros(6)
         emax = np.zeros(6)
@@ -268,8 +274,13 @@ class ErrorEvaluator:
 
         # nodes: velocity and recovered stress (pressure lives in cells); cell by cell where measured per side
         # or where the stress is two-valued
-        per_cell = self.cell_region is not None or (stress is not None and stress.two_valued)
-        if per_cell:
+        per_cell = cut or self.cell_region is not None or (stress is not None and stress.two_valued)
+        if cut:
+            if self._ana_cell_nodes is None:
+                self._ana_cell_nodes = self._exact_at(np.arange(mesh.n_cells), mesh.cell_coords)
+            ana_n = self._ana_cell_nodes
+            num_n = sol.cell_node_fields(stress)
+        elif per_cell:
             if self._ana_cell_nodes is None:
                 self._ana_cell_nodes = self._exact_at(np.arange(mesh.n_cells), mesh.cell_coords)
             ana_n = self._ana_cell_nodes

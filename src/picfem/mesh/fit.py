@@ -114,7 +114,15 @@ def material_level_set(mesh: Mesh, positions: np.ndarray, material: np.ndarray, 
         particles): the share is then one of area, not of particle count,
         which a mesh that packs particles unevenly (a distorted one) would bias.
     """
-    from scipy.ndimage import gaussian_filter, map_coordinates
+    return grid_interpolant(mesh, share_grid(mesh, positions, material, materials[1], sigma=sigma, weights=weights)
+                            - 0.5)
+
+
+def share_grid(mesh: Mesh, positions: np.ndarray, material: np.ndarray, which: int, *, sigma: float | None = None,
+               weights: np.ndarray | None = None) -> np.ndarray:
+    """(ny, nx) the smoothed share of material ``which`` in each bin of the mesh's regular grid of the box
+    (see :func:`material_level_set`, whose field this is before the 0.5 is taken off)."""
+    from scipy.ndimage import gaussian_filter
 
     nx, ny = mesh.shape
     xmin, xmax, ymin, ymax = mesh.bounds
@@ -125,15 +133,24 @@ def material_level_set(mesh: Mesh, positions: np.ndarray, material: np.ndarray, 
     b = bj * nx + bi
     w = np.ones(len(b)) if weights is None else np.asarray(weights, dtype=float)
     counts = np.bincount(b, weights=w, minlength=nx * ny)
-    ones = np.bincount(b, weights=w * (material == materials[1]), minlength=nx * ny)
+    ones = np.bincount(b, weights=w * (material == which), minlength=nx * ny)
     modes = ("nearest", "wrap" if mesh.periodic_x else "nearest")  # axes (y, x)
     share = gaussian_filter(ones.reshape(ny, nx), sigma, mode=modes, truncate=3.0)
     weight = gaussian_filter(counts.reshape(ny, nx), sigma, mode=modes, truncate=3.0)
-    field = share / np.maximum(weight, 1e-300) - 0.5
+    return share / np.maximum(weight, 1e-300)
+
+
+def grid_interpolant(mesh: Mesh, field: np.ndarray):
+    """``f(points)`` (n,): the bilinear interpolant of a field on the bin centres of :func:`share_grid`."""
+    from scipy.ndimage import map_coordinates
+
+    nx, ny = mesh.shape
+    xmin, xmax, ymin, ymax = mesh.bounds
+    dx, dy = (xmax - xmin) / nx, (ymax - ymin) / ny
     if mesh.periodic_x:
         field = np.concatenate([field[:, -1:], field, field[:, :1]], axis=1)
 
-    def phi(points):
+    def f(points):
         points = np.asarray(points, dtype=float)
         if len(points) == 0:
             return np.zeros(0)
@@ -141,7 +158,7 @@ def material_level_set(mesh: Mesh, positions: np.ndarray, material: np.ndarray, 
         fj = (points[:, 1] - ymin) / dy - 0.5
         return map_coordinates(field, [fj, fi], order=1, mode="nearest")
 
-    return phi
+    return f
 
 
 def _bisect(phi, a, b, fa):

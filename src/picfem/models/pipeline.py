@@ -25,7 +25,10 @@ from ..viscosity import project_viscosity, resolve_scheme
 from ..viscosity.averaging import average_viscosity
 from .base import Problem
 
-__all__ = ["Pipeline", "Placement", "Solved", "check_names", "pressure_normalisation_for"]
+__all__ = ["Pipeline", "Placement", "Solved", "check_names", "pressure_normalisation_for", "CUT_RECOVERIES"]
+
+#: The recoveries of the Cut scheme's stress: raw, or averaged to each (node, material) pair.
+CUT_RECOVERIES = ("none", "nodal", "sides")
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +47,12 @@ def check_names(viscosity: str, recovery: str = "nodal", averaging: str = "none"
     spec, _ = resolve_scheme(viscosity)
     if recovery not in recovery_names():
         raise ValueError(f"unknown recovery {recovery!r}; expected one of {recovery_names()}")
+    if spec.cut and recovery not in CUT_RECOVERIES:
+        raise ValueError(f"the Cut scheme recovers its stress per material piece: recovery {recovery!r} does not "
+                         f"apply; expected one of {list(CUT_RECOVERIES)} (nodal and sides are one: averaging "
+                         "to each node's copy of each material)")
+    if spec.cut and averaging != "none":
+        raise ValueError(f"the Cut scheme takes each piece's own viscosity: averaging {averaging!r} does not apply")
     if averaging not in AVERAGING:
         raise ValueError(f"unknown averaging {averaging!r}; expected one of {list(AVERAGING)}")
     return spec
@@ -97,6 +106,8 @@ class Placement:
     fallback : str or None
         Why ``Fitted`` ran ``Direct`` on the unmoved mesh instead (one material, a fit that failed or moved
         no node); ``None`` where the scheme asked for is what ran.
+    cut : CutPlacement or None
+        The ``Cut`` scheme's pieces (:func:`picfem.cut.scheme.place_cut`), on the unmoved mesh.
     """
 
     problem: Problem
@@ -104,6 +115,7 @@ class Placement:
     swarm: object
     fit: object = None
     fallback: str | None = None
+    cut: object = None
 
     def error_evaluator(self, ctx):
         """A callable building the error rule of the mesh solved on (``None`` without an exact solution).
@@ -138,7 +150,11 @@ def interface_error(placement: Placement) -> dict | None:
     or an exact solution with an interface.
     """
     fit, problem = placement.fit, placement.problem
-    if fit is None or problem.exact is None or not getattr(problem.exact, "has_regions", False):
+    if problem.exact is None or not getattr(problem.exact, "has_regions", False):
+        return None
+    if placement.cut is not None:
+        return _cut_interface_error(placement)
+    if fit is None:
         return None
     mesh = fit.mesh
     nx, ny = mesh.shape
@@ -160,6 +176,20 @@ def interface_error(placement: Placement) -> dict | None:
     pts = np.concatenate([a, b, 0.5 * (a + b)])
     xmin, xmax, ymin, ymax = mesh.bounds
     cell = max((xmax - xmin) / nx, (ymax - ymin) / ny)
+    d = problem.exact.interface_distance(pts) / cell
+    return {"max_cells": float(d.max()), "rms_cells": float(np.sqrt(np.mean(d**2)))}
+
+
+def _cut_interface_error(placement) -> dict | None:
+    """:func:`interface_error` of a cut run: its interface segments' quadrature points, against the exact one."""
+    from ..cut.solve import interface_points
+
+    mesh, problem = placement.problem.mesh, placement.problem
+    pts = interface_points(mesh, placement.cut.geometry)
+    if len(pts) == 0:
+        return None
+    xmin, xmax, ymin, ymax = mesh.bounds
+    cell = max((xmax - xmin) / mesh.shape[0], (ymax - ymin) / mesh.shape[1])
     d = problem.exact.interface_distance(pts) / cell
     return {"max_cells": float(d.max()), "rms_cells": float(np.sqrt(np.mean(d**2)))}
 
@@ -200,10 +230,13 @@ class Solved:
 
     @property
     def n_mixed_cells(self) -> int:
-        """Cells the interface still crosses: left cut by the fit, mixing particles, or seeing two viscosities."""
+        """Cells the interface still crosses: left cut by the fit, mixing particles, or seeing two viscosities
+        (none for ``Cut``, which solves each cell's material pieces apart)."""
         pl = self.placement
         if pl.fit is not None:
             return int(len(pl.fit.cut_cells))
+        if pl.cut is not None:  # cut cells are solved piece by piece: none is left mixed
+            return 0
         if pl.swarm is not None:
             return int(pl.swarm.mixed_cells().sum())
         return int(np.count_nonzero(self.eta_qp.min(axis=1) != self.eta_qp.max(axis=1)))
@@ -244,11 +277,23 @@ class Pipeline:
             if "fit" in options:
                 raise ValueError(f"viscosity scheme {viscosity!r} has no option 'fit'; its options: ['sigma']")
             self.sigma = _check_sigma(options.get("sigma"))
+        if self.spec.cut:
+            from ..cut.scheme import check_options
+
+            options = check_options(options)
+            if self.how not in (False, "volume"):
+                raise ValueError(f"the Cut scheme fixes the pressure's mean over the volume; pressure normalisation "
+                                 f"{self.how!r} is not offered with it")
         self.scheme_options = options
 
     @property
     def moves_mesh(self) -> bool:
         return self.spec.moves_mesh
+
+    @property
+    def is_cut(self) -> bool:
+        """The scheme is the cut finite element method (its own discretisation, on the unmoved mesh)."""
+        return self.spec.cut
 
     @property
     def needs_particles(self) -> bool:
@@ -265,6 +310,10 @@ class Pipeline:
         placement = Placement(ctx.problem, ctx.disc, swarm)
         if self.spec.moves_mesh:
             placement = _fit_to_particles(placement, sigma=self.sigma)
+        if self.spec.cut:
+            from ..cut.scheme import place_cut
+
+            placement.cut = place_cut(ctx.problem, ctx.disc, swarm, self.scheme_options)
         return placement
 
     def body_force_qp(self, placement: Placement) -> np.ndarray | None:
@@ -285,11 +334,24 @@ class Pipeline:
     def solve(self, placement: Placement, *, body_force_qp=None) -> Solved:
         """Project and solve on ``placement``; ``body_force_qp`` replaces the model's own (a time step's densities).
 
+        For ``Cut`` the pieces' densities (the particles' materials') drive a buoyant flow, so
+        ``body_force_qp`` is not used.
+
         Raises
         ------
         SolveNotConvergedError, IncompatibleBoundaryError
             When the solve fails (see :data:`picfem.models.run.FAILURES`).
         """
+        if self.spec.cut:
+            from ..cut.scheme import solver_options
+            from ..cut.solve import solve_cut
+
+            if placement.cut is None:
+                raise ValueError("a Cut solve needs the placement's pieces: place() it with this pipeline")
+            c = placement.cut
+            sol = solve_cut(placement.problem, c.geometry, c.scores, disc=placement.disc, solver=self.solver,
+                            **solver_options(self.scheme_options))
+            return Solved(placement, sol.eta_qp, sol, {"project": c.seconds, **sol.timings})
         t0 = time.perf_counter()
         eta_qp = self.project(placement)
         t1 = time.perf_counter()

@@ -501,7 +501,10 @@ def _solve_recover_measure(ctx, pipe, placement, evaluate, t0, recoveries) -> li
     for i, recovery in enumerate(recoveries):
         first = i == 0
         t3 = t3 if first else time.perf_counter()
-        stress = StressField.of(recover(sol, recovery), sol.disc.mesh)
+        if placement.cut is not None:  # Cut: its own pieces' stress, raw or averaged per (node, material)
+            stress = None if recovery == "none" else sol.recover_nodal()
+        else:
+            stress = StressField.of(recover(sol, recovery), sol.disc.mesh)
         t4 = time.perf_counter()
         if first:  # built (or waited for) once: the later recoveries use the same rule
             evaluator = evaluate()
@@ -519,7 +522,11 @@ def _solve_recover_measure(ctx, pipe, placement, evaluate, t0, recoveries) -> li
             **({"fit": {"vertices_moved": fit.n_moved, "moves_undone": fit.n_undone, "cut_cells": int(len(fit.cut_cells))}}
                if fit is not None else {}),
             **({"fit": {"fallback": placement.fallback}} if placement.fallback is not None else {}),
-            **({"interface_error": interface_error(placement)} if fit is not None else {}),
+            **({"cut": {"cut_cells": sol.info["cut_cells"], "pieces": sol.info["pieces"],
+                        "unknowns": sol.info["velocity_unknowns"] + sol.info["pressure_unknowns"],
+                        "gmres_iterations": sol.info["iterations"]}} if placement.cut is not None else {}),
+            **({"interface_error": interface_error(placement)} if fit is not None or placement.cut is not None
+               else {}),
             "ranges": _ranges(sol, stress),
             "errors": errors,
             "error_measure": "per-side" if getattr(evaluator, "cell_region", None) is not None else "standard",

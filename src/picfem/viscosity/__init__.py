@@ -1,6 +1,6 @@
 """Pre-processing: particle viscosities to quadrature-point viscosities."""
 
-from . import direct, element, exact, fitted, gauss, node  # noqa: F401  (register the schemes)
+from . import cut, direct, element, exact, fitted, gauss, node  # noqa: F401  (register the schemes)
 from .registry import SCHEMES, resolve_scheme, scheme_names
 
 __all__ = ["SCHEMES", "resolve_scheme", "scheme_names", "project_viscosity"]

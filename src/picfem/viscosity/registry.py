@@ -29,6 +29,9 @@ class SchemeSpec:
     moves_mesh : bool
         The scheme solves on a mesh moved to fit the particles (``Fitted``):
         the run moves it first and passes the fit as ``fit=``.
+    cut : bool
+        The scheme is a discretisation of its own (``Cut``, :mod:`picfem.cut`): the run reconstructs the
+        particles' materials, cuts the cells into pieces and solves on them instead of projecting.
     """
 
     name: str
@@ -36,6 +39,7 @@ class SchemeSpec:
     needs_particles: bool
     description: str
     moves_mesh: bool = False
+    cut: bool = False
 
 
 SCHEMES: dict[str, SchemeSpec] = {}

@@ -1,0 +1,94 @@
+"""``Cut``, the cut finite element method as a run's scheme: the particles' materials, reconstructed, cut the
+unmoved mesh's cells into pieces, and :func:`picfem.cut.solve_cut` solves on them.
+
+Named among the viscosity schemes (``--viscosity Cut``, :mod:`picfem.viscosity.cut`) so that it runs, and
+is measured, beside them; its options (``--scheme-option NAME=VALUE``) are :data:`OPTIONS`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import CutGeometry, cut_geometry
+from .scores import particle_scores
+
+__all__ = ["OPTIONS", "CutPlacement", "place_cut", "check_options"]
+
+#: The scheme's options: name -> (description, kind).
+OPTIONS = {
+    "sigma": ("the reconstruction's smoothing width in cells (default max(1, N^(1/3) / 2))", float),
+    "curvature": ("1 to correct the smoothed interface for its curvature (default), 0 not to", int),
+    "k": ("sub-squares per axis of a cut cell (default 4)", int),
+    "penalty": ("Nitsche's penalty, times the degree squared (default 8)", float),
+    "gamma_u": ("the velocity's ghost penalty (default 0.05)", float),
+    "gamma_p": ("the pressure's ghost penalty (default 0.05)", float),
+}
+_GEOMETRY = ("sigma", "curvature", "k")
+
+
+def check_options(options: dict) -> dict:
+    """The options as numbers, after checking their names and values.
+
+    Raises
+    ------
+    ValueError
+        For an unknown option, or a value that is not a positive number (``curvature``: 0 or 1; ``gamma_*``
+        may be 0).
+    """
+    out = {}
+    for name, value in (options or {}).items():
+        if name not in OPTIONS:
+            raise ValueError(f"viscosity scheme 'Cut' has no option {name!r}; its options: {sorted(OPTIONS)}")
+        kind = OPTIONS[name][1]
+        try:
+            v = kind(float(value)) if kind is int else float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"Cut's option {name}={value!r} is not a number") from None
+        if kind is int and float(value) != v:
+            raise ValueError(f"Cut's option {name}={value!r} must be a whole number")
+        ok = (v in (0, 1)) if name == "curvature" else (v >= 0 if name.startswith("gamma") else v > 0)
+        if not (np.isfinite(v) and ok):
+            expected = "0 or 1" if name == "curvature" else "a number >= 0" if name.startswith("gamma") else \
+                "a positive number"
+            raise ValueError(f"Cut's option {name}={value!r}: expected {expected}")
+        out[name] = v
+    return out
+
+
+@dataclass(eq=False)
+class CutPlacement:
+    """The pieces a cut run solves on: the geometry, the scores it was cut with, and its timing."""
+
+    geometry: CutGeometry
+    scores: object
+    seconds: float
+
+
+def place_cut(problem, disc, swarm, options: dict) -> CutPlacement:
+    """The particles' materials reconstructed (:func:`picfem.cut.particle_scores`) and the mesh's cells cut.
+
+    Raises
+    ------
+    ValueError
+        For a model with a viscosity field instead of materials (there is no interface to cut along).
+    """
+    if problem.viscosity_at is not None:
+        raise ValueError(f"model {problem.model!r} has a viscosity field, not materials: the Cut scheme needs "
+                         "materials with interfaces between them (use Direct or a Gauss scheme)")
+    t0 = time.perf_counter()
+    area = disc.qp.dV.sum(axis=1)  # each particle stands for its cell's area over its cell's particles
+    weights = (area / np.maximum(swarm.counts, 1))[swarm.cell]
+    n_materials = max(len(problem.material_viscosity), int(swarm.material.max()) + 1)
+    scores = particle_scores(problem.mesh, swarm.positions, swarm.material, n_materials,
+                             sigma=options.get("sigma"), weights=weights,
+                             curvature=bool(options.get("curvature", 1)))
+    geometry = cut_geometry(problem.mesh, scores, k=int(options.get("k", 4)))
+    return CutPlacement(geometry, scores, time.perf_counter() - t0)
+
+
+def solver_options(options: dict) -> dict:
+    """The options that go to :func:`picfem.cut.solve_cut`."""
+    return {k: v for k, v in options.items() if k not in _GEOMETRY}

@@ -1,0 +1,141 @@
+"""The cut finite element method: its pieces, its exactness on fields of its space, its convergence, its runs."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import shapely
+
+from picfem.cut import cut_geometry, region_scores, solve_cut
+from picfem.cut import solve as cut_solve
+from picfem.measures.errors import ErrorEvaluator
+from picfem.mesh import box_mesh
+from picfem.models import build_problem, run_model
+from picfem.models.base import Disc
+from picfem.stokes.bc import Dirichlet
+from picfem.stokes.errors import SolveNotConvergedError
+
+
+def _exact_scores(problem):
+    return region_scores(problem.info.regions, problem.mesh.bounds, len(problem.material_viscosity))
+
+
+def _with_exact_boundaries(problem):
+    """The model's sides carrying its exact velocity as it is (no discrete flux correction)."""
+    ex = problem.exact
+    bcs = tuple(Dirichlet(b.boundary, b.component, (lambda c: (lambda x: ex.velocity(x)[:, c]))(b.component))
+                for b in problem.bcs)
+    return dataclasses.replace(problem, bcs=bcs)
+
+
+def _max_errors(problem, sol, n=20000):
+    rng = np.random.default_rng(1)
+    cells = rng.integers(0, problem.mesh.n_cells, n)
+    xi = rng.uniform(-1, 1, (n, 2))
+    x = problem.mesh.element.values(xi)[:, None, :] @ problem.mesh.cell_coords[cells]
+    x = x[:, 0]
+    f = sol.fields(cells, xi, problem.exact.region(x))
+    ex = problem.exact.fields(x)
+    return np.abs(f - ex).max(axis=0), np.abs(ex).max(axis=0)
+
+
+def test_pieces_partition_the_cells_and_follow_a_disc():
+    R = 0.5
+    for n, tol in ((8, 3e-3), (32, 2e-4)):
+        mesh = box_mesh(n, n, bounds=(-1, 1, -1, 1))
+        g = cut_geometry(mesh, region_scores([(1, Disc((0.0, 0.0), R))], mesh.bounds, 2))
+        detJ = (1.0 / n) ** 2
+        area = np.bincount(g.piece_material[g.vol_piece], weights=g.vol_w * detJ, minlength=2)
+        area += np.bincount(g.whole_material[g.whole_material >= 0], minlength=2) * (2.0 / n) ** 2
+        assert area.sum() == pytest.approx(4.0, abs=1e-12)
+        assert abs(area[1] - np.pi * R**2) < tol
+        length = (np.hypot(g.seg_dxi[:, 0], g.seg_dxi[:, 1]) / n).sum()
+        assert abs(length - 2 * np.pi * R) < 2 * tol * 2 * np.pi
+
+
+def test_three_materials_between_straight_lines_have_their_exact_areas():
+    mesh = box_mesh(8, 8, bounds=(-1, 1, -1, 1))
+
+    def scores(p):
+        x, y = p[:, 0], p[:, 1]
+        lo, hi = y - 0.1 - 0.3 * x, y - 0.33 - 0.2 * x
+        return np.column_stack([-lo, np.minimum(lo, -hi), hi])
+
+    g = cut_geometry(mesh, scores)
+    area = np.bincount(g.piece_material[g.vol_piece], weights=g.vol_w / 64, minlength=3)
+    area += np.bincount(g.whole_material[g.whole_material >= 0], minlength=3) / 16
+    assert area == pytest.approx([2.2, 0.46, 1.34], abs=1e-10)  # ties are broken by a shift of 1e-12
+
+
+@pytest.mark.parametrize("element", ["Q1", "Q2", "Q2-Q1"])
+def test_an_oblique_two_layer_laminate_is_reproduced(element):
+    # piecewise-linear velocity, piecewise-constant stress and pressure, contrast 1e3, the interface at 30
+    # degrees through cells and through the box's sides: in the cut space, so reproduced to rounding
+    problem = _with_exact_boundaries(build_problem("laminate", element=element, n=16, angle=30.0, offsets=(0.05,),
+                                                   viscosities=(1.0, 1e3)))
+    scores = _exact_scores(problem)
+    sol = solve_cut(problem, cut_geometry(problem.mesh, scores), scores)
+    err, scale = _max_errors(problem, sol)
+    assert np.all(err[:2] <= 1e-8 * scale[:2])
+    assert np.all(err[3:] <= 1e-6 * scale[3:].max())
+
+
+def test_equal_viscosities_across_a_cut_give_the_uncut_linear_flow():
+    # Nitsche's coupling is consistent: with one viscosity on both sides of a cut triangle, simple shear
+    problem = build_problem("simple-shear", n=8, param=0.3)
+    problem = dataclasses.replace(problem, material_viscosity=np.array([1.0, 1.0]))
+    shape = shapely.Polygon([(-0.5, -0.3), (0.4, -0.5), (0.1, 1.6)])  # crossing the top side
+    scores = region_scores([(1, shape)], problem.mesh.bounds, 2)
+    sol = solve_cut(problem, cut_geometry(problem.mesh, scores), scores)
+    rng = np.random.default_rng(0)
+    cells = rng.integers(0, problem.mesh.n_cells, 5000)
+    xi = rng.uniform(-1, 1, (5000, 2))
+    x = (problem.mesh.element.values(xi)[:, None, :] @ problem.mesh.cell_coords[cells])[:, 0]
+    f = sol.fields(cells, xi)
+    assert np.abs(f[:, 0] - x[:, 1]).max() < 1e-9  # u = (y, 0)
+    assert np.abs(f[:, 5] - 1.0).max() < 1e-8  # tau_xy = eta du/dy
+
+
+def test_the_strong_inclusion_converges_with_its_exact_shape():
+    rms_vx, band = [], []
+    for n in (16, 32, 64):
+        problem = build_problem("inclusion", n=n, param=0.35)
+        scores = _exact_scores(problem)
+        sol = solve_cut(problem, cut_geometry(problem.mesh, scores), scores)
+        e = ErrorEvaluator(problem.mesh, problem.exact)(sol, sol.recover_nodal())
+        rms_vx.append(e["rms"]["vx"])
+        band.append(e["band_1h"]["max_normalised"]["sxy"])
+    rates = np.log2(np.array(rms_vx[:-1]) / np.array(rms_vx[1:]))
+    assert np.all(rates > 1.5), rates
+    assert band[-1] < 0.6 * band[0] and band[-1] < 0.1, band
+
+
+def test_a_cut_run_reports_what_ran_and_beats_element_away_from_the_disc():
+    cut = run_model("inclusion", n=64, param=0.35, viscosity="Cut", recovery="nodal").summary
+    element = run_model("inclusion", n=64, param=0.35, viscosity="Element", recovery="nodal").summary
+    assert cut["viscosity_used"] == "Cut" and cut["error_measure"] == "standard"
+    assert cut["cut"]["cut_cells"] > 0 and cut["n_mixed_cells"] == 0
+    assert cut["interface_error"]["max_cells"] < 0.2
+    assert cut["div_residual"] < 1e-9
+    band = lambda s: s["errors"]["band_1h"]["max_normalised"]["sxy"]  # noqa: E731
+    assert band(cut) < band(element) / 3
+    assert cut["errors"]["rms"]["vx"] < element["errors"]["rms"]["vx"] / 3
+
+
+def test_bad_uses_of_cut_are_clear_errors():
+    with pytest.raises(ValueError, match="recovers its stress per material piece"):
+        run_model("inclusion", n=9, viscosity="Cut", recovery="spr")
+    with pytest.raises(ValueError, match="viscosity field, not materials"):
+        run_model("solkz", n=9, viscosity="Cut")
+    with pytest.raises(ValueError, match="no option 'kk'"):
+        run_model("inclusion", n=9, viscosity="Cut", scheme_options={"kk": 2})
+    with pytest.raises(ValueError, match="expected a positive number"):
+        run_model("inclusion", n=9, viscosity="Cut", scheme_options={"k": 0})
+    with pytest.raises(ValueError, match="averaging"):
+        run_model("inclusion", n=9, viscosity="Cut", averaging="harmonic")
+
+
+def test_a_solve_that_misses_its_residual_is_an_error(monkeypatch):
+    monkeypatch.setattr(cut_solve, "_RESIDUAL_TOL", 1e-300)
+    with pytest.raises(SolveNotConvergedError, match="relative residual"):
+        run_model("inclusion", n=9, viscosity="Cut")
