@@ -124,6 +124,10 @@ def check_names(models=None, elements=None, methods=None, recoveries=None, n_val
                 raise ValueError(f"N must be a whole number >= 1, got {n!r}")
 
 
+#: Models whose viscosity is a field, not materials: the Cut scheme has no interface to cut along there.
+VISCOSITY_FIELD_MODELS = ("solkz",)
+
+
 def table_a1_cases(*, quick=False, models=None, elements=None, methods=None, recovery="nodal", ppc=32,
                    layout="spacefiller", n_values=None, params=None, averaging="none") -> list[Case]:
     """The runs behind Table A1 (or a subset of it).
@@ -134,6 +138,7 @@ def table_a1_cases(*, quick=False, models=None, elements=None, methods=None, rec
     averaging (:mod:`picfem.viscosity.averaging`) to every method. A method
     that moves the mesh onto the interface (``Fitted``) runs with nodal
     averaging per material side (``sides``) too, its row "Fitted + sides".
+    ``Cut`` is left out on models without materials (:data:`VISCOSITY_FIELD_MODELS`).
     """
     models = list(models or TABLE_MODELS)
     elements = list(elements or ("Q1", "Q2"))
@@ -145,6 +150,8 @@ def table_a1_cases(*, quick=False, models=None, elements=None, methods=None, rec
         for element in elements:
             ns = n_values if n_values is not None else N_VALUES[element][: 3 if quick else 4]
             for method in methods:
+                if model in VISCOSITY_FIELD_MODELS and _is_cut(method):
+                    continue
                 recoveries = [recovery] + (["sides"] if recovery == "nodal" and _moves_mesh(method) else [])
                 for n in ns:
                     for p in members:
@@ -152,6 +159,12 @@ def table_a1_cases(*, quick=False, models=None, elements=None, methods=None, rec
                             cases.append(Case(model, element, int(n), None if p is None else float(p), method, r,
                                               ppc, layout, 0, averaging))
     return cases
+
+
+def _is_cut(method: str) -> bool:
+    from ..viscosity import resolve_scheme
+
+    return bool(resolve_scheme(method)[0].cut)
 
 
 def _moves_mesh(method: str) -> bool:

@@ -15,8 +15,8 @@ def region_scores(regions, bounds, n_materials: int):
     """Scores from exact shapes: each shaped material's signed distance to its interface (positive inside).
 
     ``regions``: ``(material, shape)`` pairs, a Shapely polygon or a disc (``centre``, ``radius``), later
-    ones painted over earlier ones; materials without a shape fill the rest (background), their score
-    minus the largest shaped one. The box's sides are no interface: distances are to the part of a
+    ones painted over earlier ones (a shape keeps what later ones leave of it); materials without a shape
+    fill the rest (background), their score minus the largest shaped one. The box's sides are no interface: distances are to the part of a
     polygon's boundary inside the box.
     """
     import shapely
@@ -24,8 +24,16 @@ def region_scores(regions, bounds, n_materials: int):
     xmin, xmax, ymin, ymax = bounds
     box = shapely.box(xmin, ymin, xmax, ymax)
     sides = box.exterior.buffer(1e-9 * max(xmax - xmin, ymax - ymin))
+    regions = list(regions)
+    # a shape painted over by later ones keeps only what they leave (a disc, exact while nothing covers it)
+    shapes = [_polygon(shape) if any(_overlaps(shape, later) for _, later in regions[i + 1:]) else shape
+              for i, (_, shape) in enumerate(regions)]
+    for i in range(len(shapes)):
+        later = [_polygon(sh) for _, sh in regions[i + 1:] if _overlaps(regions[i][1], sh)]
+        if later:
+            shapes[i] = shapely.difference(shapes[i], shapely.union_all(later))
     shaped = []
-    for material, shape in regions:
+    for (material, _), shape in zip(regions, shapes):
         if hasattr(shape, "radius"):
             shaped.append((int(material), ("disc", np.asarray(shape.centre, dtype=float), float(shape.radius))))
         else:
@@ -55,6 +63,21 @@ def region_scores(regions, bounds, n_materials: int):
         return S
 
     return scores
+
+
+def _polygon(shape):
+    """A Shapely shape of a region: a disc as a polygon of 512 sides (for painting over)."""
+    import shapely
+
+    if hasattr(shape, "radius"):
+        return shapely.Point(*shape.centre).buffer(float(shape.radius), quad_segs=128)
+    return shape
+
+
+def _overlaps(a, b) -> bool:
+    import shapely
+
+    return bool(shapely.intersection(_polygon(a), _polygon(b)).area > 0)
 
 
 def _extended(lines, sides, length):

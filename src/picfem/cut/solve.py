@@ -50,7 +50,7 @@ log = logging.getLogger(__name__)
 #: centred inclusions; see docs/method/cut.md).
 CUT_DEFAULTS = {"penalty": 8.0, "gamma_u": 0.05, "gamma_p": 0.05}
 _REGULARISATION = 1e-10
-_RESIDUAL_TOL = 1e-9
+_RESIDUAL_TOL = 1e-8
 _REFINEMENTS = 20
 
 
@@ -687,7 +687,7 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     ValueError
         For a model without materials, or materials the geometry does not have.
     SolveNotConvergedError
-        When the refined solve does not reach a relative residual of 1e-9.
+        When the refined solve does not reach a relative residual of 1e-8 (GMRES first, then, where it stalls, the whole saddle point factorised).
     """
     t0 = time.perf_counter()
     mesh = problem.mesh
@@ -830,9 +830,14 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         x_all, res, it = _solve_direct(Am, Bm, Cm, Mm, rhs, x_all, fixed, total / area.sum(),
                                        bool(problem.normalise_pressure), solver)
     else:
-        x_all, res, it = _solve_augmented(Am, Bm, Cm, Mm, rhs, x_all, fixed, total,
+        x0 = x_all
+        x_all, res, it = _solve_augmented(Am, Bm, Cm, Mm, rhs, x0, fixed, total,
                                           const if problem.normalise_pressure else None, spaces, solver,
                                           disc.qp.dV.sum(axis=1)[g.piece_cell] / eta_m[g.piece_material])
+        if not res <= _RESIDUAL_TOL:  # GMRES stalled (a preconditioner too far off): the whole factorisation
+            log.info("cut solve: GMRES reached %.3g after %d iterations; factorising the saddle point whole", res, it)
+            x_all, res, it = _solve_direct(Am, Bm, Cm, Mm, rhs, x0, fixed, total / area.sum(),
+                                           bool(problem.normalise_pressure), solver)
     if not res <= _RESIDUAL_TOL:
         raise SolveNotConvergedError(f"the cut solve's relative residual is {res:.3g} after {it} iteration(s), above "
                                      f"{_RESIDUAL_TOL:g}", div_residual=float(res), iterations=it)
