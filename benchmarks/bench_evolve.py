@@ -24,7 +24,8 @@ import numpy as np
 from _util import machine, write
 
 PEAK, PEAK_T, GROWTH = 0.00309, 209.0, 0.01094
-SCHEMES = ("Direct", "Element", "Gauss-Hm2", "Fitted")  # Fitted: beyond the paper (the mesh follows the interface)
+SCHEMES = ("Direct", "Element", "Gauss-Hm2", "Fitted", "Cut")  # beyond the paper: Fitted (the mesh follows the
+# interface), Cut (the cut finite element method)
 CASES = [(v, "Q1", n, 1.0) for v in SCHEMES for n in (32, 64)] + \
         [(v, "Q2", n, 1.0) for v in SCHEMES for n in (16, 32)] + \
         [(v, "Q1", 64, 10.0) for v in SCHEMES]  # a viscosity contrast: the schemes differ

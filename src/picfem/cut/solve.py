@@ -214,6 +214,7 @@ class CutSolution:
     scores: object
     timings: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    hydrostatic: tuple | None = None  # (rho_ref g, origin, its mean): p += rho_ref g . (x - origin) - mean
 
     @property
     def mesh(self):
@@ -308,6 +309,9 @@ class CutSolution:
         v = np.einsum("nb,nbc->nc", N, u)
         psi, _ = _pressure_values(self.mesh, self.spaces.pressure_space, cells, xi, x, inv)
         p = (psi * self.pressure[self.spaces.pres[piece]]).sum(axis=1)
+        if self.hydrostatic is not None:
+            gvec, origin, mean = self.hydrostatic
+            p = p + (x - origin) @ gvec - mean
         if stress is not None:
             tau = np.einsum("nb,nbc->nc", N, getattr(stress, "pairs", stress)[pairs])
             return np.column_stack([v, p, tau])
@@ -714,6 +718,12 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     npr = spaces.n_pres
     h = max(mesh.cell_size)
 
+    # densities under gravity drive the flow by their differences: the reference density's hydrostatic
+    # pressure is taken out of the solve and added back to the pressure (a piecewise-constant pressure, held
+    # near the interface by jump penalties, would otherwise trade the much larger hydrostatic gradient for
+    # spurious flow)
+    buoyant = problem.body_force is not None and problem.material_density is not None and problem.gravity is not None
+    rho_ref = float(np.mean(problem.material_density)) if buoyant else 0.0
     # whole cells: the mesh's own cell kernels, with their material's viscosity
     whole = np.nonzero(~g.cut)[0]
     whole_piece = np.arange(len(whole))  # whole cells are the first pieces, in cell order
@@ -733,7 +743,7 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
               (disc.qp.dV[whole][:, :, None] * disc.psi_qp[whole]).sum(axis=1).ravel())
     if problem.body_force is not None:
         if problem.material_density is not None and problem.gravity is not None:
-            f_qp = np.broadcast_to((problem.material_density[np.maximum(g.whole_material, 0)][:, None]
+            f_qp = np.broadcast_to(((problem.material_density[np.maximum(g.whole_material, 0)] - rho_ref)[:, None]
                                     * np.asarray(problem.gravity)[None])[:, None, :], (mesh.n_cells, disc.n_qp, 2))
         else:
             f_qp = problem.body_force(disc.qp.x.reshape(-1, 2)).reshape(mesh.n_cells, disc.n_qp, 2)
@@ -759,7 +769,8 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         np.add.at(total, spaces.pres[pt_piece].ravel(), (psi * dV[:, None]).ravel())
         if problem.body_force is not None:
             if problem.material_density is not None and problem.gravity is not None:
-                f = problem.material_density[g.piece_material[pt_piece]][:, None] * np.asarray(problem.gravity)[None]
+                f = (problem.material_density[g.piece_material[pt_piece]] - rho_ref)[:, None] \
+                    * np.asarray(problem.gravity)[None]
             else:
                 f = problem.body_force(x)
             loc = (N[:, :, None] * f[:, None, :]).reshape(len(pt_piece), 2 * nb) * dV[:, None]
@@ -843,9 +854,16 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
                                      f"{_RESIDUAL_TOL:g}", div_residual=float(res), iterations=it)
     vel = x_all[:nv].reshape(-1, 2)
     pres = x_all[nv:nv + npr]
+    hydrostatic = None
+    if buoyant and rho_ref != 0.0:
+        gvec = rho_ref * np.asarray(problem.gravity, dtype=float)
+        centre = disc.qp.x.reshape(-1, 2).mean(axis=0)
+        mean = float((disc.qp.dV * ((disc.qp.x - centre) @ gvec)).sum() / disc.qp.dV.sum())
+        hydrostatic = (gvec, centre, mean if problem.normalise_pressure else 0.0)
     if problem.normalise_pressure:
         pres = pres - const * (total @ pres) / area.sum()
     t2 = time.perf_counter()
     info = {"piece_area": area, "element": pair, "pieces": int(g.n_pieces), "cut_cells": int(g.cut.sum()),
             "velocity_unknowns": int(nv), "pressure_unknowns": int(npr), "residual": float(res), "iterations": it}
-    return CutSolution(disc, g, eta_m, spaces, vel, pres, scores, {"assemble": t1 - t0, "solve": t2 - t1}, info)
+    return CutSolution(disc, g, eta_m, spaces, vel, pres, scores, {"assemble": t1 - t0, "solve": t2 - t1}, info,
+                       hydrostatic)
