@@ -113,9 +113,9 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     """Scores from particles: each material's smoothed share (:func:`picfem.mesh.fit.share_grid`).
 
     Smoothing a curved region's indicator moves its half level towards the centre of curvature by
-    ``s^2 kappa / 2`` (``s^2`` the smoothing's variance: the Gaussian's ``(sigma h)^2`` and the bins'
-    ``h^2 / 12`` per axis); with ``curvature`` each share is corrected by ``s^2 kappa |grad f| / 2``, with
-    ``kappa = -div(grad f / |grad f|)`` from the smoothed field itself.
+    ``s^2 kappa / 2``, ``s^2 = (sigma^2 + 1/4) h^2`` the variance of the smoothing, the binning and the
+    bilinear interpolation together (as ``Fitted``'s closed fit); with ``curvature`` each share is corrected
+    by ``s^2 kappa |grad f| / 2``, ``kappa = -div(grad f / |grad f|)`` from the smoothed field itself.
     """
     from ..mesh.fit import default_sigma, grid_interpolant, share_grid
 
@@ -149,5 +149,5 @@ def _curvature_shift(f, dx, dy, sigma):
     cap = 1.0 / (3.0 * sigma * max(dx, dy))
     kappa = np.clip(kappa, -cap, cap)
     mag = np.hypot(fx, fy)
-    s2 = (sigma**2 + 1.0 / 12.0) * dx * dy
+    s2 = (sigma**2 + 0.25) * dx * dy
     return 0.5 * s2 * kappa * mag
