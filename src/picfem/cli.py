@@ -242,7 +242,10 @@ def _summary_text(s: dict) -> str:
     if s.get("cut"):
         c = s["cut"]
         lines.append(f"cut cells: {c['cut_cells']}, each material's piece with its own unknowns ({c['pieces']} "
-                     f"pieces, {c['unknowns']} unknowns, {c['gmres_iterations']} GMRES iterations)")
+                     f"pieces, {c['unknowns']} unknowns; {c['solver']}, {c['iterations']} iterations)")
+        if c.get("thin_materials"):
+            lines.append(f"  material(s) {c['thin_materials']} thinner than the smoothing: reconstructed on "
+                         f"{c['bins_per_cell']} x {c['bins_per_cell']} bins per cell")
     if s.get("interface_error"):
         ie = s["interface_error"]
         kind = "reconstructed" if s.get("cut") else "fitted"

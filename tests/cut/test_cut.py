@@ -139,3 +139,26 @@ def test_a_solve_that_misses_its_residual_is_an_error(monkeypatch):
     monkeypatch.setattr(cut_solve, "_RESIDUAL_TOL", 1e-300)
     with pytest.raises(SolveNotConvergedError, match="relative residual"):
         run_model("inclusion", n=9, viscosity="Cut")
+
+
+def test_three_layers_with_a_weak_zone_are_reproduced():
+    problem = _with_exact_boundaries(build_problem("laminate", n=16, angle=30.0, offsets=(-0.1, 0.1),
+                                                   viscosities=(1.0, 1e-4, 1.0)))
+    scores = _exact_scores(problem)
+    sol = solve_cut(problem, cut_geometry(problem.mesh, scores), scores)
+    err, scale = _max_errors(problem, sol)
+    assert np.all(err[:2] <= 1e-8 * scale[:2])
+    assert np.all(err[3:] <= 1e-6 * scale[3:].max())
+
+
+def test_a_zone_thinner_than_the_smoothing_is_kept_or_refused_by_name():
+    # the paper's shear zone, 0.013 of the box high: at 300 x 75 cells (about a cell thick) the fine
+    # reconstruction keeps it, and the run is far closer than Element's; at 60 x 15 it is refused by name
+    cut = run_model("laminate", n=150, param=0.3, viscosity="Cut").summary
+    assert cut["cut"]["thin_materials"] == [1] and cut["cut"]["bins_per_cell"] == 4
+    element = run_model("laminate", n=150, param=0.3, viscosity="Element").summary
+    assert cut["errors"]["rms"]["vx"] < element["errors"]["rms"]["vx"] / 4
+    from picfem.cut.scores import ReconstructionError
+
+    with pytest.raises(ReconstructionError, match="material 1 .* thinner than"):
+        run_model("laminate", n=30, param=0.3, viscosity="Cut")

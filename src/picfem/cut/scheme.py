@@ -60,11 +60,13 @@ def check_options(options: dict) -> dict:
 
 @dataclass(eq=False)
 class CutPlacement:
-    """The pieces a cut run solves on: the geometry, the scores it was cut with, and its timing."""
+    """The pieces a cut run solves on: the geometry, the scores it was cut with, its timing, and what the
+    reconstruction did (``bins_per_cell``, ``thin_materials``: see :func:`picfem.cut.particle_scores`)."""
 
     geometry: CutGeometry
     scores: object
     seconds: float
+    reconstruction: dict
 
 
 def place_cut(problem, disc, swarm, options: dict) -> CutPlacement:
@@ -74,6 +76,8 @@ def place_cut(problem, disc, swarm, options: dict) -> CutPlacement:
     ------
     ValueError
         For a model with a viscosity field instead of materials (there is no interface to cut along).
+    ReconstructionError
+        For a material thinner than the reconstruction resolves.
     """
     if problem.viscosity_at is not None:
         raise ValueError(f"model {problem.model!r} has a viscosity field, not materials: the Cut scheme needs "
@@ -82,11 +86,12 @@ def place_cut(problem, disc, swarm, options: dict) -> CutPlacement:
     area = disc.qp.dV.sum(axis=1)  # each particle stands for its cell's area over its cell's particles
     weights = (area / np.maximum(swarm.counts, 1))[swarm.cell]
     n_materials = max(len(problem.material_viscosity), int(swarm.material.max()) + 1)
+    report = {}
     scores = particle_scores(problem.mesh, swarm.positions, swarm.material, n_materials,
                              sigma=options.get("sigma"), weights=weights,
-                             curvature=bool(options.get("curvature", 1)))
+                             curvature=bool(options.get("curvature", 1)), report=report)
     geometry = cut_geometry(problem.mesh, scores, k=int(options.get("k", 4)))
-    return CutPlacement(geometry, scores, time.perf_counter() - t0)
+    return CutPlacement(geometry, scores, time.perf_counter() - t0, report)
 
 
 def solver_options(options: dict) -> dict:

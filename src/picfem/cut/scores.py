@@ -108,30 +108,87 @@ def _extended(lines, sides, length):
 CURVATURE_SMOOTHING = 1.0
 
 
+#: Bins per cell and axis of the fine reconstruction, for a material the smoothing would erase.
+FINE_BINS = 4
+#: A material whose reconstructed area is below this share of the particles' is thinner than the smoothing.
+KEPT_SHARE = 0.5
+
+
+class ReconstructionError(ValueError):
+    """The particles carry a material that the reconstruction cannot represent (thinner than it resolves)."""
+
+
 def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float | None = None, weights=None,
-                    curvature: bool = True):
+                    curvature: bool = True, report: dict | None = None):
     """Scores from particles: each material's smoothed share (:func:`picfem.mesh.fit.share_grid`).
 
     Smoothing a curved region's indicator moves its half level towards the centre of curvature by
     ``s^2 kappa / 2``, ``s^2 = (sigma^2 + 1/4) h^2`` the variance of the smoothing, the binning and the
     bilinear interpolation together (as ``Fitted``'s closed fit); with ``curvature`` each share is corrected
     by ``s^2 kappa |grad f| / 2``, ``kappa = -div(grad f / |grad f|)`` from the smoothed field itself.
+
+    A feature thinner than the smoothing (a weak zone a cell thick) would lose the vote everywhere: where a
+    material's reconstructed area falls below half its particles' share of the box, every material is
+    reconstructed again on bins of a quarter cell, smoothed over one such bin (noisier interfaces, thin
+    features kept); ``report`` (a dict) then gets ``"bins_per_cell": 4`` and the materials that needed it.
+
+    Raises
+    ------
+    ReconstructionError
+        For a material that even the fine reconstruction loses, naming it and where its particles are.
     """
-    from ..mesh.fit import default_sigma, grid_interpolant, share_grid
+    from ..mesh.fit import default_sigma
 
     sig = default_sigma(mesh) if sigma is None else float(sigma)
-    dx, dy = mesh.cell_size
-    fields = []
-    for m in range(n_materials):
-        f = share_grid(mesh, positions, material, m, sigma=sig, weights=weights)
-        if curvature and f.shape[0] > 2 and f.shape[1] > 2:
-            f = f + _curvature_shift(f, dx, dy, sig)
-        fields.append(grid_interpolant(mesh, f))
+    w = np.ones(len(positions)) if weights is None else np.asarray(weights, dtype=float)
+    share = np.bincount(material, weights=w, minlength=n_materials) / w.sum()
+    fields = _share_fields(mesh, positions, material, n_materials, sig, weights, curvature, 1)
+    lost = _lost(fields, share)
+    bins = 1
+    if lost:
+        bins = FINE_BINS
+        fields = _share_fields(mesh, positions, material, n_materials, 1.0, weights, False, bins)
+        still = _lost(fields, share)
+        if still:
+            m = still[0]
+            at = positions[material == m].mean(axis=0)
+            raise ReconstructionError(
+                f"material {m} ({100 * share[m]:.2g} % of the particles, about ({at[0]:.4g}, {at[1]:.4g})) is "
+                f"thinner than the Cut scheme's reconstruction resolves (a quarter cell): use more cells")
+    if report is not None:
+        report["bins_per_cell"] = bins
+        report["thin_materials"] = lost
 
     def scores(points):
         return np.column_stack([f(points) for f in fields])
 
     return scores
+
+
+def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvature, bins):
+    from ..mesh.fit import grid_interpolant, share_grid
+
+    dx, dy = mesh.cell_size
+    out = []
+    for m in range(n_materials):
+        f = share_grid(mesh, positions, material, m, sigma=sigma, weights=weights, refine=bins)
+        if curvature and f.shape[0] > 2 and f.shape[1] > 2:
+            f = f + _curvature_shift(f, dx / bins, dy / bins, sigma)
+        out.append(grid_interpolant(mesh, f))
+    # the grids themselves, for the area each material wins
+    return out
+
+
+def _lost(fields, share) -> list:
+    """The materials carried by particles whose won area (on the fields' own grid) is below KEPT_SHARE of it."""
+    return [] if not fields else [int(m) for m in _won_short(fields, share)]
+
+
+def _won_short(fields, share):
+    grids = [f.grid for f in fields]
+    won = np.argmax(np.stack(grids), axis=0)
+    area = np.bincount(won.ravel(), minlength=len(grids)) / won.size
+    return np.nonzero((share > 0) & (area < KEPT_SHARE * share))[0]
 
 
 def _curvature_shift(f, dx, dy, sigma):

@@ -837,6 +837,7 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     if spaces.pressure_space == "dPc1":
         const[:] = 0.0
         const[spaces.pres[:, 0]] = 1.0
+    how = "direct"
     if spaces.pressure_space == "Q1":
         x_all, res, it = _solve_direct(Am, Bm, Cm, Mm, rhs, x_all, fixed, total / area.sum(),
                                        bool(problem.normalise_pressure), solver)
@@ -845,10 +846,12 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         x_all, res, it = _solve_augmented(Am, Bm, Cm, Mm, rhs, x0, fixed, total,
                                           const if problem.normalise_pressure else None, spaces, solver,
                                           disc.qp.dV.sum(axis=1)[g.piece_cell] / eta_m[g.piece_material])
+        how = "gmres"
         if not res <= _RESIDUAL_TOL:  # GMRES stalled (a preconditioner too far off): the whole factorisation
             log.info("cut solve: GMRES reached %.3g after %d iterations; factorising the saddle point whole", res, it)
             x_all, res, it = _solve_direct(Am, Bm, Cm, Mm, rhs, x0, fixed, total / area.sum(),
                                            bool(problem.normalise_pressure), solver)
+            how = "gmres, then direct"
     if not res <= _RESIDUAL_TOL:
         raise SolveNotConvergedError(f"the cut solve's relative residual is {res:.3g} after {it} iteration(s), above "
                                      f"{_RESIDUAL_TOL:g}", div_residual=float(res), iterations=it)
@@ -864,6 +867,7 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         pres = pres - const * (total @ pres) / area.sum()
     t2 = time.perf_counter()
     info = {"piece_area": area, "element": pair, "pieces": int(g.n_pieces), "cut_cells": int(g.cut.sum()),
-            "velocity_unknowns": int(nv), "pressure_unknowns": int(npr), "residual": float(res), "iterations": it}
+            "velocity_unknowns": int(nv), "pressure_unknowns": int(npr), "residual": float(res), "iterations": it,
+            "solver": how}
     return CutSolution(disc, g, eta_m, spaces, vel, pres, scores, {"assemble": t1 - t0, "solve": t2 - t1}, info,
                        hydrostatic)

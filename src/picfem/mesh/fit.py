@@ -119,12 +119,14 @@ def material_level_set(mesh: Mesh, positions: np.ndarray, material: np.ndarray, 
 
 
 def share_grid(mesh: Mesh, positions: np.ndarray, material: np.ndarray, which: int, *, sigma: float | None = None,
-               weights: np.ndarray | None = None) -> np.ndarray:
+               weights: np.ndarray | None = None, refine: int = 1) -> np.ndarray:
     """(ny, nx) the smoothed share of material ``which`` in each bin of the mesh's regular grid of the box
-    (see :func:`material_level_set`, whose field this is before the 0.5 is taken off)."""
+    (see :func:`material_level_set`, whose field this is before the 0.5 is taken off); ``refine`` bins per
+    cell and axis (``sigma`` then in those bins)."""
     from scipy.ndimage import gaussian_filter
 
     nx, ny = mesh.shape
+    nx, ny = nx * refine, ny * refine
     xmin, xmax, ymin, ymax = mesh.bounds
     dx, dy = (xmax - xmin) / nx, (ymax - ymin) / ny
     sigma = default_sigma(mesh) if sigma is None else float(sigma)
@@ -141,12 +143,14 @@ def share_grid(mesh: Mesh, positions: np.ndarray, material: np.ndarray, which: i
 
 
 def grid_interpolant(mesh: Mesh, field: np.ndarray):
-    """``f(points)`` (n,): the bilinear interpolant of a field on the bin centres of :func:`share_grid`."""
+    """``f(points)`` (n,): the bilinear interpolant of a field on the bin centres of :func:`share_grid` (any
+    number of bins per cell: the field's shape says)."""
     from scipy.ndimage import map_coordinates
 
-    nx, ny = mesh.shape
+    ny, nx = field.shape
     xmin, xmax, ymin, ymax = mesh.bounds
     dx, dy = (xmax - xmin) / nx, (ymax - ymin) / ny
+    grid = field
     if mesh.periodic_x:
         field = np.concatenate([field[:, -1:], field, field[:, :1]], axis=1)
 
@@ -158,6 +162,7 @@ def grid_interpolant(mesh: Mesh, field: np.ndarray):
         fj = (points[:, 1] - ymin) / dy - 0.5
         return map_coordinates(field, [fj, fi], order=1, mode="nearest")
 
+    f.grid = grid  # the field on the bin centres, as given
     return f
 
 

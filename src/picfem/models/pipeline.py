@@ -313,7 +313,12 @@ class Pipeline:
         if self.spec.cut:
             from ..cut.scheme import place_cut
 
-            placement.cut = place_cut(ctx.problem, ctx.disc, swarm, self.scheme_options)
+            from ..cut.scores import ReconstructionError
+
+            try:
+                placement.cut = place_cut(ctx.problem, ctx.disc, swarm, self.scheme_options)
+            except ReconstructionError as exc:  # a failed run, reported as such when it is solved
+                placement.cut = exc
         return placement
 
     def body_force_qp(self, placement: Placement) -> np.ndarray | None:
@@ -348,6 +353,8 @@ class Pipeline:
 
             if placement.cut is None:
                 raise ValueError("a Cut solve needs the placement's pieces: place() it with this pipeline")
+            if isinstance(placement.cut, Exception):
+                raise placement.cut
             c = placement.cut
             sol = solve_cut(placement.problem, c.geometry, c.scores, disc=placement.disc, solver=self.solver,
                             **solver_options(self.scheme_options))

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import __version__
+from ..cut.scores import ReconstructionError
 from ..measures.errors import ErrorEvaluator, ErrorRule
 from ..recovery import StressField, recover
 from ..stokes import discretise
@@ -25,9 +26,10 @@ from .pipeline import Pipeline, check_names, interface_error
 __all__ = ["RunResult", "RunContext", "run_model", "build_problem", "prepare_run", "run_prepared",
            "run_recoveries", "FAILURES"]
 
-#: The errors that make one run fail without making its inputs wrong: the solve did not converge, or the
-#: boundary data are incompatible. They carry ``summary``, the failed run's report (``converged: false``).
-FAILURES = (SolveNotConvergedError, IncompatibleBoundaryError)
+#: The errors that make one run fail without making its inputs wrong: the solve did not converge, the
+#: boundary data are incompatible, or the Cut scheme's reconstruction loses a material thinner than it
+#: resolves. They carry ``summary``, the failed run's report (``converged: false``).
+FAILURES = (SolveNotConvergedError, IncompatibleBoundaryError, ReconstructionError)
 
 
 @dataclass
@@ -524,7 +526,9 @@ def _solve_recover_measure(ctx, pipe, placement, evaluate, t0, recoveries) -> li
             **({"fit": {"fallback": placement.fallback}} if placement.fallback is not None else {}),
             **({"cut": {"cut_cells": sol.info["cut_cells"], "pieces": sol.info["pieces"],
                         "unknowns": sol.info["velocity_unknowns"] + sol.info["pressure_unknowns"],
-                        "gmres_iterations": sol.info["iterations"]}} if placement.cut is not None else {}),
+                        "solver": sol.info["solver"], "iterations": sol.info["iterations"],
+                        **placement.cut.reconstruction}}
+               if placement.cut is not None else {}),
             **({"interface_error": interface_error(placement)} if fit is not None or placement.cut is not None
                else {}),
             "ranges": _ranges(sol, stress),
