@@ -730,10 +730,10 @@ def _add_study_parsers(sub) -> None:
         p = ssub.add_parser(name, help=text)
         _add_study_args(p)
         p.set_defaults(func=cmd_study_named)
-    for name, text in (("fault-network", "Direct, Node, Element, Gauss-Hm2, Fitted at 400x200 and Direct at 800x400 "
-                                          "and the paper's 1600x800 reference against a body-fitted reference "
-                                          "(paper Fig. 17)"),
-                       ("shear-zone", "Direct, Node, Element, Gauss-Hm2, Fitted and the paper's aligned, refined "
+    for name, text in (("fault-network", "Direct, Node, Element, Gauss-Hm2, Fitted, Cut at 400x200 and Direct at "
+                                          "800x400 and the paper's 1600x800 reference against a body-fitted "
+                                          "reference (paper Fig. 17)"),
+                       ("shear-zone", "Direct, Node, Element, Gauss-Hm2, Fitted, Cut and the paper's aligned, refined "
                                       "reference against a body-fitted reference (paper Fig. 16)")):
         p = ssub.add_parser(name, help=text)
         p.add_argument("--out", default=f"results/{name}", help=f"output folder (default results/{name})")

@@ -28,7 +28,8 @@ REFERENCE_STUDIES = {
         "runs": [("reference", "exact", (1600, 800), {}),
                  ("Direct", "Direct", (400, 200), {}), ("Node", "Node", (400, 200), {}),
                  ("Element", "Element", (400, 200), {}), ("Gauss-Hm2", "Gauss-Hm2", (400, 200), {}),
-                 ("Fitted", "Fitted", (400, 200), {}), ("Direct2", "Direct", (800, 400), {})],
+                 ("Fitted", "Fitted", (400, 200), {}), ("Cut", "Cut", (400, 200), {}),
+                 ("Direct2", "Direct", (800, 400), {})],
         "quick": {(1600, 800): (800, 400), (800, 400): (400, 200), (400, 200): (200, 100)},
     },
     "shear-zone": {
@@ -36,7 +37,7 @@ REFERENCE_STUDIES = {
         "runs": [("reference", "Direct", (300, 150), {"reference": True}),
                  ("Direct", "Direct", (300, 150), {}), ("Node", "Node", (300, 150), {}),
                  ("Element", "Element", (300, 150), {}), ("Gauss-Hm2", "Gauss-Hm2", (300, 150), {}),
-                 ("Fitted", "Fitted", (300, 150), {})],
+                 ("Fitted", "Fitted", (300, 150), {}), ("Cut", "Cut", (300, 150), {})],
         "quick": {(300, 150): (150, 75)},
     },
 }

@@ -203,7 +203,8 @@ def cut_geometry(mesh, scores, *, k: int = 4, order: int | None = None, segment_
         area = 0.5 * np.abs((B[:, 0] - A[:, 0]) * (C[:, 1] - A[:, 1]) - (B[:, 1] - A[:, 1]) * (C[:, 0] - A[:, 0]))
         ok = area > 0
         cell, mat, A, B, C, area = cell[ok], mat[ok], A[ok], B[ok], C[ok], area[ok]
-        pts = bary[None, :, 0, None] * A[:, None] + bary[None, :, 1, None] * B[:, None] + bary[None, :, 2, None] * C[:, None]
+        pts = (bary[None, :, 0, None] * A[:, None] + bary[None, :, 1, None] * B[:, None]
+               + bary[None, :, 2, None] * C[:, None])
         vol_cell.append(np.repeat(cell, len(bw)))
         vol_mat.append(np.repeat(mat, len(bw)))
         vol_xi.append(pts.reshape(-1, 2))
@@ -313,7 +314,7 @@ def cut_geometry(mesh, scores, *, k: int = 4, order: int | None = None, segment_
     share = np.bincount(inv, weights=vol_w, minlength=len(ukey)) / 4.0  # the reference cell's area is 4
     big = share > min_fraction
     keep_pt = big[inv]
-    vol_cell, vol_mat, vol_xi, vol_w, key = vol_cell[keep_pt], vol_mat[keep_pt], vol_xi[keep_pt], vol_w[keep_pt], key[keep_pt]
+    vol_cell, vol_mat, vol_xi, vol_w = vol_cell[keep_pt], vol_mat[keep_pt], vol_xi[keep_pt], vol_w[keep_pt]
     whole = np.nonzero(~cut)[0]
     piece_cell = np.concatenate([whole, ukey[big] // M])
     piece_material = np.concatenate([whole_material[whole], ukey[big] % M])

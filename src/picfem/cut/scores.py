@@ -16,8 +16,8 @@ def region_scores(regions, bounds, n_materials: int):
 
     ``regions``: ``(material, shape)`` pairs, a Shapely polygon or a disc (``centre``, ``radius``), later
     ones painted over earlier ones (a shape keeps what later ones leave of it); materials without a shape
-    fill the rest (background), their score minus the largest shaped one. The box's sides are no interface: distances are to the part of a
-    polygon's boundary inside the box.
+    fill the rest (background), their score minus the largest shaped one. The box's sides are no
+    interface: distances are to the part of a polygon's boundary inside the box.
     """
     import shapely
 

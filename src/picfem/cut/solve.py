@@ -691,7 +691,8 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     ValueError
         For a model without materials, or materials the geometry does not have.
     SolveNotConvergedError
-        When the refined solve does not reach a relative residual of 1e-8 (GMRES first, then, where it stalls, the whole saddle point factorised).
+        When the solve does not reach a relative residual of 1e-8 (GMRES first, then, where it stalls,
+        the whole saddle point factorised).
     """
     t0 = time.perf_counter()
     mesh = problem.mesh
