@@ -26,6 +26,7 @@ nav:
       - Speed and memory: benchmarks/speed.md
   - Method notes:
       - "The accurate method: Fitted": method/fitted.md
+      - "The method for any geometry: Cut": method/cut.md
       - Benchmark definitions: method/benchmarks.md
       - Conventions and departures: method/conventions.md
       - Layout of the code: development/layout.md

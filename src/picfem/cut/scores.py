@@ -175,20 +175,15 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
         if curvature and f.shape[0] > 2 and f.shape[1] > 2:
             f = f + _curvature_shift(f, dx / bins, dy / bins, sigma)
         out.append(grid_interpolant(mesh, f))
-    # the grids themselves, for the area each material wins
     return out
 
 
 def _lost(fields, share) -> list:
-    """The materials carried by particles whose won area (on the fields' own grid) is below KEPT_SHARE of it."""
-    return [] if not fields else [int(m) for m in _won_short(fields, share)]
-
-
-def _won_short(fields, share):
-    grids = [f.grid for f in fields]
-    won = np.argmax(np.stack(grids), axis=0)
-    area = np.bincount(won.ravel(), minlength=len(grids)) / won.size
-    return np.nonzero((share > 0) & (area < KEPT_SHARE * share))[0]
+    """The materials carried by particles whose won area (on the fields' own bins) is below KEPT_SHARE of
+    their particles' share."""
+    won = np.argmax(np.stack([f.grid for f in fields]), axis=0)
+    area = np.bincount(won.ravel(), minlength=len(fields)) / won.size
+    return [int(m) for m in np.nonzero((share > 0) & (area < KEPT_SHARE * share))[0]]
 
 
 def _curvature_shift(f, dx, dy, sigma):
