@@ -16,6 +16,7 @@ the others are *cut*, each of their materials a piece with its own quadrature po
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -63,6 +64,19 @@ class CutGeometry:
     seg_grad : (n_seg_pts, 2) ndarray
         Reference gradient of ``s_a - s_b`` there (it points into ``a``; the physical normal into ``b`` is
         ``-J^-T seg_grad``, normalised).
+    k : int
+        Sub-squares per axis.
+    cut_index : (n_cells,) ndarray of int
+        Each cut cell's index among the cut cells (-1 for a whole one).
+    entry : (n_cut * 2 k^2, n_materials) ndarray of int
+        The piece of each cut cell's sub-triangle and material (-1: none there).
+    links : (n_links, 3) ndarray of int
+        Pieces of one material joined across a cell edge (the first in the left or lower cell), and the
+        edge's kind (0: the first cell's right side, 1: its top).
+    copies : (n_pieces, n_basis) ndarray of int
+        The velocity unknowns' copy of each piece's local node: one per connected part of a material about
+        the node (a piece's own and its neighbours' joined across the edges through the node).
+    n_copies : int
     """
 
     n_materials: int
@@ -79,13 +93,46 @@ class CutGeometry:
     seg_xi: np.ndarray
     seg_dxi: np.ndarray
     seg_grad: np.ndarray
+    k: int = 4
+    cut_index: np.ndarray = None
+    entry: np.ndarray = None
+    links: np.ndarray = None
+    copies: np.ndarray = None
+    n_copies: int = 0
 
     @property
     def n_pieces(self) -> int:
         return len(self.piece_cell)
 
+    def piece_at(self, cells: np.ndarray, xi: np.ndarray, material: np.ndarray) -> np.ndarray:
+        """The piece of ``material`` holding each reference point ``xi`` (n, 2) of ``cells``: the piece of the
+        sub-triangle there (-1 where it holds none of that material)."""
+        cells = np.asarray(cells)
+        material = np.asarray(material)
+        k = self.k
+        f = np.clip((np.asarray(xi) + 1.0) * 0.5 * k, 0.0, k * (1 - 1e-15))
+        i, j = f[:, 0].astype(np.int64), f[:, 1].astype(np.int64)
+        upper = (f[:, 1] - j) > (f[:, 0] - i)
+        t = j * k + i + upper * k * k
+        ci = self.cut_index[cells]
+        whole = ci < 0
+        out = np.where(whole & (self.whole_material[cells] == material), self._whole_piece[cells], -1)
+        cut = ~whole
+        if cut.any():
+            out[cut] = self.entry[ci[cut] * 2 * k * k + t[cut], material[cut]]
+        return out
+
+    @cached_property
+    def _whole_piece(self) -> np.ndarray:
+        """(n_cells,) each whole cell's piece (whole cells come first, in cell order); -1 for a cut one."""
+        out = np.full(len(self.whole_material), -1)
+        w = np.nonzero(self.cut_index < 0)[0]
+        out[w] = np.arange(len(w))
+        return out
+
     def piece_of(self, cells: np.ndarray, material: np.ndarray) -> np.ndarray:
-        """The piece of each (cell, material); -1 where that cell holds none of it."""
+        """A piece of each (cell, material) (the first, where a cell holds two apart); -1 where that cell
+        holds none of it."""
         key = self.piece_cell * self.n_materials + self.piece_material
         order = np.argsort(key)
         want = np.asarray(cells) * self.n_materials + np.asarray(material)
@@ -199,19 +246,20 @@ def cut_geometry(mesh, scores, *, k: int = 4, order: int | None = None, segment_
     bary, bw = TRIANGLE_RULES[order]
     vol_cell, vol_mat, vol_xi, vol_w = [], [], [], []
 
-    def add_triangles(cell, mat, A, B, C):
+    def add_triangles(tri, mat, A, B, C):
         area = 0.5 * np.abs((B[:, 0] - A[:, 0]) * (C[:, 1] - A[:, 1]) - (B[:, 1] - A[:, 1]) * (C[:, 0] - A[:, 0]))
         ok = area > 0
-        cell, mat, A, B, C, area = cell[ok], mat[ok], A[ok], B[ok], C[ok], area[ok]
+        tri, mat, A, B, C, area = tri[ok], mat[ok], A[ok], B[ok], C[ok], area[ok]
         pts = (bary[None, :, 0, None] * A[:, None] + bary[None, :, 1, None] * B[:, None]
                + bary[None, :, 2, None] * C[:, None])
-        vol_cell.append(np.repeat(cell, len(bw)))
+        vol_cell.append(np.repeat(tri, len(bw)))  # the sub-triangle (of the cut cells' list) of each point
         vol_mat.append(np.repeat(mat, len(bw)))
         vol_xi.append(pts.reshape(-1, 2))
         vol_w.append((area[:, None] * bw[None]).reshape(-1))
 
     one = n_present == 1
-    add_triangles(tc[one], TW[one, 0], TP[one, 0], TP[one, 1], TP[one, 2])
+    gt = np.arange(len(tc))
+    add_triangles(gt[one], TW[one, 0], TP[one, 0], TP[one, 1], TP[one, 2])
 
     mixed = np.nonzero(~one)[0]
     seg_cell, seg_a, seg_b, seg_xi, seg_dxi, seg_grad = [], [], [], [], [], []
@@ -240,7 +288,7 @@ def cut_geometry(mesh, scores, *, k: int = 4, order: int | None = None, segment_
             P, V, n = _clip(P, V, n, np.full(len(tri_idx), r))
         for f in range(1, P.shape[1] - 1):  # fan triangles (0, f, f + 1)
             live = f + 1 < n
-            add_triangles(tc[tri_idx[live]], mat_idx[live], P[live, 0], P[live, f], P[live, f + 1])
+            add_triangles(tri_idx[live], mat_idx[live], P[live, 0], P[live, f], P[live, f + 1])
 
         # interface segments: each pair (a < b) present at a triangle, s_a = s_b clipped by the third
         sp, swt = SEGMENT_RULES[segment_points]
@@ -292,7 +340,7 @@ def cut_geometry(mesh, scores, *, k: int = 4, order: int | None = None, segment_
                 A = ends[:, 0] + lo[:, None] * (ends[:, 1] - ends[:, 0])
                 B = ends[:, 0] + hi[:, None] * (ends[:, 1] - ends[:, 0])
                 pts = A[:, None] + sp[None, :, None] * (B - A)[:, None]
-                seg_cell.append(np.repeat(tc[sel], len(sp)))
+                seg_cell.append(np.repeat(sel, len(sp)))  # the sub-triangle, for now
                 seg_a.append(np.full(len(sel) * len(sp), r0))
                 seg_b.append(np.full(len(sel) * len(sp), r1))
                 seg_xi.append(pts.reshape(-1, 2))
@@ -308,24 +356,195 @@ def cut_geometry(mesh, scores, *, k: int = 4, order: int | None = None, segment_
     seg_cell, seg_a, seg_b = cat(seg_cell, 0, np.int64), cat(seg_a, 0, np.int64), cat(seg_b, 0, np.int64)
     seg_xi, seg_dxi, seg_grad = cat(seg_xi, (0, 2)), cat(seg_dxi, (0, 2)), cat(seg_grad, (0, 2))
 
-    # the cut cells' pieces: (cell, material) with enough area; smaller ones are left out
-    key = vol_cell * M + vol_mat
-    ukey, inv = np.unique(key, return_inverse=True)
-    share = np.bincount(inv, weights=vol_w, minlength=len(ukey)) / 4.0  # the reference cell's area is 4
-    big = share > min_fraction
-    keep_pt = big[inv]
-    vol_cell, vol_mat, vol_xi, vol_w = vol_cell[keep_pt], vol_mat[keep_pt], vol_xi[keep_pt], vol_w[keep_pt]
-    whole = np.nonzero(~cut)[0]
-    piece_cell = np.concatenate([whole, ukey[big] // M])
-    piece_material = np.concatenate([whole_material[whole], ukey[big] % M])
-    geom = CutGeometry(M, piece_cell, piece_material, cut, whole_material, np.zeros(0, dtype=np.int64), vol_xi,
-                       vol_w, seg_cell, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), seg_xi, seg_dxi,
-                       seg_grad)
-    pa = geom.piece_of(seg_cell, seg_a)
-    pb = geom.piece_of(seg_cell, seg_b)
+    vol_tri, seg_tri = vol_cell, seg_cell
+    # (sub-triangle, material) entries with area; tiny ones (below min_fraction of the cell) left out
+    area_tm = np.zeros((len(tc), M))
+    np.add.at(area_tm, (vol_tri, vol_mat), vol_w)
+    has = area_tm > 4.0 * min_fraction  # (the reference cell's area is 4)
+    pieces = _pieces(mesh, k, verts, tris, S, win, cut, whole_material, cut_cells, has)
+    keep_pt = has[vol_tri, vol_mat]
+    vol_piece = pieces.entry[vol_tri[keep_pt], vol_mat[keep_pt]]
+    pa = pieces.entry[seg_tri, seg_a]
+    pb = pieces.entry[seg_tri, seg_b]
     ok = (pa >= 0) & (pb >= 0)
-    return CutGeometry(M, piece_cell, piece_material, cut, whole_material, geom.piece_of(vol_cell, vol_mat), vol_xi,
-                       vol_w, seg_cell[ok], pa[ok], pb[ok], seg_xi[ok], seg_dxi[ok], seg_grad[ok])
+    return CutGeometry(M, pieces.cell, pieces.material, cut, whole_material, vol_piece, vol_xi[keep_pt],
+                       vol_w[keep_pt], tc[seg_tri[ok]], pa[ok], pb[ok], seg_xi[ok], seg_dxi[ok], seg_grad[ok], k,
+                       pieces.cut_index, pieces.entry, pieces.links, pieces.copies, pieces.n_copies)
+
+
+@dataclass(eq=False)
+class _Pieces:
+    cell: np.ndarray
+    material: np.ndarray
+    cut_index: np.ndarray
+    entry: np.ndarray
+    links: np.ndarray
+    copies: np.ndarray
+    n_copies: int
+
+
+def _sub_edges(k: int):
+    """The sub-grid's edges: the pairs of triangles sharing each inner edge with its two vertices, and along
+    each side of the cell (``SIDES`` order) the triangle beside each of its ``k`` sub-edges and the
+    sub-edge's two vertices, in order along the side."""
+    verts, tris = _sub_triangles(k)
+    owner = {}
+    inner = []
+    for t, tri in enumerate(tris):
+        for a, b in ((0, 1), (1, 2), (2, 0)):
+            key = (min(tri[a], tri[b]), max(tri[a], tri[b]))
+            if key in owner:
+                inner.append((owner.pop(key), t, key[0], key[1]))
+            else:
+                owner[key] = t
+    inner = np.array(inner, dtype=np.int64).reshape(-1, 4)
+    sides = {}
+    for name, (axis, at) in SIDE_AXES.items():
+        on = np.abs(verts[:, axis] - at) < 1e-12
+        rows = []
+        for key, t in owner.items():
+            if on[key[0]] and on[key[1]]:
+                a, b = key if verts[key[0], 1 - axis] < verts[key[1], 1 - axis] else (key[1], key[0])
+                rows.append((verts[a, 1 - axis], t, a, b))
+        rows.sort()
+        sides[name] = np.array([r[1:] for r in rows], dtype=np.int64)
+    return inner, sides
+
+
+#: Each side of the reference cell: the coordinate fixed on it and its value.
+SIDE_AXES = {"left": (0, -1.0), "right": (0, 1.0), "bottom": (1, -1.0), "top": (1, 1.0)}
+
+
+def _edge_presence(s0, s1) -> np.ndarray:
+    """(n, M) whether each material holds a part of positive length of each segment, the scores ``s0``,
+    ``s1`` (n, M) at its ends taken linear along it."""
+    n, M = s0.shape
+    out = np.zeros((n, M), dtype=bool)
+    for m in range(M):
+        lo, hi = np.zeros(n), np.ones(n)
+        for j in range(M):
+            if j == m:
+                continue
+            g0, g1 = s0[:, m] - s0[:, j], s1[:, m] - s1[:, j]
+            d = g1 - g0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                z = np.where(d != 0, -g0 / d, 0.0)
+            lo = np.where(d > 0, np.maximum(lo, z), lo)
+            hi = np.where(d < 0, np.minimum(hi, z), hi)
+            hi = np.where((d == 0) & (g0 < 0), -1.0, hi)
+        out[:, m] = hi - lo > 1e-12
+    return out
+
+
+def _pieces(mesh, k, verts, tris, S, win, cut, whole_material, cut_cells, has) -> _Pieces:
+    """The pieces (connected parts of one material within a cell), how they link across cell edges, and
+    the unknowns' copies of each node: one per connected part of a material about the node (the support of
+    its shape functions), so that a zone thinner than a cell, one material on both sides, can slip."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n_cells = mesh.n_cells
+    M = S.shape[2]
+    n_tri = len(tris)
+    inner, sides = _sub_edges(k)
+    n_cut = len(cut_cells)
+    cut_index = np.full(n_cells, -1)
+    cut_index[cut_cells] = np.arange(n_cut)
+    # entries (cut sub-triangle, material) joined across the sub-grid's inner edges where the material holds
+    # part of the edge: the components are the cut cells' pieces
+    n_entries = n_cut * n_tri * M
+    eid = np.arange(n_entries).reshape(n_cut * n_tri, M)
+    rows, cols = [], []
+    if n_cut and len(inner):
+        c = np.repeat(np.arange(n_cut), len(inner))
+        t1 = c * n_tri + np.tile(inner[:, 0], n_cut)
+        t2 = c * n_tri + np.tile(inner[:, 1], n_cut)
+        s0 = S[cut_cells[c], np.tile(inner[:, 2], n_cut)]
+        s1 = S[cut_cells[c], np.tile(inner[:, 3], n_cut)]
+        pres = _edge_presence(s0, s1)
+        for m in range(M):
+            j = pres[:, m] & has[t1, m] & has[t2, m]
+            rows.append(eid[t1[j], m])
+            cols.append(eid[t2[j], m])
+    r = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
+    cc = np.concatenate(cols) if cols else np.zeros(0, dtype=np.int64)
+    graph = coo_matrix((np.ones(len(r)), (r, cc)), shape=(n_entries, n_entries))
+    _, label = connected_components(graph, directed=False)
+    live = has.reshape(-1)
+    comp, entry_piece = np.unique(label[live], return_inverse=True)
+    whole = np.nonzero(~cut)[0]
+    entry = np.full(n_cut * n_tri * M, -1)
+    entry[live] = len(whole) + entry_piece
+    entry = entry.reshape(n_cut * n_tri, M)
+    n_cut_pieces = len(comp)
+    piece_cell = np.empty(len(whole) + n_cut_pieces, dtype=np.int64)
+    piece_material = np.empty_like(piece_cell)
+    piece_cell[: len(whole)] = whole
+    piece_material[: len(whole)] = whole_material[whole]
+    tri_of = np.repeat(np.arange(n_cut * n_tri), M).reshape(-1, M)[has]
+    mat_of = np.tile(np.arange(M), n_cut * n_tri).reshape(-1, M)[has]
+    piece_cell[entry[has]] = cut_cells[tri_of // n_tri]
+    piece_material[entry[has]] = mat_of
+    whole_piece = np.full(n_cells, -1)
+    whole_piece[whole] = np.arange(len(whole))
+
+    # links between pieces of one material across each cell edge, sub-edge by sub-edge
+    nx, ny = mesh.shape
+    cid = np.arange(nx * ny).reshape(ny, nx)
+    pairs = [(np.column_stack([cid[:, :-1].ravel(), cid[:, 1:].ravel()]), "right", "left")]
+    if mesh.periodic_x:
+        pairs.append((np.column_stack([cid[:, -1], cid[:, 0]]), "right", "left"))
+    pairs.append((np.column_stack([cid[:-1].ravel(), cid[1:].ravel()]), "top", "bottom"))
+    links = []
+    for pr, side1, side2 in pairs:
+        kind = 0 if side1 == "right" else 1
+        c1, c2 = pr[:, 0], pr[:, 1]
+        both_whole = ~cut[c1] & ~cut[c2]
+        same = both_whole & (whole_material[c1] == whole_material[c2])
+        links.append(np.column_stack([whole_piece[c1[same]], whole_piece[c2[same]], c1[same], c2[same],
+                                      np.full(same.sum(), kind)]))
+        sel = ~both_whole
+        c1, c2 = c1[sel], c2[sel]
+        e1, e2 = sides[side1], sides[side2]  # (k, 3): triangle, vertex a, vertex b (in order along the side)
+        for i in range(k):
+            # the sub-edge's scores from a cut cell's side (the same points seen from either cell)
+            sc1 = np.where(cut[c1], c1, c2)
+            va = np.where(cut[c1], e1[i, 1], e2[i, 1])
+            vb = np.where(cut[c1], e1[i, 2], e2[i, 2])
+            pres = _edge_presence(S[sc1, va], S[sc1, vb])
+            for m in range(M):
+                p1 = np.where(cut[c1], entry[np.maximum(cut_index[c1], 0) * n_tri + e1[i, 0], m],
+                              np.where(whole_material[c1] == m, whole_piece[c1], -1))
+                p2 = np.where(cut[c2], entry[np.maximum(cut_index[c2], 0) * n_tri + e2[i, 0], m],
+                              np.where(whole_material[c2] == m, whole_piece[c2], -1))
+                j = pres[:, m] & (p1 >= 0) & (p2 >= 0)
+                links.append(np.column_stack([p1[j], p2[j], c1[j], c2[j], np.full(j.sum(), kind)]))
+    links = np.unique(np.concatenate(links), axis=0) if links else np.zeros((0, 5), dtype=np.int64)
+
+    # the copies: (piece, local node) pairs joined at each node of the edge a link crosses
+    el = mesh.element
+    nb = el.n_basis
+    n_pieces = len(piece_cell)
+    on = {name: np.nonzero(np.abs(el.nodes[:, axis] - at) < 1e-12)[0] for name, (axis, at) in SIDE_AXES.items()}
+    for name, (axis, _) in SIDE_AXES.items():  # in order along the side
+        on[name] = on[name][np.argsort(el.nodes[on[name], 1 - axis])]
+    rows, cols = [], []
+    for kind, (side1, side2) in enumerate((("right", "left"), ("top", "bottom"))):
+        lk = links[links[:, 4] == kind]
+        for a, b in zip(on[side1], on[side2]):
+            rows.append(lk[:, 0] * nb + a)
+            cols.append(lk[:, 1] * nb + b)
+    r = np.concatenate(rows)
+    cc = np.concatenate(cols)
+    graph = coo_matrix((np.ones(len(r)), (r, cc)), shape=(n_pieces * nb, n_pieces * nb))
+    _, label = connected_components(graph, directed=False)
+    # periodic twins share a degree-of-freedom node but are joined only through links: one more pass keys
+    # each component by its node too, so two parts of the box never share a copy by accident
+    dof = mesh.cell_dof_nodes[piece_cell].reshape(-1)
+    _, copies = np.unique(np.column_stack([label, dof]), axis=0, return_inverse=True)
+    copies = copies.reshape(n_pieces, nb)
+    return _Pieces(piece_cell, piece_material, cut_index, entry, links[:, [0, 1, 4]].copy(), copies,
+                   int(copies.max()) + 1)
 
 
 def _barycentric(T, p):

@@ -40,7 +40,7 @@ from ..stokes.bc import constrained_dofs
 from ..stokes.discretisation import PAIRS, discretise, pair_name, pressure_basis
 from ..stokes.errors import SolveNotConvergedError
 from ..stokes.linsolve import factorize
-from .geometry import TIE_BREAK, CutGeometry
+from .geometry import TIE_BREAK, CutGeometry, _sub_edges
 
 __all__ = ["CutSolution", "CutStressField", "solve_cut", "interface_points", "CUT_DEFAULTS"]
 
@@ -83,19 +83,15 @@ class _Spaces:
 
 
 def _spaces(mesh, geom: CutGeometry, pair: str) -> _Spaces:
-    M = geom.n_materials
-    nodes = mesh.cell_dof_nodes[geom.piece_cell]
-    _, vel = np.unique(nodes * M + geom.piece_material[:, None], return_inverse=True)
-    vel = vel.reshape(nodes.shape)
+    vel = geom.copies
     space = PAIRS[pair][1]
     if space == "dQ0":
         pres = np.arange(geom.n_pieces)[:, None]
     elif space == "dPc1":
         pres = 3 * np.arange(geom.n_pieces)[:, None] + np.arange(3)[None]
-    else:  # continuous bilinear per material
-        corners = mesh.cell_dof_nodes[geom.piece_cell][:, :4]
-        _, pres = np.unique(corners * M + geom.piece_material[:, None], return_inverse=True)
-        pres = pres.reshape(corners.shape)
+    else:  # continuous bilinear per copy of the corners
+        _, pres = np.unique(vel[:, :4], return_inverse=True)
+        pres = pres.reshape(len(vel), 4)
     return _Spaces(vel, int(vel.max()) + 1, pres, int(pres.max()) + 1, space)
 
 
@@ -235,18 +231,21 @@ class CutSolution:
 
     @cached_property
     def _node_pair(self) -> np.ndarray:
-        """(n_dof_nodes,) each node's own material's pair (the reconstructed material at the node)."""
+        """(n_dof_nodes,) a copy of each node of the node's own material (the reconstructed material at the
+        node), the piece's of a cell holding the node there; any copy where none does."""
         mesh, g = self.mesh, self.geometry
-        nodes = mesh.cell_dof_nodes[g.piece_cell]  # (n_pieces, nb)
-        M = g.n_materials
-        key_pairs = np.full((mesh.n_dof_nodes, M), -1)
-        key_pairs[nodes.ravel(), np.repeat(g.piece_material, nodes.shape[1])] = self.spaces.vel.ravel()
+        nb = mesh.element.n_basis
+        cells = np.repeat(g.piece_cell, nb)
+        xi = np.tile(mesh.element.nodes, (g.n_pieces, 1))
+        node = mesh.cell_dof_nodes[g.piece_cell].ravel()
         xy = np.zeros((mesh.n_dof_nodes, 2))
         xy[mesh.node_dof] = mesh.nodes
         own = self.material_at(xy)
-        pair = key_pairs[np.arange(mesh.n_dof_nodes), own]
-        missing = pair < 0  # the node's own material has no piece about it: any copy it has
-        pair[missing] = key_pairs[missing].max(axis=1)
+        holds = g.piece_at(cells, xi, own[node]) == np.repeat(np.arange(g.n_pieces), nb)
+        copy = self.spaces.vel.ravel()
+        pair = np.full(mesh.n_dof_nodes, -1)
+        pair[node] = copy  # any copy first, then the own material's over it
+        pair[node[holds]] = copy[holds]
         return pair
 
     @property
@@ -303,7 +302,7 @@ class CutSolution:
         N, G, x, _, _, inv = _basis(self.mesh, cells, xi)
         if material is None:
             material = self.material_at(x)
-        piece = self._pieces(cells, material)
+        piece = self._pieces(cells, xi, material)
         pairs = self.spaces.vel[piece]
         u = self.pair_velocity[pairs]  # (n, nb, 2)
         v = np.einsum("nb,nbc->nc", N, u)
@@ -322,10 +321,13 @@ class CutSolution:
         txy = eta * (grad[:, 0, 1] + grad[:, 1, 0])
         return np.column_stack([v[:, 0], v[:, 1], p, txx, tyy, txy])
 
-    def _pieces(self, cells, material):
+    def _pieces(self, cells, xi, material):
         g = self.geometry
-        piece = g.piece_of(cells, material)
+        piece = g.piece_at(cells, xi, material)
         missing = piece < 0
+        if missing.any():  # the point's material is not its sub-triangle's: any piece of it in the cell
+            piece[missing] = g.piece_of(cells[missing], np.asarray(material)[missing])
+            missing = piece < 0
         if missing.any():
             order = np.argsort(g.piece_cell, kind="stable")
             piece[missing] = order[np.searchsorted(g.piece_cell[order], cells[missing])]
@@ -373,31 +375,16 @@ def interface_points(mesh, geometry: CutGeometry) -> np.ndarray:
     return np.einsum("nb,nbi->ni", N, mesh.cell_coords[geometry.seg_cell])
 
 
-def _faces(mesh, cut):
-    """Interior faces beside a cut cell: (cell 1, cell 2, reference points in each (2 arrays), which)."""
-    nx, ny = mesh.shape
-    cid = np.arange(nx * ny).reshape(ny, nx)
-    right = np.column_stack([cid[:, :-1].ravel(), cid[:, 1:].ravel()])
-    if mesh.periodic_x:
-        right = np.vstack([right, np.column_stack([cid[:, -1], cid[:, 0]])])
-    top = np.column_stack([cid[:-1].ravel(), cid[1:].ravel()])
-    out = []
-    for pairs, kind in ((right, 0), (top, 1)):
-        sel = pairs[cut[pairs[:, 0]] | cut[pairs[:, 1]]]
-        out.append((sel, kind))
-    return out
-
-
 #: Each side of the box: the reference coordinate fixed on it, its value there, and the outward normal.
 _SIDES = {"left": (0, -1.0, (-1.0, 0.0)), "right": (0, 1.0, (1.0, 0.0)), "bottom": (1, -1.0, (0.0, -1.0)),
           "top": (1, 1.0, (0.0, 1.0))}
-_EDGE_SUBDIVISIONS = 8
 
 
-def _edge_parts(mesh, cells, side, scores, n_gauss):
-    """Quadrature on each material's part of the cells' edges on ``side``: (cell, material, xi, weight)."""
+def _edge_parts(mesh, cells, side, scores, n_gauss, k):
+    """Quadrature on each material's part of the cells' edges on ``side``, sub-edge by sub-edge of the
+    geometry's sub-grid: (cell, sub-edge, material, xi, weight)."""
     axis, at, _ = _SIDES[side]
-    t = np.linspace(-1.0, 1.0, _EDGE_SUBDIVISIONS + 1)
+    t = np.linspace(-1.0, 1.0, k + 1)
     xi = np.zeros((len(t), 2))
     xi[:, axis] = at
     xi[:, 1 - axis] = t
@@ -405,7 +392,7 @@ def _edge_parts(mesh, cells, side, scores, n_gauss):
     S = np.asarray(scores(x.reshape(-1, 2)), dtype=float).reshape(len(cells), len(t), -1)
     S = S + (TIE_BREAK * max(float(np.ptp(S)), 1e-300)) * np.arange(S.shape[2])
     gp, gw = np.polynomial.legendre.leggauss(n_gauss)
-    out_c, out_m, out_t, out_w = [], [], [], []
+    out_c, out_i, out_m, out_t, out_w = [], [], [], [], []
     for i in range(len(t) - 1):
         s0, s1 = S[:, i], S[:, i + 1]  # (cells, M)
         for m in range(S.shape[2]):
@@ -427,16 +414,18 @@ def _edge_parts(mesh, cells, side, scores, n_gauss):
             b = t[i] + hi[live] * (t[i + 1] - t[i])
             r = 0.5 * (a[:, None] + b[:, None]) + 0.5 * (b - a)[:, None] * gp[None]
             out_c.append(np.repeat(cells[live], n_gauss))
+            out_i.append(np.full(live.sum() * n_gauss, i))
             out_m.append(np.full(live.sum() * n_gauss, m))
             out_t.append(r.ravel())
             out_w.append((0.5 * (b - a)[:, None] * gw[None]).ravel())
     if not out_c:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros(0)
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, empty, np.zeros((0, 2)), np.zeros(0)
     tt = np.concatenate(out_t)
     xi = np.zeros((len(tt), 2))
     xi[:, axis] = at
     xi[:, 1 - axis] = tt
-    return np.concatenate(out_c), np.concatenate(out_m), xi, np.concatenate(out_w)
+    return np.concatenate(out_c), np.concatenate(out_i), np.concatenate(out_m), xi, np.concatenate(out_w)
 
 
 def _weak_dirichlet(mesh, bcs, g: CutGeometry, spaces: _Spaces, scores, eta_m, pen, area, vdofs):
@@ -450,6 +439,7 @@ def _weak_dirichlet(mesh, bcs, g: CutGeometry, spaces: _Spaces, scores, eta_m, p
     nx, ny = mesh.shape
     cid = np.arange(nx * ny).reshape(ny, nx)
     side_cells = {"left": cid[:, 0], "right": cid[:, -1], "bottom": cid[0], "top": cid[-1]}
+    _, side_triangles = _sub_edges(g.k)
     nb = mesh.element.n_basis
     for bc in bcs:
         cells = side_cells[bc.boundary]
@@ -457,8 +447,9 @@ def _weak_dirichlet(mesh, bcs, g: CutGeometry, spaces: _Spaces, scores, eta_m, p
         if len(cells) == 0:
             continue
         axis, _, normal = _SIDES[bc.boundary]
-        c, m, xi, w = _edge_parts(mesh, cells, bc.boundary, scores, mesh.degree + 2)
-        piece = g.piece_of(c, m)
+        c, i, m, xi, w = _edge_parts(mesh, cells, bc.boundary, scores, mesh.degree + 2, g.k)
+        tri = side_triangles[bc.boundary][i, 0]
+        piece = g.entry[g.cut_index[c] * 2 * g.k * g.k + tri, m]
         ok = piece >= 0
         c, m, xi, w, piece = c[ok], m[ok], xi[ok], w[ok], piece[ok]
         if len(c) == 0:
@@ -501,50 +492,47 @@ def _ghost_penalties(mesh, disc, g: CutGeometry, spaces: _Spaces, vdofs, eta_m, 
     el = mesh.element
     xi = disc.quadrature.points
     q1 = lagrange_element(1)
-    for pairs, kind in _faces(mesh, g.cut):
-        if len(pairs) == 0:
+    links = g.links[g.cut[g.piece_cell[g.links[:, 0]]] | g.cut[g.piece_cell[g.links[:, 1]]]]
+    for kind in (0, 1):
+        lk = links[links[:, 2] == kind]
+        if len(lk) == 0:
             continue
         shift = np.array([2.0, 0.0]) if kind == 0 else np.array([0.0, 2.0])
-        for m in range(g.n_materials):
-            p1 = g.piece_of(pairs[:, 0], np.full(len(pairs), m))
-            p2 = g.piece_of(pairs[:, 1], np.full(len(pairs), m))
-            ok = (p1 >= 0) & (p2 >= 0)
-            if not ok.any():
-                continue
-            c1, c2, p1, p2 = pairs[ok, 0], pairs[ok, 1], p1[ok], p2[ok]
-            eta = eta_m[m]
-            vd = np.concatenate([vdofs[p1], vdofs[p2]], axis=1)
-            pd = np.concatenate([spaces.pres[p1], spaces.pres[p2]], axis=1)
-            K = 0.0
-            Cl = 0.0
-            # over cell 1 (cell 2's polynomial continued back by the shift), then over cell 2
-            for own, other, sign in ((c1, c2, -1.0), (c2, c1, 1.0)):
-                xo = xi + sign * shift  # the same points in the other cell's reference coordinates
-                Na, Nb = el.values(xi), el.values(xo)
-                first = sign < 0
-                N1, N2 = (Na, Nb) if first else (Nb, Na)  # the basis of cell 1's piece, of cell 2's
-                nb = el.n_basis
-                D = np.zeros((len(xi), 2, 2, nb, 2))
-                for c in range(2):
-                    D[:, c, 0, :, c] = N1
-                    D[:, c, 1, :, c] = -N2
-                D = D.reshape(len(xi), 2, 4 * nb)
-                per_point = np.einsum("qci,qcj->qij", D, D).reshape(len(xi), -1)
-                dV = disc.qp.dV[own]
-                K = K + (dV @ per_point).reshape(len(own), 4 * nb, 4 * nb) * (gu * eta / h**2)
-                x = disc.qp.x[own]
-                if spaces.pressure_space == "Q1":
-                    Pa, Pb = q1.values(xi), q1.values(xo)
-                    P1, P2 = (Pa, Pb) if first else (Pb, Pa)
-                    Pj = np.broadcast_to(np.concatenate([P1, -P2], axis=1), (len(own),) + (len(xi), 8))
-                else:
-                    cells1, cells2 = (own, other) if first else (other, own)
-                    P1 = pressure_basis(mesh, x, cells1)
-                    P2 = pressure_basis(mesh, x, cells2)
-                    Pj = np.concatenate([np.broadcast_to(P1, P2.shape), -P2], axis=2)
-                Cl = Cl + np.einsum("nqk,nql,nq->nkl", Pj, Pj, dV) * (gp / eta)
-            A.add(vd, vd, K)
-            C.add(pd, pd, Cl)
+        p1, p2 = lk[:, 0], lk[:, 1]
+        c1, c2 = g.piece_cell[p1], g.piece_cell[p2]
+        eta = eta_m[g.piece_material[p1]]
+        vd = np.concatenate([vdofs[p1], vdofs[p2]], axis=1)
+        pd = np.concatenate([spaces.pres[p1], spaces.pres[p2]], axis=1)
+        K = 0.0
+        Cl = 0.0
+        # over cell 1 (cell 2's polynomial continued back by the shift), then over cell 2
+        for own, other, sign in ((c1, c2, -1.0), (c2, c1, 1.0)):
+            xo = xi + sign * shift  # the same points in the other cell's reference coordinates
+            Na, Nb = el.values(xi), el.values(xo)
+            first = sign < 0
+            N1, N2 = (Na, Nb) if first else (Nb, Na)  # the basis of cell 1's piece, of cell 2's
+            nb = el.n_basis
+            D = np.zeros((len(xi), 2, 2, nb, 2))
+            for c in range(2):
+                D[:, c, 0, :, c] = N1
+                D[:, c, 1, :, c] = -N2
+            D = D.reshape(len(xi), 2, 4 * nb)
+            per_point = np.einsum("qci,qcj->qij", D, D).reshape(len(xi), -1)
+            dV = disc.qp.dV[own]
+            K = K + (dV @ per_point).reshape(len(own), 4 * nb, 4 * nb) * (gu * eta / h**2)[:, None, None]
+            x = disc.qp.x[own]
+            if spaces.pressure_space == "Q1":
+                Pa, Pb = q1.values(xi), q1.values(xo)
+                P1, P2 = (Pa, Pb) if first else (Pb, Pa)
+                Pj = np.broadcast_to(np.concatenate([P1, -P2], axis=1), (len(own),) + (len(xi), 8))
+            else:
+                cells1, cells2 = (own, other) if first else (other, own)
+                P1 = pressure_basis(mesh, x, cells1)
+                P2 = pressure_basis(mesh, x, cells2)
+                Pj = np.concatenate([np.broadcast_to(P1, P2.shape), -P2], axis=2)
+            Cl = Cl + np.einsum("nqk,nql,nq->nkl", Pj, Pj, dV) * (gp / eta)[:, None, None]
+        A.add(vd, vd, K)
+        C.add(pd, pd, Cl)
 
 
 def _solve_direct(Am, Bm, Cm, Mm, rhs, x_all, fixed, mean, border, solver):
