@@ -415,23 +415,29 @@ def _sub_edges(k: int):
 SIDE_AXES = {"left": (0, -1.0), "right": (0, 1.0), "bottom": (1, -1.0), "top": (1, 1.0)}
 
 
-def _edge_presence(s0, s1) -> np.ndarray:
-    """(n, M) whether each material holds a part of positive length of each segment, the scores ``s0``,
-    ``s1`` (n, M) at its ends taken linear along it."""
+def material_interval(s0, s1, m: int):
+    """``(lo, hi)`` (n,): the part ``[lo, hi]`` of each segment ``[0, 1]`` that material ``m`` holds, the
+    scores ``s0``, ``s1`` (n, M) at its ends taken linear along it (empty where ``hi <= lo``)."""
     n, M = s0.shape
-    out = np.zeros((n, M), dtype=bool)
-    for m in range(M):
-        lo, hi = np.zeros(n), np.ones(n)
-        for j in range(M):
-            if j == m:
-                continue
-            g0, g1 = s0[:, m] - s0[:, j], s1[:, m] - s1[:, j]
-            d = g1 - g0
-            with np.errstate(divide="ignore", invalid="ignore"):
-                z = np.where(d != 0, -g0 / d, 0.0)
-            lo = np.where(d > 0, np.maximum(lo, z), lo)
-            hi = np.where(d < 0, np.minimum(hi, z), hi)
-            hi = np.where((d == 0) & (g0 < 0), -1.0, hi)
+    lo, hi = np.zeros(n), np.ones(n)
+    for j in range(M):
+        if j == m:
+            continue
+        g0, g1 = s0[:, m] - s0[:, j], s1[:, m] - s1[:, j]  # g(r) = g0 + r (g1 - g0) >= 0
+        d = g1 - g0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.where(d != 0, -g0 / d, 0.0)
+        lo = np.where(d > 0, np.maximum(lo, z), lo)
+        hi = np.where(d < 0, np.minimum(hi, z), hi)
+        hi = np.where((d == 0) & (g0 < 0), -1.0, hi)
+    return lo, hi
+
+
+def _edge_presence(s0, s1) -> np.ndarray:
+    """(n, M) whether each material holds a part of positive length of each segment (:func:`material_interval`)."""
+    out = np.zeros(s0.shape, dtype=bool)
+    for m in range(s0.shape[1]):
+        lo, hi = material_interval(s0, s1, m)
         out[:, m] = hi - lo > 1e-12
     return out
 

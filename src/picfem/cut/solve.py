@@ -40,7 +40,7 @@ from ..stokes.bc import constrained_dofs
 from ..stokes.discretisation import PAIRS, discretise, pair_name, pressure_basis
 from ..stokes.errors import SolveNotConvergedError
 from ..stokes.linsolve import factorize
-from .geometry import TIE_BREAK, CutGeometry, _sub_edges
+from .geometry import TIE_BREAK, CutGeometry, _sub_edges, material_interval
 
 __all__ = ["CutSolution", "CutStressField", "solve_cut", "interface_points", "CUT_DEFAULTS"]
 
@@ -396,17 +396,7 @@ def _edge_parts(mesh, cells, side, scores, n_gauss, k):
     for i in range(len(t) - 1):
         s0, s1 = S[:, i], S[:, i + 1]  # (cells, M)
         for m in range(S.shape[2]):
-            lo, hi = np.zeros(len(cells)), np.ones(len(cells))
-            for j in range(S.shape[2]):
-                if j == m:
-                    continue
-                g0, g1 = s0[:, m] - s0[:, j], s1[:, m] - s1[:, j]  # g(r) = g0 + r (g1 - g0) >= 0
-                d = g1 - g0
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    rz = np.where(d != 0, -g0 / d, 0.0)
-                lo = np.where(d > 0, np.maximum(lo, rz), lo)
-                hi = np.where(d < 0, np.minimum(hi, rz), hi)
-                hi = np.where((d == 0) & (g0 < 0), -1.0, hi)
+            lo, hi = material_interval(s0, s1, m)
             live = hi > lo
             if not live.any():
                 continue
