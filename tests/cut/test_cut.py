@@ -28,13 +28,14 @@ def _with_exact_boundaries(problem):
     return dataclasses.replace(problem, bcs=bcs)
 
 
-def _max_errors(problem, sol, n=20000):
+def _max_errors(problem, sol, n=20000, materials=None):
     rng = np.random.default_rng(1)
     cells = rng.integers(0, problem.mesh.n_cells, n)
     xi = rng.uniform(-1, 1, (n, 2))
     x = problem.mesh.element.values(xi)[:, None, :] @ problem.mesh.cell_coords[cells]
     x = x[:, 0]
-    f = sol.fields(cells, xi, problem.exact.region(x))
+    region = problem.exact.region(x)
+    f = sol.fields(cells, xi, region if materials is None else np.asarray(materials)[region])
     ex = problem.exact.fields(x)
     return np.abs(f - ex).max(axis=0), np.abs(ex).max(axis=0)
 
@@ -162,3 +163,19 @@ def test_a_zone_thinner_than_the_smoothing_is_kept_or_refused_by_name():
 
     with pytest.raises(ReconstructionError, match="material 1 .* thinner than"):
         run_model("laminate", n=30, param=0.3, viscosity="Cut")
+
+
+def test_a_zone_inside_cells_with_one_material_on_both_sides_slips():
+    # a weak zone a third of a cell thick, the same matrix above and below it: each node about the zone has a
+    # copy per side (the matrix's two parts in a cell are two pieces), so the laminate is reproduced
+    problem = build_problem("laminate", n=16, angle=10.0, offsets=(-0.02, 0.02), viscosities=(1.0, 1e-3, 1.0))
+    problem = _with_exact_boundaries(problem)
+    zone = shapely.difference(problem.info.regions[0][1], problem.info.regions[1][1])
+    problem = dataclasses.replace(problem, material_viscosity=np.array([1.0, 1e-3]))
+    scores = region_scores([(1, zone)], problem.mesh.bounds, 2)
+    geometry = cut_geometry(problem.mesh, scores, k=8)
+    assert geometry.n_copies > len(np.unique(problem.mesh.cell_dof_nodes[geometry.piece_cell]))
+    sol = solve_cut(problem, geometry, scores)
+    err, scale = _max_errors(problem, sol, materials=[0, 1, 0])
+    assert np.all(err[:2] <= 1e-7 * scale[:2]), err
+    assert np.all(err[3:] <= 1e-5 * scale[3:].max()), err

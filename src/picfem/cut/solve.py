@@ -302,6 +302,10 @@ class CutSolution:
         N, G, x, _, _, inv = _basis(self.mesh, cells, xi)
         if material is None:
             material = self.material_at(x)
+        material = np.asarray(material)
+        if len(material) and (material.min() < 0 or material.max() >= self.geometry.n_materials):
+            raise ValueError(f"materials are 0 to {self.geometry.n_materials - 1} here, got "
+                             f"{material.min()} to {material.max()}")
         piece = self._pieces(cells, xi, material)
         pairs = self.spaces.vel[piece]
         u = self.pair_velocity[pairs]  # (n, nb, 2)
