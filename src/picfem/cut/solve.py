@@ -578,7 +578,7 @@ def _solve_direct(Am, Bm, Cm, Mm, rhs, x_all, fixed, mean, border, solver):
 
 #: The augmented Lagrangian's weight: the pressure block of the preconditioner is ``W / r + C``.
 _AUGMENTATION = 1e4
-_GMRES_ITERATIONS = 200
+_GMRES_ITERATIONS = 60  # beyond this the saddle point is factorised whole (quicker than many more)
 
 
 def _solve_augmented(Am, Bm, Cm, Mm, rhs, x_all, fixed, total, const, spaces, solver, cell_mass):
