@@ -96,7 +96,8 @@ def _spaces(mesh, geom: CutGeometry, pair: str) -> _Spaces:
 
 
 def _pressure_values(mesh, space, cells, xi, x, inv):
-    """Pressure basis values (n, n_p) and physical gradients (n, n_p, 2) at points."""
+    """Pressure basis values (n, n_p) and physical gradients (n, n_p, 2) at points (``inv``, the inverse
+    Jacobians, ``None``: the continuous space's gradients are not needed)."""
     n = len(cells)
     if space == "dQ0":
         return np.ones((n, 1)), np.zeros((n, 1, 2))
@@ -107,7 +108,7 @@ def _pressure_values(mesh, space, cells, xi, x, inv):
         g[:, 1, 0], g[:, 2, 1] = 2.0 / dx, 2.0 / dy
         return psi, g
     q1 = lagrange_element(1)
-    return q1.values(xi), q1.gradients(xi) @ inv
+    return q1.values(xi), None if inv is None else q1.gradients(xi) @ inv
 
 
 def _vector_dofs(pairs):
@@ -358,10 +359,49 @@ class CutSolution:
         return CutStressField(at_nodes, mesh, values)
 
     def fields_in_cells(self, cells, ref_points, stress=None) -> np.ndarray:
-        """(len(cells), n_pts, 6) the fields at the same reference points of each cell (the error rule's)."""
-        c = np.repeat(np.asarray(cells), len(ref_points))
-        xi = np.tile(ref_points, (len(cells), 1))
-        return self.fields(c, xi, stress=stress).reshape(len(cells), len(ref_points), 6)
+        """(len(cells), n_pts, 6) the fields at the same reference points of each cell (the error rule's).
+
+        Whole cells (one piece) take the mesh's mapping at those points once for all of them; cut cells go
+        point by point through :meth:`fields`."""
+        from ..fem.mapping import cell_values, gradient
+
+        cells = np.asarray(cells)
+        q = len(ref_points)
+        out = np.empty((len(cells), q, 6))
+        g = self.geometry
+        whole = g.cut_index[cells] < 0
+        if (~whole).any():
+            cut = cells[~whole]
+            c = np.repeat(cut, q)
+            xi = np.tile(ref_points, (len(cut), 1))
+            out[~whole] = self.fields(c, xi, stress=stress).reshape(len(cut), q, 6)
+        if whole.any():
+            wc = cells[whole]
+            mesh = self.mesh
+            piece = g._whole_piece[wc]
+            pairs = self.spaces.vel[piece]  # (n, nb)
+            cv = cell_values(mesh.cell_coords[wc], mesh.element, ref_points, gradients=stress is None,
+                             uniform=mesh.uniform_cells)
+            u = self.pair_velocity[pairs]  # (n, nb, 2)
+            part = out[whole]
+            part[..., :2] = cv.N[None] @ u
+            psi, _ = _pressure_values(mesh, self.spaces.pressure_space, np.repeat(wc, q),
+                                      np.tile(ref_points, (len(wc), 1)), cv.x.reshape(-1, 2), None)
+            p = (psi.reshape(len(wc), q, -1) * self.pressure[self.spaces.pres[piece]][:, None, :]).sum(axis=2)
+            if self.hydrostatic is not None:
+                gvec, origin, mean = self.hydrostatic
+                p = p + (cv.x - origin) @ gvec - mean
+            part[..., 2] = p
+            if stress is not None:
+                part[..., 3:] = cv.N[None] @ getattr(stress, "pairs", stress)[pairs]
+            else:
+                L = gradient(u, cv.dN)  # (n, q, 2, 2): d u_i / d x_j
+                eta = self.viscosity[g.piece_material[piece]][:, None]
+                part[..., 3] = 2 * eta * L[..., 0, 0]
+                part[..., 4] = 2 * eta * L[..., 1, 1]
+                part[..., 5] = eta * (L[..., 0, 1] + L[..., 1, 0])
+            out[whole] = part
+        return out
 
     def cell_node_fields(self, stress=None) -> np.ndarray:
         """(n_cells * n_basis, 6) the fields at each cell's nodes, in that cell (two-valued on interfaces);
