@@ -244,7 +244,7 @@ def cut_geometry(mesh, scores, *, k: int = 4, order: int | None = None, segment_
     n_present = present.sum(axis=1)
 
     bary, bw = TRIANGLE_RULES[order]
-    vol_cell, vol_mat, vol_xi, vol_w = [], [], [], []
+    vol_tri, vol_mat, vol_xi, vol_w = [], [], [], []
 
     def add_triangles(tri, mat, A, B, C):
         area = 0.5 * np.abs((B[:, 0] - A[:, 0]) * (C[:, 1] - A[:, 1]) - (B[:, 1] - A[:, 1]) * (C[:, 0] - A[:, 0]))
@@ -252,7 +252,7 @@ def cut_geometry(mesh, scores, *, k: int = 4, order: int | None = None, segment_
         tri, mat, A, B, C, area = tri[ok], mat[ok], A[ok], B[ok], C[ok], area[ok]
         pts = (bary[None, :, 0, None] * A[:, None] + bary[None, :, 1, None] * B[:, None]
                + bary[None, :, 2, None] * C[:, None])
-        vol_cell.append(np.repeat(tri, len(bw)))  # the sub-triangle (of the cut cells' list) of each point
+        vol_tri.append(np.repeat(tri, len(bw)))  # each point's sub-triangle (of the cut cells' list)
         vol_mat.append(np.repeat(mat, len(bw)))
         vol_xi.append(pts.reshape(-1, 2))
         vol_w.append((area[:, None] * bw[None]).reshape(-1))
@@ -262,7 +262,7 @@ def cut_geometry(mesh, scores, *, k: int = 4, order: int | None = None, segment_
     add_triangles(gt[one], TW[one, 0], TP[one, 0], TP[one, 1], TP[one, 2])
 
     mixed = np.nonzero(~one)[0]
-    seg_cell, seg_a, seg_b, seg_xi, seg_dxi, seg_grad = [], [], [], [], [], []
+    seg_tri, seg_a, seg_b, seg_xi, seg_dxi, seg_grad = [], [], [], [], [], []
     if len(mixed):
         # (triangle, material) pairs for every material present at a mixed triangle's vertices
         tri_idx, mat_idx = np.nonzero(present[mixed])
@@ -340,7 +340,7 @@ def cut_geometry(mesh, scores, *, k: int = 4, order: int | None = None, segment_
                 A = ends[:, 0] + lo[:, None] * (ends[:, 1] - ends[:, 0])
                 B = ends[:, 0] + hi[:, None] * (ends[:, 1] - ends[:, 0])
                 pts = A[:, None] + sp[None, :, None] * (B - A)[:, None]
-                seg_cell.append(np.repeat(sel, len(sp)))  # the sub-triangle, for now
+                seg_tri.append(np.repeat(sel, len(sp)))  # each point's sub-triangle
                 seg_a.append(np.full(len(sel) * len(sp), r0))
                 seg_b.append(np.full(len(sel) * len(sp), r1))
                 seg_xi.append(pts.reshape(-1, 2))
@@ -351,12 +351,11 @@ def cut_geometry(mesh, scores, *, k: int = 4, order: int | None = None, segment_
     def cat(parts, shape, dtype=float):
         return np.concatenate(parts) if parts else np.zeros(shape, dtype=dtype)
 
-    vol_cell, vol_mat = cat(vol_cell, 0, np.int64), cat(vol_mat, 0, np.int64)
+    vol_tri, vol_mat = cat(vol_tri, 0, np.int64), cat(vol_mat, 0, np.int64)
     vol_xi, vol_w = cat(vol_xi, (0, 2)), cat(vol_w, 0)
-    seg_cell, seg_a, seg_b = cat(seg_cell, 0, np.int64), cat(seg_a, 0, np.int64), cat(seg_b, 0, np.int64)
+    seg_tri, seg_a, seg_b = cat(seg_tri, 0, np.int64), cat(seg_a, 0, np.int64), cat(seg_b, 0, np.int64)
     seg_xi, seg_dxi, seg_grad = cat(seg_xi, (0, 2)), cat(seg_dxi, (0, 2)), cat(seg_grad, (0, 2))
 
-    vol_tri, seg_tri = vol_cell, seg_cell
     # (sub-triangle, material) entries with area; tiny ones (below min_fraction of the cell) left out
     area_tm = np.zeros((len(tc), M))
     np.add.at(area_tm, (vol_tri, vol_mat), vol_w)
