@@ -68,12 +68,16 @@ def test_three_materials_between_straight_lines_have_their_exact_areas():
     assert area == pytest.approx([2.2, 0.46, 1.34], abs=1e-10)  # ties are broken by a shift of 1e-12
 
 
-@pytest.mark.parametrize("element", ["Q1", "Q2", "Q2-Q1"])
-def test_an_oblique_two_layer_laminate_is_reproduced(element):
-    # piecewise-linear velocity, piecewise-constant stress and pressure, contrast 1e3, the interface at 30
-    # degrees through cells and through the box's sides: in the cut space, so reproduced to rounding
-    problem = _with_exact_boundaries(build_problem("laminate", element=element, n=16, angle=30.0, offsets=(0.05,),
-                                                   viscosities=(1.0, 1e3)))
+@pytest.mark.parametrize("element, offsets, viscosities", [
+    ("Q1", (0.05,), (1.0, 1e3)), ("Q2", (0.05,), (1.0, 1e3)), ("Q2-Q1", (0.05,), (1.0, 1e3)),
+    ("Q1", (-0.1, 0.1), (1.0, 1e-4, 1.0)),  # three layers with a weak zone
+])
+def test_an_oblique_laminate_is_reproduced(element, offsets, viscosities):
+    # piecewise-linear velocity, piecewise-constant stress and pressure, contrast 1e3 (two layers) or 1e-4 (a
+    # zone), the interfaces at 30 degrees through cells and through the box's sides: in the cut space, so
+    # reproduced to rounding
+    problem = _with_exact_boundaries(build_problem("laminate", element=element, n=16, angle=30.0, offsets=offsets,
+                                                   viscosities=viscosities))
     scores = _exact_scores(problem)
     sol = solve_cut(problem, cut_geometry(problem.mesh, scores), scores)
     err, scale = _max_errors(problem, sol)
@@ -140,16 +144,6 @@ def test_a_solve_that_misses_its_residual_is_an_error(monkeypatch):
     monkeypatch.setattr(cut_solve, "_RESIDUAL_TOL", 1e-300)
     with pytest.raises(SolveNotConvergedError, match="relative residual"):
         run_model("inclusion", n=9, viscosity="Cut")
-
-
-def test_three_layers_with_a_weak_zone_are_reproduced():
-    problem = _with_exact_boundaries(build_problem("laminate", n=16, angle=30.0, offsets=(-0.1, 0.1),
-                                                   viscosities=(1.0, 1e-4, 1.0)))
-    scores = _exact_scores(problem)
-    sol = solve_cut(problem, cut_geometry(problem.mesh, scores), scores)
-    err, scale = _max_errors(problem, sol)
-    assert np.all(err[:2] <= 1e-8 * scale[:2])
-    assert np.all(err[3:] <= 1e-6 * scale[3:].max())
 
 
 def test_a_zone_thinner_than_the_smoothing_is_kept_or_refused_by_name():

@@ -1,4 +1,4 @@
-"""The cut finite element method: doubled unknowns, Nitsche coupling, ghost penalties, one direct solve.
+"""The cut finite element method: doubled unknowns, Nitsche coupling, ghost penalties, one solve.
 
 For pieces ``Omega_m`` (:mod:`picfem.cut.geometry`) with viscosities ``eta_m`` and interfaces ``Gamma_ab``
 (normal ``n`` from ``a`` into ``b``, jump ``[v] = v_a - v_b``, weighted average
@@ -10,17 +10,17 @@ For pieces ``Omega_m`` (:mod:`picfem.cut.geometry`) with viscosities ``eta_m`` a
 
 The weights are those of Annavarapu, Hautefeuille and Dolbow (2012), robust in both the viscosity
 contrast and the cut's position: per cut cell ``kappa_a = (|K_a| / eta_a) / (|K_a| / eta_a + |K_b| / eta_b)``
-and ``lambda = penalty |Gamma_K| / (|K_a| / eta_a + |K_b| / eta_b)``. The ghost penalties act on the
-faces between two cells that both hold material ``m``, at least one of them cut: ``g_u`` penalises the
-jump of the normal derivative of ``u_m`` (``gamma_u eta_m h``), ``g_p`` the jump of the pressure
-(``gamma_p h / eta_m``) and of its normal derivative (``gamma_p h^3 / eta_m``), so that a small piece
-is held by its neighbours (Burman 2010; Massing, Larson, Logg and Rognes 2014). Each pair of the mesh
-keeps its pressure space per piece: ``Q1`` a constant, ``Q2`` ``1, x, y``, ``Q2-Q1`` a bilinear field
-per material.
+and ``lambda = penalty p^2 |Gamma_K| / (|K_a| / eta_a + |K_b| / eta_b)``. The ghost penalties
+(:func:`_ghost_penalties`) hold each piece's polynomial to its neighbour's continued over it, on every pair
+of neighbouring cells, one of them cut, whose pieces are joined across their edge, so that a small piece is
+held by its neighbours in every derivative (Burman 2010; Preuss 2018). Each pair of the mesh keeps its
+pressure space per piece: ``Q1`` a constant, ``Q2`` ``1, x, y``, ``Q2-Q1`` a bilinear field per corner copy.
+Boundary conditions are strong on the copies that whole cells hold and weak (Nitsche) on cut cells' sides.
 
-The saddle point is solved directly, its pressure block regularised by ``1e-10`` of the
-(``1 / eta``-weighted) pressure mass so that the factorisation never meets the pressure's null modes,
-and refined against the unregularised system until its residual is at rounding.
+The saddle point is solved by GMRES preconditioned with its augmented-Lagrangian block factorisation
+(:func:`_solve_augmented`), or, for Q2-Q1 and where GMRES stalls, factorised whole with its pressure block
+regularised by ``1e-10`` of the (``1 / eta``-weighted) pressure mass and refined against the unregularised
+system (:func:`_solve_direct`).
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ from ..stokes.bc import constrained_dofs
 from ..stokes.discretisation import PAIRS, discretise, pair_name, pressure_basis
 from ..stokes.errors import SolveNotConvergedError
 from ..stokes.linsolve import factorize
-from .geometry import TIE_BREAK, CutGeometry, _sub_edges, material_interval
+from .geometry import SIDE_AXES, TIE_BREAK, CutGeometry, _sub_edges, material_interval
 
 __all__ = ["CutSolution", "CutStressField", "solve_cut", "interface_points", "CUT_DEFAULTS"]
 
@@ -73,16 +73,17 @@ def _basis(mesh, cells, xi):
 
 @dataclass(eq=False)
 class _Spaces:
-    """The unknowns: (dof node, material) velocity pairs and per-piece pressure, numbered."""
+    """The unknowns: the velocity copies of the nodes (:attr:`CutGeometry.copies`) and the pressure's,
+    numbered."""
 
-    vel: np.ndarray  # (n_pieces, nb) velocity pair of each piece's local node
+    vel: np.ndarray  # (n_pieces, nb) velocity copy of each piece's local node
     n_vel_pairs: int
     pres: np.ndarray  # (n_pieces, n_p) pressure unknowns of each piece
     n_pres: int
     pressure_space: str
 
 
-def _spaces(mesh, geom: CutGeometry, pair: str) -> _Spaces:
+def _spaces(geom: CutGeometry, pair: str) -> _Spaces:
     vel = geom.copies
     space = PAIRS[pair][1]
     if space == "dQ0":
@@ -136,13 +137,15 @@ def _traction(G, n, eta):
     return (T * eta[:, None, None, None]).reshape(m, 2, 2 * nb)
 
 
-def _jump(N):
-    """(n, 2, 4 nb): the jump ``v_a - v_b`` of the two pieces' velocities (both from one cell's basis)."""
-    n, nb = N.shape
+def _jump(Na, Nb=None):
+    """(n, 2, 4 nb): the jump ``v_a - v_b`` of two pieces' velocities, with the shape functions ``Na`` of
+    ``a``'s cell and ``Nb`` of ``b``'s at the same points (the same, ``Na``, by default: one cell's pieces)."""
+    Nb = Na if Nb is None else Nb
+    n, nb = Na.shape
     J = np.zeros((n, 2, 2, nb, 2))
     for c in range(2):
-        J[:, c, 0, :, c] = N
-        J[:, c, 1, :, c] = -N
+        J[:, c, 0, :, c] = Na
+        J[:, c, 1, :, c] = -Nb
     return J.reshape(n, 2, 4 * nb)
 
 
@@ -164,11 +167,17 @@ class _Triplets:
                              shape=shape).tocsr()
 
 
-def _reduce(piece, local, n_pieces):
+def _reduce(piece, local):
     """Sum per-point local matrices into per-piece ones (``piece`` sorted)."""
     starts = np.flatnonzero(np.r_[True, piece[1:] != piece[:-1]])
     out = np.add.reduceat(local, starts, axis=0)
     return piece[starts], out
+
+
+def _deviatoric(L, eta):
+    """(..., 3) ``tau_xx, tau_yy, tau_xy`` of ``2 eta e(u)``, from the velocity gradient ``L`` (..., 2, 2),
+    ``d u_i / d x_j``."""
+    return np.stack([2 * eta * L[..., 0, 0], 2 * eta * L[..., 1, 1], eta * (L[..., 0, 1] + L[..., 1, 0])], axis=-1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,9 +203,9 @@ class CutSolution:
     geometry : CutGeometry
     viscosity : (n_materials,) ndarray
     pair_velocity : (n_vel_pairs, 2) ndarray
-        Per (dof node, material) pair.
+        Per velocity copy of a node (one per connected part of a material about it).
     pressure : (n_pres,) ndarray
-        Per piece (``dQ0``, ``dPc1``) or per (corner, material) pair (``Q1``).
+        Per piece (``dQ0``, ``dPc1``) or per corner copy (``Q1``).
     timings : dict
     info : dict
         Unknowns, pieces, cut cells, the residual reached, GMRES's iterations.
@@ -313,18 +322,19 @@ class CutSolution:
         v = np.einsum("nb,nbc->nc", N, u)
         psi, _ = _pressure_values(self.mesh, self.spaces.pressure_space, cells, xi, x, inv)
         p = (psi * self.pressure[self.spaces.pres[piece]]).sum(axis=1)
-        if self.hydrostatic is not None:
-            gvec, origin, mean = self.hydrostatic
-            p = p + (x - origin) @ gvec - mean
+        p = self._with_hydrostatic(p, x)
         if stress is not None:
             tau = np.einsum("nb,nbc->nc", N, getattr(stress, "pairs", stress)[pairs])
-            return np.column_stack([v, p, tau])
-        grad = np.einsum("nbc,nbk->nck", u, G)  # d u_c / d x_k
-        eta = self.viscosity[self.geometry.piece_material[piece]]
-        txx = 2 * eta * grad[:, 0, 0]
-        tyy = 2 * eta * grad[:, 1, 1]
-        txy = eta * (grad[:, 0, 1] + grad[:, 1, 0])
-        return np.column_stack([v[:, 0], v[:, 1], p, txx, tyy, txy])
+        else:
+            tau = _deviatoric(np.einsum("nbc,nbk->nck", u, G), self.viscosity[self.geometry.piece_material[piece]])
+        return np.column_stack([v, p, tau])
+
+    def _with_hydrostatic(self, p, x):
+        """The pressure with the hydrostatic part the solve took out added back (at physical points ``x``)."""
+        if self.hydrostatic is None:
+            return p
+        gvec, origin, mean = self.hydrostatic
+        return p + (x - origin) @ gvec - mean
 
     def _pieces(self, cells, xi, material):
         g = self.geometry
@@ -339,7 +349,7 @@ class CutSolution:
         return piece
 
     def recover_nodal(self) -> "CutStressField":
-        """``tau_xx, tau_yy, tau_xy`` averaged to each (node, material) pair: every piece's own stress at its
+        """``tau_xx, tau_yy, tau_xy`` averaged to each velocity copy of a node: every piece's own stress at its
         cell's nodes, weighted by the piece's area (the ``sides`` idea, per material piece)."""
         g = self.geometry
         el = self.mesh.element
@@ -388,18 +398,11 @@ class CutSolution:
             psi, _ = _pressure_values(mesh, self.spaces.pressure_space, np.repeat(wc, q),
                                       np.tile(ref_points, (len(wc), 1)), cv.x.reshape(-1, 2), None)
             p = (psi.reshape(len(wc), q, -1) * self.pressure[self.spaces.pres[piece]][:, None, :]).sum(axis=2)
-            if self.hydrostatic is not None:
-                gvec, origin, mean = self.hydrostatic
-                p = p + (cv.x - origin) @ gvec - mean
-            part[..., 2] = p
+            part[..., 2] = self._with_hydrostatic(p, cv.x)
             if stress is not None:
                 part[..., 3:] = cv.N[None] @ getattr(stress, "pairs", stress)[pairs]
             else:
-                L = gradient(u, cv.dN)  # (n, q, 2, 2): d u_i / d x_j
-                eta = self.viscosity[g.piece_material[piece]][:, None]
-                part[..., 3] = 2 * eta * L[..., 0, 0]
-                part[..., 4] = 2 * eta * L[..., 1, 1]
-                part[..., 5] = eta * (L[..., 0, 1] + L[..., 1, 0])
+                part[..., 3:] = _deviatoric(gradient(u, cv.dN), self.viscosity[g.piece_material[piece]][:, None])
             out[whole] = part
         return out
 
@@ -420,8 +423,7 @@ def interface_points(mesh, geometry: CutGeometry) -> np.ndarray:
 
 
 #: Each side of the box: the reference coordinate fixed on it, its value there, and the outward normal.
-_SIDES = {"left": (0, -1.0, (-1.0, 0.0)), "right": (0, 1.0, (1.0, 0.0)), "bottom": (1, -1.0, (0.0, -1.0)),
-          "top": (1, 1.0, (0.0, 1.0))}
+_SIDES = {name: (axis, at, tuple(at if i == axis else 0.0 for i in range(2))) for name, (axis, at) in SIDE_AXES.items()}
 
 
 def _edge_parts(mesh, cells, side, scores, n_gauss, k):
@@ -546,11 +548,7 @@ def _ghost_penalties(mesh, disc, g: CutGeometry, spaces: _Spaces, vdofs, eta_m, 
             first = sign < 0
             N1, N2 = (Na, Nb) if first else (Nb, Na)  # the basis of cell 1's piece, of cell 2's
             nb = el.n_basis
-            D = np.zeros((len(xi), 2, 2, nb, 2))
-            for c in range(2):
-                D[:, c, 0, :, c] = N1
-                D[:, c, 1, :, c] = -N2
-            D = D.reshape(len(xi), 2, 4 * nb)
+            D = _jump(N1, N2)
             per_point = np.einsum("qci,qcj->qij", D, D).reshape(len(xi), -1)
             dV = disc.qp.dV[own]
             K = K + (dV @ per_point).reshape(len(own), 4 * nb, 4 * nb) * (gu * eta / h**2)[:, None, None]
@@ -734,7 +732,7 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
             disc.mesh.shape == mesh.shape and disc.mesh.degree == mesh.degree
             and np.array_equal(disc.mesh.nodes, mesh.nodes))):
         raise ValueError(f"the discretisation given is not the model's mesh with element {pair!r}")
-    spaces = _spaces(mesh, geometry, pair)
+    spaces = _spaces(geometry, pair)
     g = geometry
     nb = mesh.element.n_basis
     nv = 2 * spaces.n_vel_pairs
@@ -765,7 +763,7 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     np.add.at(total, spaces.pres[whole_piece].ravel(),
               (disc.qp.dV[whole][:, :, None] * disc.psi_qp[whole]).sum(axis=1).ravel())
     if problem.body_force is not None:
-        if problem.material_density is not None and problem.gravity is not None:
+        if buoyant:
             f_qp = np.broadcast_to(((problem.material_density[np.maximum(g.whole_material, 0)] - rho_ref)[:, None]
                                     * np.asarray(problem.gravity)[None])[:, None, :], (mesh.n_cells, disc.n_qp, 2))
         else:
@@ -781,17 +779,17 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         dV = pt_w * det
         eta_pt = eta_m[g.piece_material[pt_piece]]
         area += np.bincount(pt_piece, weights=dV, minlength=g.n_pieces)
-        pieces, K = _reduce(pt_piece, _viscous(G, dV * eta_pt), g.n_pieces)
+        pieces, K = _reduce(pt_piece, _viscous(G, dV * eta_pt))
         A.add(vdofs[pieces], vdofs[pieces], K)
         psi, _ = _pressure_values(mesh, spaces.pressure_space, pt_cell, pt_xi, x, inv)
         div = -np.einsum("nk,njb->nkjb", psi, G).reshape(len(pt_piece), psi.shape[1], 2 * nb) * dV[:, None, None]
-        pieces, Bl = _reduce(pt_piece, div, g.n_pieces)
+        pieces, Bl = _reduce(pt_piece, div)
         B.add(spaces.pres[pieces], vdofs[pieces], Bl)
-        pieces, Ml = _reduce(pt_piece, np.einsum("nk,nl->nkl", psi, psi) * (dV / eta_pt)[:, None, None], g.n_pieces)
+        pieces, Ml = _reduce(pt_piece, np.einsum("nk,nl->nkl", psi, psi) * (dV / eta_pt)[:, None, None])
         Mreg.add(spaces.pres[pieces], spaces.pres[pieces], Ml)
         np.add.at(total, spaces.pres[pt_piece].ravel(), (psi * dV[:, None]).ravel())
         if problem.body_force is not None:
-            if problem.material_density is not None and problem.gravity is not None:
+            if buoyant:
                 f = (problem.material_density[g.piece_material[pt_piece]] - rho_ref)[:, None] \
                     * np.asarray(problem.gravity)[None]
             else:
@@ -801,7 +799,7 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
 
     # Nitsche on the interface segments
     if len(g.seg_cell):
-        Ns, Gs, _, Js, _, invs = _basis(mesh, g.seg_cell, g.seg_xi)
+        Ns, Gs, xs, Js, _, invs = _basis(mesh, g.seg_cell, g.seg_xi)
         t = np.einsum("nij,nj->ni", Js, g.seg_dxi)
         ds = np.hypot(t[:, 0], t[:, 1])
         nrm = -np.einsum("nji,nj->ni", invs, g.seg_grad)  # -J^-T grad_ref(s_a - s_b): into b
@@ -810,7 +808,7 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         ea, eb = eta_m[g.piece_material[pa]], eta_m[g.piece_material[pb]]
         # per (cell, pair) weights from the pieces' areas and the interface's length in the cell
         key = pa * g.n_pieces + pb
-        ukey, inv_k = np.unique(key, return_inverse=True)
+        _, inv_k = np.unique(key, return_inverse=True)
         length = np.bincount(inv_k, weights=ds)[inv_k]
         wa, wb = area[pa] / ea, area[pb] / eb
         ka, kb = wa / (wa + wb), wb / (wa + wb)
@@ -822,7 +820,6 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         Kn = (-JA - np.swapaxes(JA, 1, 2) + lam[:, None, None] * np.einsum("nci,ncj->nij", Jm, Jm)) * ds[:, None, None]
         dofs = np.concatenate([vdofs[pa], vdofs[pb]], axis=1)
         A.add(dofs, dofs, Kn)
-        xs = np.einsum("nb,nbi->ni", Ns, mesh.cell_coords[g.seg_cell])
         psis, _ = _pressure_values(mesh, spaces.pressure_space, g.seg_cell, g.seg_xi, xs, invs)
         Q = np.concatenate([ka[:, None] * psis, kb[:, None] * psis], axis=1)
         nJ = np.einsum("nc,nci->ni", nrm, Jm)

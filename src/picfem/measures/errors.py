@@ -275,15 +275,13 @@ class ErrorEvaluator:
         # nodes: velocity and recovered stress (pressure lives in cells); cell by cell where measured per side
         # or where the stress is two-valued
         per_cell = cut or self.cell_region is not None or (stress is not None and stress.two_valued)
-        if cut:
+        if per_cell:
             if self._ana_cell_nodes is None:
                 self._ana_cell_nodes = self._exact_at(np.arange(mesh.n_cells), mesh.cell_coords)
             ana_n = self._ana_cell_nodes
+        if cut:  # each cell's nodes in its own pieces
             num_n = sol.cell_node_fields(stress)
         elif per_cell:
-            if self._ana_cell_nodes is None:
-                self._ana_cell_nodes = self._exact_at(np.arange(mesh.n_cells), mesh.cell_coords)
-            ana_n = self._ana_cell_nodes
             dofn = mesh.cell_dof_nodes.ravel()
             num_n = np.full_like(ana_n, np.nan)
             num_n[:, :2] = sol.velocity[dofn]
@@ -312,8 +310,8 @@ class ErrorEvaluator:
         for b, k in enumerate(BANDS):
             # relative to the whole domain's exact field, as the standard figures are: a band's figures are the
             # part of the standard ones that lies away from the interface (never larger)
-            out[f"band_{k}h"] = (error_measures(band_err2[b], ana2, band_emax[b], amax, band_area[b]) if band_area[b] > 0
-                                 else None)
+            out[f"band_{k}h"] = (error_measures(band_err2[b], ana2, band_emax[b], amax, band_area[b])
+                                 if band_area[b] > 0 else None)
         return out
 
 

@@ -173,10 +173,14 @@ def interface_error(placement: Placement) -> dict | None:
     if len(e) == 0:
         return None
     a, b = mesh.nodes[e[:, 0]], mesh.nodes[e[:, 1]]
-    pts = np.concatenate([a, b, 0.5 * (a + b)])
+    return _off_in_cells(mesh, problem.exact, np.concatenate([a, b, 0.5 * (a + b)]))
+
+
+def _off_in_cells(mesh, exact, pts) -> dict:
+    """``{"max_cells", "rms_cells"}``: the points' distances to the exact interface, in cells of the box's lattice."""
     xmin, xmax, ymin, ymax = mesh.bounds
-    cell = max((xmax - xmin) / nx, (ymax - ymin) / ny)
-    d = problem.exact.interface_distance(pts) / cell
+    cell = max((xmax - xmin) / mesh.shape[0], (ymax - ymin) / mesh.shape[1])
+    d = exact.interface_distance(pts) / cell
     return {"max_cells": float(d.max()), "rms_cells": float(np.sqrt(np.mean(d**2)))}
 
 
@@ -184,14 +188,9 @@ def _cut_interface_error(placement) -> dict | None:
     """:func:`interface_error` of a cut run: its interface segments' quadrature points, against the exact one."""
     from ..cut.solve import interface_points
 
-    mesh, problem = placement.problem.mesh, placement.problem
-    pts = interface_points(mesh, placement.cut.geometry)
-    if len(pts) == 0:
-        return None
-    xmin, xmax, ymin, ymax = mesh.bounds
-    cell = max((xmax - xmin) / mesh.shape[0], (ymax - ymin) / mesh.shape[1])
-    d = problem.exact.interface_distance(pts) / cell
-    return {"max_cells": float(d.max()), "rms_cells": float(np.sqrt(np.mean(d**2)))}
+    problem = placement.problem
+    pts = interface_points(problem.mesh, placement.cut.geometry)
+    return _off_in_cells(problem.mesh, problem.exact, pts) if len(pts) else None
 
 
 class _WithPerSide:
@@ -289,11 +288,6 @@ class Pipeline:
     @property
     def moves_mesh(self) -> bool:
         return self.spec.moves_mesh
-
-    @property
-    def is_cut(self) -> bool:
-        """The scheme is the cut finite element method (its own discretisation, on the unmoved mesh)."""
-        return self.spec.cut
 
     @property
     def needs_particles(self) -> bool:
