@@ -617,8 +617,9 @@ def cmd_compare(args) -> int:
             if r.get("reference_uncertainty"):
                 u = r["reference_uncertainty"]
                 print(f"  reference uncertainty    sxy {_num(u['sxy'])}  sII {_num(u['sII'])}")
-            for k in ("rms", "p50", "p99", "max", "rms_away_from_tips", "n_nodes_above_threshold"):
-                print(f"  {k:24s} sxy {_num(d[k]['sxy'])}  sII {_num(d[k]['sII'])}")
+            for k in ("rms", "p50", "p99", "max", "rms_away_from_tips", "rms_away_from_tips_and_corners",
+                      "n_nodes_above_threshold"):
+                print(f"  {k:30s} sxy {_num(d[k]['sxy'])}  sII {_num(d[k]['sII'])}")
         if not args.no_figures:
             print(f"maps and histograms in {out}/")
     return 0
@@ -739,7 +740,8 @@ def _add_study_parsers(sub) -> None:
         p.add_argument("--out", default=f"results/{name}", help=f"output folder (default results/{name})")
         p.add_argument("--quick", action="store_true", help="every mesh halved in each direction")
         p.add_argument("--tip-radius", type=float, default=None,
-                       help="km around fault tips left out of the 'away from tips' figures (default 10 cells)")
+                       help="km around fault tips (and the box's corners) left out of the 'away from tips' (and "
+                            "'away from tips and corners') figures (default 10 cells)")
         p.add_argument("--no-figures", action="store_true")
         p.add_argument("--paper-reference", action="store_true",
                        help="compare with the paper's reference run instead of the body-fitted reference (built "
@@ -842,7 +844,8 @@ def _add_compare_parser(sub) -> None:
                         ".json file")
     p.add_argument("--out", default=None, help="figures folder (default RESULTS/compare)")
     p.add_argument("--tip-radius", type=float, default=None,
-                   help="leave nodes this close (model units) to a fault tip out of rms_away_from_tips")
+                   help="leave nodes this close (model units) to a fault tip out of rms_away_from_tips, and "
+                        "to a tip or a corner of the box out of rms_away_from_tips_and_corners")
     p.add_argument("--json", action="store_true")
     p.add_argument("--no-figures", action="store_true")
     p.set_defaults(func=cmd_compare)

@@ -93,7 +93,7 @@ def test_fault_network_cli_and_compare(tmp_path):
     runs = {r["run"]: r["difference"] for r in json.loads(res.stdout)["runs"]}
     assert len(runs) == 2
     for d in runs.values():
-        assert set(d) >= {"rms", "p50", "p99", "max", "rms_away_from_tips"}
+        assert set(d) >= {"rms", "p50", "p99", "max", "rms_away_from_tips", "rms_away_from_tips_and_corners"}
         for f in ("sxy", "sII"):
             assert 0 < d["p50"][f] <= d["p99"][f] <= d["max"][f]
     # measured (MPa): RMS sII 87.5 with Direct, 40.4 with Gauss-Hm2; medians 51.0 and 15.0: the paper's lobes

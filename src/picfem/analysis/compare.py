@@ -78,14 +78,21 @@ def interpolate_nodal(run: StoredRun, xy: np.ndarray) -> np.ndarray:
     return np.einsum("na,nak->nk", N, run.stress[run.mesh.cells[cell]])
 
 
-def difference_summary(d: np.ndarray, away: np.ndarray) -> dict:
+def difference_summary(d: np.ndarray, away: np.ndarray, away_corners: np.ndarray | None = None) -> dict:
+    """The figures of one field's differences ``d`` at the nodes; ``away`` (and ``away_corners``) the nodes
+    far from the tips (and from the box's corners too)."""
     a = np.abs(d)
+
+    def rms(keep):
+        return float(np.sqrt(np.mean(d[keep] ** 2))) if keep is not None and keep.any() else None
+
     return {
         "rms": float(np.sqrt(np.mean(d**2))),
         "p50": float(np.percentile(a, 50)),
         "p99": float(np.percentile(a, 99)),
         "max": float(a.max()),
-        "rms_away_from_tips": float(np.sqrt(np.mean(d[away] ** 2))) if away.any() else None,
+        "rms_away_from_tips": rms(away),
+        "rms_away_from_tips_and_corners": rms(away_corners),
         "n_nodes_above_threshold": int(np.count_nonzero(a > THRESHOLD_MPA)),
     }
 
@@ -100,13 +107,19 @@ def compare(test: StoredRun, reference, *, tip_radius: float | None = None) -> d
         ``summary``. A body-fitted reference's uncertainty is reported beside the differences.
     tip_radius : float, optional
         Nodes closer than this to a fault tip are left out of
-        ``rms_away_from_tips``; 10 test cell widths by default.
+        ``rms_away_from_tips``; 10 test cell widths by default. Nodes this close
+        to a tip or to a corner of the box are left out of
+        ``rms_away_from_tips_and_corners``: where the sides' conditions meet at a
+        corner the stress is singular too (the shear zone's sides free of shear
+        traction against its driven top and base), and every method's difference
+        there is the corner's, resolved by the reference's finer mesh.
 
     Returns
     -------
     dict
         ``difference`` -> ``rms``, ``p50``, ``p99``, ``max``,
-        ``rms_away_from_tips``, ``n_nodes_above_threshold`` -> ``sxy``, ``sII``;
+        ``rms_away_from_tips``, ``rms_away_from_tips_and_corners``,
+        ``n_nodes_above_threshold`` -> ``sxy``, ``sII``;
         and the arrays ``d_sxy``, ``d_sII`` (not JSON) for maps.
     """
     xy = test.mesh.nodes
@@ -121,9 +134,15 @@ def compare(test: StoredRun, reference, *, tip_radius: float | None = None) -> d
     away = np.ones(len(xy), dtype=bool)
     for t in tips:
         away &= np.hypot(*(xy - t).T) > tip_radius
+    xmin, xmax, ymin, ymax = test.mesh.bounds
+    away_corners = away.copy()
+    for cx in (xmin, xmax):
+        for cy in (ymin, ymax):
+            away_corners &= np.hypot(xy[:, 0] - cx, xy[:, 1] - cy) > tip_radius
     # a node on an interface of a body-fitted reference meets two values of its stress: left out
     keep = ~reference.on_interface(xy) if hasattr(reference, "on_interface") else np.ones(len(xy), dtype=bool)
-    stats = {"sxy": difference_summary(d_sxy[keep], away[keep]), "sII": difference_summary(d_sII[keep], away[keep])}
+    stats = {f: difference_summary(d[keep], away[keep], away_corners[keep]) for f, d in (("sxy", d_sxy),
+                                                                                         ("sII", d_sII))}
     diff = {k: {f: stats[f][k] for f in ("sxy", "sII")} for k in stats["sxy"]}
     uncertainty = reference.summary.get("uncertainty")
     extra = {}

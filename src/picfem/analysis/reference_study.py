@@ -134,19 +134,24 @@ def _markdown(summary) -> str:
                        f"{summary['reference_seconds']:.1f} s.")
     lines = [f"# {summary['study']}: difference from the reference ({summary['reference']})", "",
              about + (" Quick sizes." if summary["quick"] else ""), "",
-             "| run | mesh | mixed cells | field | RMS | median | 99th pct | max | RMS away from tips | nodes > "
-             f"{summary['runs'][0]['threshold']:g} MPa | seconds |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| run | mesh | mixed cells | field | RMS | median | 99th pct | max | RMS away from tips | RMS away from "
+             f"tips and corners | nodes > {summary['runs'][0]['threshold']:g} MPa | seconds |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in summary["runs"]:
         d = r["difference"]
         for f, lab in (("sxy", "σxy"), ("sII", "σII")):
-            away = d["rms_away_from_tips"][f]
-            within = " (within the reference's uncertainty)" if u and away is not None and away <= u[f] else ""
+            cells = []
+            for key in ("rms_away_from_tips", "rms_away_from_tips_and_corners"):
+                away = d.get(key, {}).get(f)
+                within = " (within the reference's uncertainty)" if u and away is not None and away <= u[f] else ""
+                cells.append(f"{'' if away is None else f'{away:.2f}'}{within}")
             lines.append(f"| {r['label']} | {r['shape'][0]} x {r['shape'][1]} | {r['n_mixed_cells']} | {lab} | "
                          f"{d['rms'][f]:.2f} | {d['p50'][f]:.2f} | {d['p99'][f]:.2f} | {d['max'][f]:.1f} | "
-                         f"{'' if away is None else f'{away:.2f}'}{within} | {d['n_nodes_above_threshold'][f]} | "
-                         f"{r['seconds']:.1f} |")
+                         f"{' | '.join(cells)} | {d['n_nodes_above_threshold'][f]} | {r['seconds']:.1f} |")
     lines += ["", "The row 'reference' is the paper's reference run (the aligned mesh, or the 1600 x 800 run), compared "
               "with the body-fitted one." if u else "",
               "Differences in MPa at the test mesh's nodes; tips: nodes within "
-              f"{summary['runs'][0]['tip_radius']:.1f} km of a fault tip are left out of the 'away' column."]
+              f"{summary['runs'][0]['tip_radius']:.1f} km of a fault tip are left out of the 'away' columns, and "
+              "nodes as close to a corner of the box out of the last of them (a corner where the sides' conditions "
+              "meet is singular too)."]
     return "\n".join(lines) + "\n"
