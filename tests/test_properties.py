@@ -7,8 +7,6 @@ never a traceback and never a hang.
 import json
 import math
 
-import numpy as np
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

@@ -200,7 +200,7 @@ def test_workers_run_one_blas_thread():
 
 
 def test_fitted_runs_with_per_side_recovery_too_and_gets_its_own_row(tmp_path):
-    from picfem.analysis.study import beyond_cases, beyond_rows
+    from picfem.analysis.study import beyond_cases
 
     cases = beyond_cases(quick=True, methods=["Element", "Fitted"], elements=["Q1"])
     by = {(c.viscosity, c.recovery) for c in cases}
