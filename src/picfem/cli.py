@@ -356,7 +356,7 @@ def cmd_evolve(args) -> int:
         res = evolve(args.model, element=args.element, n=args.n, param=value, model_options=opts,
                      viscosity=args.viscosity, recovery=args.recovery, **_particle_args(args), settings=settings, out=args.out, solver=args.solver,
                      density=args.density_scheme, averaging=args.averaging,
-                     pressure_normalisation=args.pressure_normalisation)
+                     pressure_normalisation=args.pressure_normalisation, scheme_options=_scheme_options(args))
     except FAILURES as exc:
         print(f"picfem: evolve failed: {exc}", file=sys.stderr)
         return EXIT_FAILED

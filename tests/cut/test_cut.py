@@ -127,6 +127,14 @@ def test_a_cut_run_reports_what_ran_and_beats_element_away_from_the_disc():
     assert cut["errors"]["rms"]["vx"] < element["errors"]["rms"]["vx"] / 3
 
 
+def test_a_taylor_hood_run_solves_with_the_continuous_pressure():
+    # a named model leaves its element to the run: the pair is the discretisation's (Q2-Q1), not the mesh's
+    # default (Q2)
+    r = run_model("inclusion", element="Q2-Q1", n=9, param=0.35, viscosity="Cut")
+    assert r.summary["element"] == "Q2-Q1" and r.solution.spaces.pressure_space == "Q1"
+    assert r.solution.info["element"] == "Q2-Q1"
+
+
 def test_bad_uses_of_cut_are_clear_errors():
     with pytest.raises(ValueError, match="recovers its stress per material piece"):
         run_model("inclusion", n=9, viscosity="Cut", recovery="spr")

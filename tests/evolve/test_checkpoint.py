@@ -33,6 +33,14 @@ def test_resuming_with_another_setting_is_refused_naming_the_difference(tmp_path
     assert _rt(tmp_path, steps=3)["resumed_from"] == 2
 
 
+def test_a_schemes_options_reach_every_step_and_define_the_run(tmp_path):
+    _rt(tmp_path, viscosity="Cut")
+    with pytest.raises(ValueError, match="belongs to another run.*scheme_options.* in the checkpoint"):
+        _rt(tmp_path, steps=4, viscosity="Cut", scheme_options={"gamma_p": 0.01})
+    with pytest.raises(ValueError, match="has no option 'kk'"):
+        _rt(tmp_path / "other", viscosity="Cut", scheme_options={"kk": 2})
+
+
 def test_the_command_line_refuses_another_runs_checkpoint(tmp_path, capsys):
     argv = ["evolve", "rayleigh-taylor", "--n", "8", "--steps", "2", "--out", str(tmp_path)]
     assert main(argv) == 0

@@ -112,6 +112,7 @@ def test_killed_evolve_resumes_with_the_same_command(tmp_path):
     (["--min-ppc", "40", "--max-ppc", "20"], "must not exceed"),
     (["--integrator", "euler"], "unknown integrator"),
     (["--viscosity", "exact"], "particle scheme"),
+    (["--viscosity", "Cut", "--scheme-option", "kk=2"], "has no option 'kk'"),
 ])
 def test_bad_evolve_input_is_a_clear_error(argv, match, capsys, tmp_path):
     code = main(["evolve", "rayleigh-taylor", "--n", "4", "--steps", "1", *argv])

@@ -725,7 +725,7 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     pen = (CUT_DEFAULTS["penalty"] if penalty is None else float(penalty)) * mesh.degree**2
     gu = CUT_DEFAULTS["gamma_u"] if gamma_u is None else float(gamma_u)
     gp = CUT_DEFAULTS["gamma_p"] if gamma_p is None else float(gamma_p)
-    pair = pair_name(element or problem.element, mesh.degree)
+    pair = pair_name(element or problem.element or (disc.element_name if disc is not None else None), mesh.degree)
     if disc is None:
         disc = discretise(mesh, element=pair)
     elif disc.element_name != pair or (disc.mesh is not mesh and not (

@@ -135,7 +135,7 @@ def _write_history(path: Path, rows: list[dict]) -> None:
 
 
 def _identity(problem, disc, *, viscosity, recovery, ppc, layout, seed, settings, density, averaging, how,
-              model_options, param) -> dict:
+              model_options, param, scheme_options) -> dict:
     """What defines an evolution, as a checkpoint records it: resuming with any of it changed is refused."""
     from .. import __version__
 
@@ -152,6 +152,7 @@ def _identity(problem, disc, *, viscosity, recovery, ppc, layout, seed, settings
         "n_cells": int(problem.mesh.n_cells),
         "mesh_bounds": list(problem.mesh.bounds),
         "viscosity": viscosity,
+        "scheme_options": {k: plain(v) for k, v in sorted((scheme_options or {}).items())},
         "averaging": averaging,
         "pressure_normalisation": how or None,
         "density_scheme": density,
@@ -183,7 +184,7 @@ def _check_identity(path: Path, recorded: dict, now: dict) -> None:
 def evolve(model, *, element=None, n=None, param=None, model_options=None, viscosity="Direct", recovery="nodal",
            ppc=32, layout="spacefiller", seed=0, settings: EvolveSettings | None = None, out=None,
            progress: bool | None = None, solver="auto", density: str = "Direct", averaging: str = "none",
-           pressure_normalisation: str | None = None) -> dict:
+           pressure_normalisation: str | None = None, scheme_options: dict | None = None) -> dict:
     """Run a model forward in time.
 
     Parameters
@@ -199,6 +200,8 @@ def evolve(model, *, element=None, n=None, param=None, model_options=None, visco
         Stress recovery for the written fields.
     averaging, pressure_normalisation : str
         As for :func:`picfem.models.run_model`, applied every step.
+    scheme_options : dict, optional
+        The viscosity scheme's options (``--scheme-option``), as for :func:`picfem.models.run_model`.
     settings : EvolveSettings
         Times, time step, integrator, population bounds, output and checkpoint intervals.
     out : path, optional
@@ -215,7 +218,8 @@ def evolve(model, *, element=None, n=None, param=None, model_options=None, visco
     evolution = _Evolution(model, element=element, n=n, param=param, model_options=model_options,
                            viscosity=viscosity, recovery=recovery, ppc=ppc, layout=layout, seed=seed,
                            settings=settings or EvolveSettings(), out=out, solver=solver, density=density,
-                           averaging=averaging, pressure_normalisation=pressure_normalisation)
+                           averaging=averaging, pressure_normalisation=pressure_normalisation,
+                           scheme_options=scheme_options)
     return evolution.run(progress if progress is not None else sys.stderr.isatty())
 
 
@@ -240,7 +244,8 @@ class _Evolution:
     population), checkpoint; :meth:`run` repeats them to the end. Arguments as for :func:`evolve`."""
 
     def __init__(self, model, *, element, n, param, model_options, viscosity, recovery, ppc, layout, seed,
-                 settings: EvolveSettings, out, solver, density, averaging, pressure_normalisation):
+                 settings: EvolveSettings, out, solver, density, averaging, pressure_normalisation,
+                 scheme_options=None):
         from ..models.pipeline import Pipeline, check_names
         from ..models.run import prepare_run
         from ..viscosity import resolve_scheme
@@ -255,7 +260,7 @@ class _Evolution:
         self.problem, self.disc, self.mesh = ctx.problem, ctx.disc, ctx.problem.mesh
         # a time step is a run's solve: the same pipeline, with the step's swarm and the densities it carries
         self.pipe = Pipeline(ctx, viscosity=viscosity, averaging=averaging, solver=solver,
-                             pressure_normalisation=pressure_normalisation)
+                             pressure_normalisation=pressure_normalisation, scheme_options=scheme_options)
         _check_densities(self.problem, density)
         self.settings, self.recovery, self.density, self.seed = settings, recovery, density, seed
         problem = self.problem
@@ -267,7 +272,8 @@ class _Evolution:
         self.out_dir = Path(out) if out is not None else None
         self.identity = _identity(problem, self.disc, viscosity=viscosity, recovery=recovery, ppc=ppc, layout=layout,
                                   seed=seed, settings=settings, density=density, averaging=averaging,
-                                  how=self.pipe.how, model_options=model_options, param=param)
+                                  how=self.pipe.how, model_options=model_options, param=param,
+                                  scheme_options=scheme_options)
         if self.out_dir is not None:
             from ..io import check_out_dir
 
