@@ -101,6 +101,35 @@ def test_equal_viscosities_across_a_cut_give_the_uncut_linear_flow():
     assert np.abs(f[:, 5] - 1.0).max() < 1e-8  # tau_xy = eta du/dy
 
 
+@pytest.mark.parametrize("element", ["Q1", "Q2"])
+def test_layers_at_rest_under_gravity_stay_at_rest(element):
+    # a heavy layer under a light one, the interface through a row of cells: at rest, with each material's
+    # hydrostatic pressure. Each material's own hydrostatic part is taken out of the solve, so the state is
+    # in the discrete space (with the mean density's taken out instead, Q1's piecewise-constant pressure
+    # could not hold the layers' gradients: spurious flow of 3e-4 of the buoyancy's velocity scale)
+    from picfem.models import define_model
+
+    y0, rho, g = 0.43, (3.0, 1.0), 10.0
+    problem = define_model(n=8, element=element, boundary=dict.fromkeys(("left", "right", "bottom", "top"),
+                                                                        "free-slip"),
+                           materials=lambda xy: (xy[:, 1] > y0).astype(int), material_viscosity=[1.0, 1e2],
+                           material_density=list(rho), gravity=(0.0, -g),
+                           regions=[(1, shapely.box(0.0, y0, 1.0, 1.0))])
+    scores = _exact_scores(problem)
+    sol = solve_cut(problem, cut_geometry(problem.mesh, scores), scores)
+    rng = np.random.default_rng(2)
+    cells = rng.integers(0, problem.mesh.n_cells, 5000)
+    xi = rng.uniform(-1, 1, (5000, 2))
+    x = (problem.mesh.element.values(xi)[:, None, :] @ problem.mesh.cell_coords[cells])[:, 0]
+    f = sol.fields(cells, xi)
+    scale = (rho[0] - rho[1]) * g  # the buoyancy's velocity scale (unit length, unit viscosity)
+    assert np.abs(f[:, :2]).max() < 1e-9 * scale
+    above = x[:, 1] > y0
+    p_exact = -g * np.where(above, rho[1], rho[0]) * (x[:, 1] - y0)  # continuous at y0, up to a constant
+    d = f[:, 2] - p_exact
+    assert d.max() - d.min() < 1e-9 * g * rho[0]
+
+
 def test_the_strong_inclusion_converges_with_its_exact_shape():
     rms_vx, band = [], []
     for n in (16, 32, 64):

@@ -220,7 +220,7 @@ class CutSolution:
     scores: object
     timings: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
-    hydrostatic: tuple | None = None  # (rho_ref g, origin, its mean): p += rho_ref g . (x - origin) - mean
+    hydrostatic: tuple | None = None  # (g, origin, mean, rho per material): p += rho_m g . (x - origin) - mean
 
     @property
     def mesh(self):
@@ -322,19 +322,20 @@ class CutSolution:
         v = np.einsum("nb,nbc->nc", N, u)
         psi, _ = _pressure_values(self.mesh, self.spaces.pressure_space, cells, xi, x, inv)
         p = (psi * self.pressure[self.spaces.pres[piece]]).sum(axis=1)
-        p = self._with_hydrostatic(p, x)
+        p = self._with_hydrostatic(p, x, self.geometry.piece_material[piece])
         if stress is not None:
             tau = np.einsum("nb,nbc->nc", N, getattr(stress, "pairs", stress)[pairs])
         else:
             tau = _deviatoric(np.einsum("nbc,nbk->nck", u, G), self.viscosity[self.geometry.piece_material[piece]])
         return np.column_stack([v, p, tau])
 
-    def _with_hydrostatic(self, p, x):
-        """The pressure with the hydrostatic part the solve took out added back (at physical points ``x``)."""
+    def _with_hydrostatic(self, p, x, material):
+        """The pressure with the hydrostatic part the solve took out added back (at physical points ``x`` of
+        pieces of ``material``)."""
         if self.hydrostatic is None:
             return p
-        gvec, origin, mean = self.hydrostatic
-        return p + (x - origin) @ gvec - mean
+        gvec, origin, mean, rho = self.hydrostatic
+        return p + rho[material] * ((x - origin) @ gvec) - mean
 
     def _pieces(self, cells, xi, material):
         g = self.geometry
@@ -398,7 +399,7 @@ class CutSolution:
             psi, _ = _pressure_values(mesh, self.spaces.pressure_space, np.repeat(wc, q),
                                       np.tile(ref_points, (len(wc), 1)), cv.x.reshape(-1, 2), None)
             p = (psi.reshape(len(wc), q, -1) * self.pressure[self.spaces.pres[piece]][:, None, :]).sum(axis=2)
-            part[..., 2] = self._with_hydrostatic(p, cv.x)
+            part[..., 2] = self._with_hydrostatic(p, cv.x, g.piece_material[piece][:, None])
             if stress is not None:
                 part[..., 3:] = cv.N[None] @ getattr(stress, "pairs", stress)[pairs]
             else:
@@ -617,6 +618,26 @@ def _solve_direct(Am, Bm, Cm, Mm, rhs, x_all, fixed, mean, border, solver):
 #: The augmented Lagrangian's weight: the pressure block of the preconditioner is ``W / r + C``.
 _AUGMENTATION = 1e4
 _GMRES_ITERATIONS = 60  # beyond this the saddle point is factorised whole (quicker than many more)
+_RICHARDSON = 10  # the preconditioner's own steps at most, before GMRES and after it
+_TARGET = 1e-12  # the relative residual the iterations aim at (the solve accepts 1e-8)
+
+
+def _richardson(K, b, y, prec, bnorm, count):
+    """Steps ``y += M (b - K y)`` while they at least halve the relative residual, to :data:`_TARGET`;
+    ``y`` and its residual (``count[0]`` counts the steps)."""
+    r = b - K @ y
+    res = np.linalg.norm(r) / bnorm
+    for _ in range(_RICHARDSON):
+        if res < _TARGET:
+            break
+        step = y + prec(r)
+        r_new = b - K @ step
+        new = np.linalg.norm(r_new) / bnorm
+        if new > 0.5 * res:  # not contracting (the coupling the preconditioner leaves out): GMRES's turn
+            break
+        y, r, res = step, r_new, new
+        count[0] += 1
+    return y, res
 
 
 def _solve_augmented(Am, Bm, Cm, Mm, rhs, x_all, fixed, total, const, spaces, solver, cell_mass):
@@ -674,9 +695,16 @@ def _solve_augmented(Am, Bm, Cm, Mm, rhs, x_all, fixed, total, const, spaces, so
         count[0] += 1
 
     try:
-        y, _ = spla.gmres(K, b, M=M, rtol=1e-12, atol=0.0, restart=_GMRES_ITERATIONS, maxiter=1,
-                          callback=tick, callback_type="pr_norm")
-        res = np.linalg.norm(b - K @ y) / bnorm
+        # the preconditioner's own iteration first (augmented-Lagrangian Uzawa: where the pressure blocks are
+        # the whole coupling, each step gains the augmentation's factor), then GMRES from where it got, its
+        # result refined the same way (GMRES stops on its preconditioned residual: an ill-conditioned system's
+        # true one can stay far above it)
+        y = np.zeros_like(b)
+        y, res = _richardson(K, b, y, prec, bnorm, count)
+        if res >= _TARGET:
+            y, _ = spla.gmres(K, b, x0=y, M=M, rtol=_TARGET, atol=0.0, restart=_GMRES_ITERATIONS, maxiter=1,
+                              callback=tick, callback_type="pr_norm")
+            y, res = _richardson(K, b, y, prec, bnorm, count)
     finally:
         fac.release()
     out = x_all.copy()
@@ -739,12 +767,17 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     npr = spaces.n_pres
     h = max(mesh.cell_size)
 
-    # densities under gravity drive the flow by their differences: the reference density's hydrostatic
-    # pressure is taken out of the solve and added back to the pressure (a piecewise-constant pressure, held
-    # near the interface by jump penalties, would otherwise trade the much larger hydrostatic gradient for
-    # spurious flow)
+    # densities under gravity: each material's own hydrostatic pressure rho_m g . (x - origin) is taken out
+    # of the solve and added back, so the unknown pressure is what drives flow: the gravity force is then
+    # balanced within every material, and what is left is the hydrostatic pressures' jump on the interface,
+    # a traction. A state at rest is in the discrete space (a pressure constant per material), and the
+    # pressure's ghost penalty, which takes volume from the continuity equation, sees no hydrostatic gradient
+    # (with the mean density's hydrostatic pressure taken out instead, Rayleigh-Taylor's light layer at a
+    # viscosity ratio of 10 gained 10.6 % of its area by t = 600)
     buoyant = problem.body_force is not None and problem.material_density is not None and problem.gravity is not None
-    rho_ref = float(np.mean(problem.material_density)) if buoyant else 0.0
+    if buoyant:
+        gvec = np.asarray(problem.gravity, dtype=float)
+        origin = disc.qp.x.reshape(-1, 2).mean(axis=0)
     # whole cells: the mesh's own cell kernels, with their material's viscosity
     whole = np.nonzero(~g.cut)[0]
     whole_piece = np.arange(len(whole))  # whole cells are the first pieces, in cell order
@@ -762,13 +795,12 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     total = np.zeros(npr)  # int psi per pressure unknown (the pressure's mean)
     np.add.at(total, spaces.pres[whole_piece].ravel(),
               (disc.qp.dV[whole][:, :, None] * disc.psi_qp[whole]).sum(axis=1).ravel())
-    if problem.body_force is not None:
-        if buoyant:
-            f_qp = np.broadcast_to(((problem.material_density[np.maximum(g.whole_material, 0)] - rho_ref)[:, None]
-                                    * np.asarray(problem.gravity)[None])[:, None, :], (mesh.n_cells, disc.n_qp, 2))
-        else:
-            f_qp = problem.body_force(disc.qp.x.reshape(-1, 2)).reshape(mesh.n_cells, disc.n_qp, 2)
+    if problem.body_force is not None and not buoyant:
+        f_qp = problem.body_force(disc.qp.x.reshape(-1, 2)).reshape(mesh.n_cells, disc.n_qp, 2)
         np.add.at(rhs, vdofs[whole_piece].ravel(), load_local(disc, np.ascontiguousarray(f_qp))[whole].ravel())
+    if buoyant:  # int rho g . (x - origin) over the box, for the pressure's mean
+        rho_w = problem.material_density[np.maximum(g.whole_material, 0)][whole]
+        hydro_int = float((disc.qp.dV[whole] * ((disc.qp.x[whole] - origin) @ gvec) * rho_w[:, None]).sum())
 
     # cut pieces: their sub-triangles' points
     if len(g.vol_piece):
@@ -788,14 +820,12 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         pieces, Ml = _reduce(pt_piece, np.einsum("nk,nl->nkl", psi, psi) * (dV / eta_pt)[:, None, None])
         Mreg.add(spaces.pres[pieces], spaces.pres[pieces], Ml)
         np.add.at(total, spaces.pres[pt_piece].ravel(), (psi * dV[:, None]).ravel())
-        if problem.body_force is not None:
-            if buoyant:
-                f = (problem.material_density[g.piece_material[pt_piece]] - rho_ref)[:, None] \
-                    * np.asarray(problem.gravity)[None]
-            else:
-                f = problem.body_force(x)
+        if problem.body_force is not None and not buoyant:
+            f = problem.body_force(x)
             loc = (N[:, :, None] * f[:, None, :]).reshape(len(pt_piece), 2 * nb) * dV[:, None]
             np.add.at(rhs, vdofs[pt_piece].ravel(), loc.ravel())
+        if buoyant:
+            hydro_int += float((dV * problem.material_density[g.piece_material[pt_piece]] * ((x - origin) @ gvec)).sum())
 
     # Nitsche on the interface segments
     if len(g.seg_cell):
@@ -820,6 +850,11 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         Kn = (-JA - np.swapaxes(JA, 1, 2) + lam[:, None, None] * np.einsum("nci,ncj->nij", Jm, Jm)) * ds[:, None, None]
         dofs = np.concatenate([vdofs[pa], vdofs[pb]], axis=1)
         A.add(dofs, dofs, Kn)
+        if buoyant:  # the hydrostatic pressures' jump, a traction on the pieces' other average
+            rho = problem.material_density
+            jump = (rho[g.piece_material[pa]] - rho[g.piece_material[pb]]) * ((xs - origin) @ gvec)
+            dual = _jump(Ns * kb[:, None], -Ns * ka[:, None])  # k_b v_a + k_a v_b
+            np.add.at(rhs, dofs.ravel(), (np.einsum("nc,nci->ni", nrm, dual) * (jump * ds)[:, None]).ravel())
         psis, _ = _pressure_values(mesh, spaces.pressure_space, g.seg_cell, g.seg_xi, xs, invs)
         Q = np.concatenate([ka[:, None] * psis, kb[:, None] * psis], axis=1)
         nJ = np.einsum("nc,nci->ni", nrm, Jm)
@@ -878,11 +913,10 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     vel = x_all[:nv].reshape(-1, 2)
     pres = x_all[nv:nv + npr]
     hydrostatic = None
-    if buoyant and rho_ref != 0.0:
-        gvec = rho_ref * np.asarray(problem.gravity, dtype=float)
-        centre = disc.qp.x.reshape(-1, 2).mean(axis=0)
-        mean = float((disc.qp.dV * ((disc.qp.x - centre) @ gvec)).sum() / disc.qp.dV.sum())
-        hydrostatic = (gvec, centre, mean if problem.normalise_pressure else 0.0)
+    if buoyant:
+        mean = hydro_int / area.sum()
+        hydrostatic = (gvec, origin, mean if problem.normalise_pressure else 0.0,
+                       np.asarray(problem.material_density, dtype=float))
     if problem.normalise_pressure:
         pres = pres - const * (total @ pres) / area.sum()
     t2 = time.perf_counter()
