@@ -28,12 +28,17 @@ def _with_exact_boundaries(problem):
     return dataclasses.replace(problem, bcs=bcs)
 
 
-def _max_errors(problem, sol, n=20000, materials=None):
-    rng = np.random.default_rng(1)
+def _random_points(problem, n, seed):
+    """Cells, reference points and physical points of ``n`` random points of the mesh."""
+    rng = np.random.default_rng(seed)
     cells = rng.integers(0, problem.mesh.n_cells, n)
     xi = rng.uniform(-1, 1, (n, 2))
-    x = problem.mesh.element.values(xi)[:, None, :] @ problem.mesh.cell_coords[cells]
-    x = x[:, 0]
+    x = (problem.mesh.element.values(xi)[:, None, :] @ problem.mesh.cell_coords[cells])[:, 0]
+    return cells, xi, x
+
+
+def _max_errors(problem, sol, n=20000, materials=None):
+    cells, xi, x = _random_points(problem, n, 1)
     region = problem.exact.region(x)
     f = sol.fields(cells, xi, region if materials is None else np.asarray(materials)[region])
     ex = problem.exact.fields(x)
@@ -92,10 +97,7 @@ def test_equal_viscosities_across_a_cut_give_the_uncut_linear_flow():
     shape = shapely.Polygon([(-0.5, -0.3), (0.4, -0.5), (0.1, 1.6)])  # crossing the top side
     scores = region_scores([(1, shape)], problem.mesh.bounds, 2)
     sol = solve_cut(problem, cut_geometry(problem.mesh, scores), scores)
-    rng = np.random.default_rng(0)
-    cells = rng.integers(0, problem.mesh.n_cells, 5000)
-    xi = rng.uniform(-1, 1, (5000, 2))
-    x = (problem.mesh.element.values(xi)[:, None, :] @ problem.mesh.cell_coords[cells])[:, 0]
+    cells, xi, x = _random_points(problem, 5000, 0)
     f = sol.fields(cells, xi)
     assert np.abs(f[:, 0] - x[:, 1]).max() < 1e-9  # u = (y, 0)
     assert np.abs(f[:, 5] - 1.0).max() < 1e-8  # tau_xy = eta du/dy
@@ -117,10 +119,7 @@ def test_layers_at_rest_under_gravity_stay_at_rest(element):
                            regions=[(1, shapely.box(0.0, y0, 1.0, 1.0))])
     scores = _exact_scores(problem)
     sol = solve_cut(problem, cut_geometry(problem.mesh, scores), scores)
-    rng = np.random.default_rng(2)
-    cells = rng.integers(0, problem.mesh.n_cells, 5000)
-    xi = rng.uniform(-1, 1, (5000, 2))
-    x = (problem.mesh.element.values(xi)[:, None, :] @ problem.mesh.cell_coords[cells])[:, 0]
+    cells, xi, x = _random_points(problem, 5000, 2)
     f = sol.fields(cells, xi)
     scale = (rho[0] - rho[1]) * g  # the buoyancy's velocity scale (unit length, unit viscosity)
     assert np.abs(f[:, :2]).max() < 1e-9 * scale
