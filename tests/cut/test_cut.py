@@ -103,7 +103,7 @@ def test_equal_viscosities_across_a_cut_give_the_uncut_linear_flow():
     assert np.abs(f[:, 5] - 1.0).max() < 1e-8  # tau_xy = eta du/dy
 
 
-@pytest.mark.parametrize("element", ["Q1", "Q2"])
+@pytest.mark.parametrize("element", ["Q1", "Q2", "Q2-Q1"])
 def test_layers_at_rest_under_gravity_stay_at_rest(element):
     # a heavy layer under a light one, the interface through a row of cells: at rest, with each material's
     # hydrostatic pressure. Each material's own hydrostatic part is taken out of the solve, so the state is
