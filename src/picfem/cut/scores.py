@@ -126,9 +126,11 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     ``s^2 kappa / 2``, ``s^2 = (sigma^2 + 1/4) h^2`` the variance of the smoothing, the binning and the
     bilinear interpolation together (as ``Fitted``'s closed fit); with ``curvature`` each share is corrected
     by ``s^2 kappa |grad f| / 2``, ``kappa = -div(grad f / |grad f|)`` from the smoothed field itself, and
-    where the radius of curvature exceeds six times twice the smoothing, the share smoothed twice as wide
-    (corrected alike) takes over, blended in below that: the particles' noise averages out further along
-    straight stretches (simple shear, N = 133: a cell away 0.0067 -> 0.0029) and bends keep their width.
+    where the radius of curvature exceeds six times three times the smoothing, the share smoothed three
+    times as wide (corrected alike) takes over, blended in below that: the particles' noise averages out
+    further along straight stretches (simple shear, N = 133, members 0.2 / 0.45 / 0.8 outside the studies':
+    a cell away 0.0029 / 0.0028 / 0.0032 twice as wide, 0.0017 / 0.0020 / 0.0023 three times) and bends
+    keep their width.
 
     A feature thinner than the smoothing (a weak zone a cell thick) would lose the vote everywhere: where a
     material's reconstructed area falls below half its particles' share of the box, every material is
@@ -177,7 +179,7 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
         f = share_grid(mesh, positions, material, m, sigma=sigma, weights=weights, refine=bins)
         if curvature and f.shape[0] > 2 and f.shape[1] > 2:
             f = f + _curvature_shift(f, dx / bins, dy / bins, sigma)
-            if bins == 1:  # straight stretches: twice the smoothing, where the curvature allows it
+            if bins == 1:  # straight stretches: three times the smoothing, where the curvature allows it
                 wide = WIDE_SMOOTHING * sigma
                 fw = share_grid(mesh, positions, material, m, sigma=wide, weights=weights)
                 fw = fw + _curvature_shift(fw, dx, dy, wide)
@@ -189,7 +191,7 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
 
 #: The wider smoothing of straight stretches, in smoothing widths, and how many of its widths a radius of
 #: curvature must exceed for it to be used whole (below, a blend; a sharper bend keeps the ordinary one).
-WIDE_SMOOTHING = 2.0
+WIDE_SMOOTHING = 3.0
 WIDE_RADII = 6.0
 
 
