@@ -3,7 +3,8 @@
 For each scheme, element and resolution: the whole process's wall time, the first vrms peak and its time
 against the published 0.00309 at t = 209, the initial growth rate (the slope of log vrms over t <= 60)
 against linear theory's 0.01094, the share of the step time spent on the particles, and each material's
-area drift at the end. Writes benchmarks/results/evolve.{json,md}.
+area drift at the end and its largest over the run (the end's is one snapshot of a quantity that wanders
+as the layers overturn). Writes benchmarks/results/evolve.{json,md}.
 Run: python benchmarks/bench_evolve.py [--quick] [--schemes A,B]
 (--quick: the 64-cell Q1 Direct run only, five times, medians; --schemes: re-run only those schemes' cases and
 keep the others' recorded rows from benchmarks/results/evolve.json)
@@ -45,9 +46,18 @@ def run(viscosity, element, n, ratio):
     v = np.array([float(r["vrms"]) for r in rows])
     early = tt <= 60
     growth = float(np.polyfit(tt[early], np.log(v[early]), 1)[0]) if early.sum() >= 2 else None
+    # each material's area relative to its first, at every step: the end's value is one snapshot of a
+    # quantity that wanders as the layers overturn; the largest excursion over the run says more
+    light = np.array([float(r["area_0"]) for r in rows])
+    excursion = float(np.abs(light / light[0] - 1.0).max())
     return {"wall": wall, "steps": s["steps"], "peak": s["first_vrms_peak"], "peak_time": s["first_vrms_peak_time"],
             "growth": growth, "particle_share": s["particle_share_of_step_time"], "area_drift": s["area_drift"],
+            "area_excursion": excursion,
             "added": s["particles_added"], "removed": s["particles_removed"]}
+
+
+def _excursion(r):
+    return "-" if r.get("area_excursion") is None else f"{r['area_excursion']:.2e}"
 
 
 def row(key, r):
@@ -61,7 +71,8 @@ def row(key, r):
     g = "-" if r["growth"] is None else f"{r['growth']:.5f}{vs(r['growth'], GROWTH)}"
     return (f"| {v} | {el} | {n} x {round(n / 0.9142)} | {ratio:g} | {r['steps']} | {r['peak']:.5f}"
             f"{vs(r['peak'], PEAK)} | {r['peak_time']:.1f}{vs(r['peak_time'], PEAK_T)} "
-            f"| {g} | {d.get('area_0', 0):+.2e}, {d.get('area_1', 0):+.2e} | {r['particle_share']:.0%} "
+            f"| {g} | {d.get('area_0', 0):+.2e}, {d.get('area_1', 0):+.2e} | {_excursion(r)} "
+            f"| {r['particle_share']:.0%} "
             f"| {r['wall']:.1f} s |")
 
 
@@ -80,7 +91,8 @@ def main():
                                            "before." if only else ""), "",
           "(The peak, time and growth rate published are for the isoviscous case, viscosity ratio 1.)", "",
           "| scheme | element | cells | viscosity ratio | steps | first vrms peak (vs 0.00309) | at t (vs 209) | growth rate (vs 0.01094) "
-          "| area drift (light, dense) | particle share of step time | wall |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+          "| area drift at the end (light, dense) | largest drift over the run (light) | particle share of step time "
+          "| wall |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for v, el, n, ratio in cases:
         key = f"{v} {el} {n} ratio {ratio:g}"
         if only is not None and v not in only and key in recorded:
