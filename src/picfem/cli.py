@@ -245,7 +245,8 @@ def _summary_text(s: dict) -> str:
                      f"pieces, {c['unknowns']} unknowns; {c['solver']}, {c['iterations']} iterations)")
         if c.get("thin_materials"):
             lines.append(f"  material(s) {c['thin_materials']} thinner than the smoothing: reconstructed on "
-                         f"{c['bins_per_cell']} x {c['bins_per_cell']} bins per cell")
+                         f"{c['bins_per_cell']} x {c['bins_per_cell']} bins per cell, smoothed over "
+                         f"{c.get('fine_smoothing')} of one")
     if s.get("interface_error"):
         ie = s["interface_error"]
         kind = "reconstructed" if s.get("cut") else "fitted"

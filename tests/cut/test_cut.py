@@ -195,6 +195,17 @@ def test_a_zone_thinner_than_the_smoothing_is_kept_or_refused_by_name():
         run_model("laminate", n=30, param=0.3, viscosity="Cut")
 
 
+def test_a_zone_a_few_fine_bins_thick_keeps_its_area():
+    # the paper's zone at 134 x 34 cells, 0.44 of a cell (1.8 fine bins) thick: smoothed over one fine bin
+    # it kept 83 % of its area, and its slip (thickness over viscosity) with it; over half a bin, the
+    # narrower smoothing the reconstruction falls back to, 96 % (measured; member 0.37: 98 %)
+    r = run_model("laminate", n="134x34", param=0.3, viscosity="Cut")
+    assert r.summary["cut"]["fine_smoothing"] == 0.5
+    g, area = r.solution.geometry, r.solution.info["piece_area"]
+    exact = 0.013 * 4.0 / np.cos(np.radians(10.0))  # the zone's thickness times its length in the box
+    assert area[g.piece_material == 1].sum() == pytest.approx(exact, rel=0.06)
+
+
 def test_a_zone_inside_cells_with_one_material_on_both_sides_slips():
     # a weak zone a third of a cell thick, the same matrix above and below it: each node about the zone has a
     # copy per side (the matrix's two parts in a cell are two pieces), so the laminate is reproduced

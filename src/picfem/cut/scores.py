@@ -110,6 +110,11 @@ CURVATURE_SMOOTHING = 1.0
 
 #: Bins per cell and axis of the fine reconstruction, for a material the smoothing would erase.
 FINE_BINS = 4
+#: The fine reconstruction's smoothing widths, in its bins, tried in turn: the first that keeps every
+#: material's area (at least :data:`FINE_KEPT_SHARE` of its particles' share, on 2 x 2 samples per bin) is
+#: taken, else the last; a material the first loses (below KEPT_SHARE) is refused.
+FINE_SIGMAS = (1.0, 0.75, 0.5)
+FINE_KEPT_SHARE = 0.98
 #: A material whose reconstructed area is below this share of the particles' is thinner than the smoothing.
 KEPT_SHARE = 0.5
 
@@ -134,8 +139,13 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
 
     A feature thinner than the smoothing (a weak zone a cell thick) would lose the vote everywhere: where a
     material's reconstructed area falls below half its particles' share of the box, every material is
-    reconstructed again on bins of a quarter cell, smoothed over one such bin (noisier interfaces, thin
-    features kept); ``report`` (a dict) then gets ``"bins_per_cell": 4`` and the materials that needed it.
+    reconstructed again on bins of a quarter cell, smoothed over one such bin, or over 0.75 or 0.5 of one
+    where the wider smoothing keeps less than 98 % of a material's share (a material that one bin's
+    smoothing loses is refused all the same: narrower, the zone is kept but as a string of particles, and
+    the run is worse than Element's; smoothing thins a zone a couple
+    of bins thick: the paper's zone at 134 x 34 cells kept 83 % of its area over one bin, 98 % over half a
+    bin, and its error a cell away fell from 318 to 16, member 0.37); ``report`` (a dict) then gets
+    ``"bins_per_cell": 4``, the materials that needed it and the ``"fine_smoothing"`` taken.
 
     Raises
     ------
@@ -150,10 +160,17 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     fields = _share_fields(mesh, positions, material, n_materials, sig, weights, curvature, 1)
     lost = _lost(fields, share)
     bins = 1
+    fine = None
     if lost:
         bins = FINE_BINS
-        fields = _share_fields(mesh, positions, material, n_materials, 1.0, weights, False, bins)
-        still = _lost(fields, share)
+        fields = _share_fields(mesh, positions, material, n_materials, FINE_SIGMAS[0], weights, False, bins)
+        still = _lost(fields, share)  # what even the fine bins lose at their widest smoothing is refused
+        fine = FINE_SIGMAS[0]
+        for narrower in FINE_SIGMAS[1:]:
+            if still or np.all(_won_share(mesh, fields) >= FINE_KEPT_SHARE * share):
+                break
+            fine = narrower
+            fields = _share_fields(mesh, positions, material, n_materials, fine, weights, False, bins)
         if still:
             m = still[0]
             at = positions[material == m].mean(axis=0)
@@ -163,6 +180,7 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     if report is not None:
         report["bins_per_cell"] = bins
         report["thin_materials"] = lost
+        report["fine_smoothing"] = fine
 
     def scores(points):
         return np.column_stack([f(points) for f in fields])
@@ -212,6 +230,20 @@ def _lost(fields, share) -> list:
     won = np.argmax(np.stack([f.grid for f in fields]), axis=0)
     area = np.bincount(won.ravel(), minlength=len(fields)) / won.size
     return [int(m) for m in np.nonzero((share > 0) & (area < KEPT_SHARE * share))[0]]
+
+
+def _won_share(mesh, fields, sub: int = 2) -> np.ndarray:
+    """(n_materials,) each material's share of the box where its interpolated score leads, on ``sub x sub``
+    samples per bin (nearer the cut geometry's areas than the bin centres, which miss a thin zone's
+    thinning by the interpolation)."""
+    ny, nx = fields[0].grid.shape
+    xmin, xmax, ymin, ymax = mesh.bounds
+    xs = xmin + (np.arange(nx * sub) + 0.5) * (xmax - xmin) / (nx * sub)
+    ys = ymin + (np.arange(ny * sub) + 0.5) * (ymax - ymin) / (ny * sub)
+    X, Y = np.meshgrid(xs, ys)
+    pts = np.column_stack([X.ravel(), Y.ravel()])
+    won = np.argmax(np.stack([f(pts) for f in fields]), axis=0)
+    return np.bincount(won, minlength=len(fields)) / len(won)
 
 
 def _curvature_shift(f, dx, dy, sigma):
