@@ -7,7 +7,8 @@ area drift at the end and its largest over the run (the end's is one snapshot of
 as the layers overturn). Writes benchmarks/results/evolve.{json,md}.
 Run: python benchmarks/bench_evolve.py [--quick] [--schemes A,B]
 (--quick: the 64-cell Q1 Direct run only, five times, medians; --schemes: re-run only those schemes' cases and
-keep the others' recorded rows from benchmarks/results/evolve.json)
+keep the others' recorded rows from benchmarks/results/evolve.json; each finished case is kept in
+benchmarks/results/evolve.progress.json until the end, and a run interrupted at the same commit resumes)
 """
 
 from __future__ import annotations
@@ -93,10 +94,19 @@ def main():
           "| scheme | element | cells | viscosity ratio | steps | first vrms peak (vs 0.00309) | at t (vs 209) | growth rate (vs 0.01094) "
           "| area drift at the end (light, dense) | largest drift over the run (light) | particle share of step time "
           "| wall |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    # each finished case is kept at once: an interrupted run resumes from it (at the same commit)
+    progress_file = Path(__file__).parent / "results" / f"{'evolve_quick' if quick else 'evolve'}.progress.json"
+    commit = _commit()
+    progress = {}
+    if progress_file.exists():
+        saved = json.loads(progress_file.read_text())
+        progress = saved["cases"] if saved.get("commit") == commit else {}
     for v, el, n, ratio in cases:
         key = f"{v} {el} {n} ratio {ratio:g}"
         if only is not None and v not in only and key in recorded:
             r = recorded[key]
+        elif key in progress:
+            r = progress[key]
         elif quick:
             runs = [run(v, el, n, ratio) for _ in range(5)]
             r = dict(runs[0])
@@ -106,9 +116,22 @@ def main():
         else:
             r = run(v, el, n, ratio)
         out["cases"][key] = r
+        progress[key] = r
+        progress_file.parent.mkdir(parents=True, exist_ok=True)
+        progress_file.write_text(json.dumps({"commit": commit, "cases": progress}))
         md.append(row(key, r))
         print(md[-1], flush=True)
     write("evolve_quick" if quick else "evolve", out, "\n".join(md) + "\n")
+    progress_file.unlink(missing_ok=True)
+
+
+def _commit() -> str | None:
+    """The source's git commit (a resumed run must be of the same code), ``None`` outside a repository."""
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+                              text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from picfem.models import build_problem, run_model
 from picfem.models.base import Disc
 from picfem.stokes.bc import Dirichlet
 from picfem.stokes.errors import SolveNotConvergedError
+from picfem.stokes.linsolve import factorize
 
 
 def _exact_scores(problem):
@@ -180,6 +181,24 @@ def test_a_solve_that_misses_its_residual_is_an_error(monkeypatch):
     monkeypatch.setattr(cut_solve, "_RESIDUAL_TOL", 1e-300)
     with pytest.raises(SolveNotConvergedError, match="relative residual"):
         run_model("inclusion", n=9, viscosity="Cut")
+
+
+def test_a_preconditioner_that_cannot_be_factorised_leaves_the_saddle_point_to_the_direct_solve(monkeypatch):
+    # (Rayleigh-Taylor, Q2, 16 x 18: a step's augmented velocity block lost its definiteness to rounding)
+    from picfem.stokes.linsolve import SingularSystemError
+
+    good = run_model("inclusion", element="Q2", n=9, param=0.35, viscosity="Cut").summary
+    assert good["cut"]["solver"] == "gmres"
+
+    def refuse(A, solver, **kw):
+        if kw.get("indefinite"):
+            return factorize(A, solver, **kw)
+        raise SingularSystemError("PARDISO could not factorise the matrix (a test)")
+
+    monkeypatch.setattr(cut_solve, "factorize", refuse)
+    s = run_model("inclusion", element="Q2", n=9, param=0.35, viscosity="Cut").summary
+    assert s["cut"]["solver"] == "gmres, then direct" and s["div_residual"] < 1e-8
+    assert s["errors"]["rms"]["vx"] == pytest.approx(good["errors"]["rms"]["vx"], rel=1e-6)
 
 
 def test_a_zone_thinner_than_the_smoothing_is_kept_or_refused_by_name():

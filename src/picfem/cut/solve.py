@@ -39,7 +39,7 @@ from ..stokes.assembly import divergence_local, load_local, pressure_mass_local,
 from ..stokes.bc import constrained_dofs
 from ..stokes.discretisation import PAIRS, discretise, pair_name, pressure_basis
 from ..stokes.errors import SolveNotConvergedError
-from ..stokes.linsolve import factorize
+from ..stokes.linsolve import SingularSystemError, factorize
 from .geometry import SIDE_AXES, TIE_BREAK, CutGeometry, _sub_edges, material_interval
 
 __all__ = ["CutSolution", "CutStressField", "solve_cut", "interface_points", "CUT_DEFAULTS"]
@@ -898,9 +898,14 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
                                        bool(problem.normalise_pressure), solver)
     else:
         x0 = x_all
-        x_all, res, it = _solve_augmented(Am, Bm, Cm, Mm, rhs, x0, fixed, total,
-                                          const if problem.normalise_pressure else None, spaces, solver,
-                                          disc.qp.dV.sum(axis=1)[g.piece_cell] / eta_m[g.piece_material])
+        try:
+            x_all, res, it = _solve_augmented(Am, Bm, Cm, Mm, rhs, x0, fixed, total,
+                                              const if problem.normalise_pressure else None, spaces, solver,
+                                              disc.qp.dV.sum(axis=1)[g.piece_cell] / eta_m[g.piece_material])
+        except SingularSystemError as exc:  # the preconditioner's velocity block lost its definiteness to
+            # rounding (a sliver's augmented pressure block): GMRES has nothing to run with
+            log.info("cut solve: the preconditioner could not be factorised (%s)", exc)
+            res, it = np.inf, 0
         how = "gmres"
         if not res <= _RESIDUAL_TOL:  # GMRES stalled (a preconditioner too far off): the whole factorisation
             log.info("cut solve: GMRES reached %.3g after %d iterations; factorising the saddle point whole", res, it)
