@@ -47,7 +47,7 @@ def run(viscosity, element, n, ratio):
     v = np.array([float(r["vrms"]) for r in rows])
     early = tt <= 60
     growth = float(np.polyfit(tt[early], np.log(v[early]), 1)[0]) if early.sum() >= 2 else None
-    # each material's area relative to its first, at every step: the end's value is one snapshot of a
+    # the light material's area relative to its first, at every step: the end's value is one snapshot of a
     # quantity that wanders as the layers overturn; the largest excursion over the run says more
     light = np.array([float(r["area_0"]) for r in rows])
     excursion = float(np.abs(light / light[0] - 1.0).max())
@@ -100,7 +100,7 @@ def main():
     progress = {}
     if progress_file.exists():
         saved = json.loads(progress_file.read_text())
-        progress = saved["cases"] if saved.get("commit") == commit else {}
+        progress = saved["cases"] if commit is not None and saved.get("commit") == commit else {}
     for v, el, n, ratio in cases:
         key = f"{v} {el} {n} ratio {ratio:g}"
         if only is not None and v not in only and key in recorded:

@@ -140,12 +140,12 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     A feature thinner than the smoothing (a weak zone a cell thick) would lose the vote everywhere: where a
     material's reconstructed area falls below half its particles' share of the box, every material is
     reconstructed again on bins of a quarter cell, smoothed over one such bin, or over 0.75 or 0.5 of one
-    where the wider smoothing keeps less than 98 % of a material's share (a material that one bin's
-    smoothing loses is refused all the same: narrower, the zone is kept but as a string of particles, and
-    the run is worse than Element's; smoothing thins a zone a couple
-    of bins thick: the paper's zone at 134 x 34 cells kept 83 % of its area over one bin, 98 % over half a
-    bin, and its error a cell away fell from 318 to 16, member 0.37); ``report`` (a dict) then gets
-    ``"bins_per_cell": 4``, the materials that needed it and the ``"fine_smoothing"`` taken.
+    where the wider smoothing keeps less than 98 % of a material's share: smoothing thins a zone a couple
+    of bins thick (the paper's zone at 134 x 34 cells, member 0.37, kept 83 % of its area over one bin and
+    98 % over half a bin, and its error a cell away fell from 318 to 16). A material that one bin's
+    smoothing loses is refused all the same (kept by a narrower one, it is a string of particles, and the
+    run is worse than Element's). ``report`` (a dict) then gets ``"bins_per_cell": 4``, the materials that
+    needed it and the ``"fine_smoothing"`` taken.
 
     Raises
     ------
@@ -162,21 +162,20 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     bins = 1
     fine = None
     if lost:
-        bins = FINE_BINS
-        fields = _share_fields(mesh, positions, material, n_materials, FINE_SIGMAS[0], weights, False, bins)
+        bins, fine = FINE_BINS, FINE_SIGMAS[0]
+        fields = _share_fields(mesh, positions, material, n_materials, fine, weights, False, bins)
         still = _lost(fields, share)  # what even the fine bins lose at their widest smoothing is refused
-        fine = FINE_SIGMAS[0]
-        for narrower in FINE_SIGMAS[1:]:
-            if still or np.all(_won_share(mesh, fields) >= FINE_KEPT_SHARE * share):
-                break
-            fine = narrower
-            fields = _share_fields(mesh, positions, material, n_materials, fine, weights, False, bins)
         if still:
             m = still[0]
             at = positions[material == m].mean(axis=0)
             raise ReconstructionError(
                 f"material {m} ({100 * share[m]:.2g} % of the particles, about ({at[0]:.4g}, {at[1]:.4g})) is "
                 f"thinner than the Cut scheme's reconstruction resolves (a quarter cell): use more cells")
+        for narrower in FINE_SIGMAS[1:]:
+            if np.all(_won_share(mesh, fields) >= FINE_KEPT_SHARE * share):
+                break
+            fine = narrower
+            fields = _share_fields(mesh, positions, material, n_materials, fine, weights, False, bins)
     if report is not None:
         report["bins_per_cell"] = bins
         report["thin_materials"] = lost

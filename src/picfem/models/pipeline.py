@@ -306,7 +306,6 @@ class Pipeline:
             placement = _fit_to_particles(placement, sigma=self.sigma)
         if self.spec.cut:
             from ..cut.scheme import place_cut
-
             from ..cut.scores import ReconstructionError
 
             try:
