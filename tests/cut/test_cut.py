@@ -191,7 +191,7 @@ def test_a_preconditioner_that_cannot_be_factorised_leaves_the_saddle_point_to_t
     assert good["cut"]["solver"] == "gmres"
 
     def refuse(A, solver, **kw):
-        if kw.get("indefinite"):
+        if not kw.get("quasi_definite"):  # the whole saddle point's factorisation
             return factorize(A, solver, **kw)
         raise SingularSystemError("PARDISO could not factorise the matrix (a test)")
 

@@ -18,7 +18,7 @@ pressure space per piece: ``Q1`` a constant, ``Q2`` ``1, x, y``, ``Q2-Q1`` a bil
 Boundary conditions are strong on the copies that whole cells hold and weak (Nitsche) on cut cells' sides.
 
 The saddle point is solved by GMRES preconditioned with its augmented-Lagrangian block factorisation
-(:func:`_solve_augmented`), or, for Q2-Q1 and where GMRES stalls, factorised whole with its pressure block
+(:func:`_solve_augmented`: the velocity and the cut band's pressures factorised together), or, for Q2-Q1 and where GMRES stalls, factorised whole with its pressure block
 regularised by ``1e-10`` of the (``1 / eta``-weighted) pressure mass and refined against the unregularised
 system (:func:`_solve_direct`).
 """
@@ -60,14 +60,14 @@ def _basis(mesh, cells, xi):
     N = el.values(xi)
     dNr = el.gradients(xi)
     C = mesh.cell_coords[cells]
-    J = np.einsum("nbi,nbj->nij", C, dNr)
+    J = np.swapaxes(C, 1, 2) @ dNr  # (matmul: a batched einsum is several times slower)
     det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
     inv = np.empty_like(J)
     inv[:, 0, 0], inv[:, 1, 1] = J[:, 1, 1], J[:, 0, 0]
     inv[:, 0, 1], inv[:, 1, 0] = -J[:, 0, 1], -J[:, 1, 0]
     inv /= det[:, None, None]
     G = dNr @ inv
-    x = np.einsum("nb,nbi->ni", N, C)
+    x = (N[:, None, :] @ C)[:, 0]
     return N, G, x, J, det, inv
 
 
@@ -117,14 +117,36 @@ def _vector_dofs(pairs):
     return (2 * pairs[:, :, None] + np.arange(2)[None, None]).reshape(len(pairs), -1)
 
 
-def _viscous(G, w):
-    """Local ``2 eta e(u):e(v)`` per point: G (n, nb, 2), w (n,) = weight x eta -> (n, 2 nb, 2 nb)."""
-    n, nb, _ = G.shape
-    GG = np.einsum("nja,nia->nji", G, G)
-    K = np.einsum("njb,nia->njaib", G, G)  # the transposed gradient's part
+def _padded(piece, *arrays):
+    """Per-point arrays (``piece`` sorted) laid out per piece, ``(n_pieces_here, max points, ...)``, zero
+    beyond each piece's own points: sums over a piece's points become batched products. Returns the index
+    of each piece's first point and the laid-out arrays."""
+    starts = np.flatnonzero(np.r_[True, piece[1:] != piece[:-1]])
+    counts = np.diff(np.r_[starts, len(piece)])
+    row = np.repeat(np.arange(len(starts)), counts)
+    slot = np.arange(len(piece)) - starts[row]
+    out = []
+    for a in arrays:
+        z = np.zeros((len(starts), int(counts.max())) + a.shape[1:])
+        z[row, slot] = a
+        out.append(z)
+    return starts, out
+
+
+def _viscous_pieces(G, w):
+    """Per piece, ``sum_q 2 eta e(u):e(v)``: G (P, q, nb, 2) gradients padded per piece, w (P, q) weight x
+    eta (zero on padding) -> (P, 2 nb, 2 nb), in batched matrix products (per point, then summed, the
+    same sums took four times as long)."""
+    P, q, nb, _ = G.shape
+    Gw = G * w[:, :, None, None]
+    X = np.swapaxes(G, 1, 2).reshape(P, nb, 2 * q)
+    GG = X @ np.swapaxes(np.swapaxes(Gw, 1, 2).reshape(P, nb, 2 * q), 1, 2)  # sum_q w G_j . G_i
+    Z = G.transpose(0, 2, 3, 1).reshape(P, 2 * nb, q)  # rows (j, b)
+    T = Z @ np.swapaxes(Gw.transpose(0, 2, 3, 1).reshape(P, 2 * nb, q), 1, 2)  # [(j, b), (i, a)]
+    K = np.ascontiguousarray(T.reshape(P, nb, 2, nb, 2).transpose(0, 1, 4, 3, 2))  # the transposed gradient's part
     for a in range(2):
         K[:, :, a, :, a] += GG
-    return (K * w[:, None, None, None, None]).reshape(n, 2 * nb, 2 * nb)
+    return K.reshape(P, 2 * nb, 2 * nb)
 
 
 def _traction(G, n, eta):
@@ -165,13 +187,6 @@ class _Triplets:
             return sp.csr_matrix(shape)
         return sp.coo_matrix((np.concatenate(self.v), (np.concatenate(self.r), np.concatenate(self.c))),
                              shape=shape).tocsr()
-
-
-def _reduce(piece, local):
-    """Sum per-point local matrices into per-piece ones (``piece`` sorted)."""
-    starts = np.flatnonzero(np.r_[True, piece[1:] != piece[:-1]])
-    out = np.add.reduceat(local, starts, axis=0)
-    return piece[starts], out
 
 
 def _deviatoric(L, eta):
@@ -643,10 +658,15 @@ def _richardson(K, b, y, prec, bnorm, count):
 def _solve_augmented(Am, Bm, Cm, Mm, rhs, x_all, fixed, total, const, spaces, solver, cell_mass):
     """GMRES on the saddle point, preconditioned by its augmented-Lagrangian block factorisation.
 
-    With ``D = W / r + C_piece`` (the ``1 / eta``-weighted pressure mass over ``r``, and the ghost penalty's
-    block of each piece) block diagonal, the preconditioner ``[[A, B^T], [B, -D]]`` is inverted exactly
-    through one Cholesky factorisation of ``A + B^T D^-1 B`` (symmetric positive definite, of the velocity's
-    pattern); the ghost penalty's coupling between pieces and the ``W / r`` left are what GMRES iterates on.
+    The preconditioner is the saddle point with ``W / r`` (the ``1 / eta``-weighted pressure mass over
+    ``r``) added to its pressure block, ``[[A, B^T], [B, -D]]``, ``D = W / r + C``, inverted exactly: the
+    pressures of pieces the ghost penalty leaves alone (``D`` block diagonal there) are eliminated, giving
+    ``A + B^T D^-1 B``, and the pieces the ghost penalty couples (the cut band) keep theirs, so that one
+    ``LDL^T`` factorisation of the quasi-definite ``[[A + B^T D^-1 B, B_c^T], [B_c, -D_c]]`` (the velocity
+    and the band's pressures) inverts it. Only ``W / r`` is left for the iteration: the preconditioner's own
+    steps gain about ``r`` each, and GMRES takes over where they stall. (With the band's pressures eliminated
+    too, per piece, the ghost penalty's coupling was left to GMRES: 25-45 iterations at Q2 N = 67 instead of
+    3-7, and the whole run twice as long.)
     Where the boundaries leave the pressure's constant free, the small net inflow of interpolated boundary
     velocities is taken off the continuity equation's data (spread as the constant's own mass), so that
     the system is consistent, and the solution's constant is fixed afterwards.
@@ -662,29 +682,47 @@ def _solve_augmented(Am, Bm, Cm, Mm, rhs, x_all, fixed, total, const, spaces, so
     B = Bm[:, fu].tocsr()
     if const is not None:
         bp = bp - total * (const @ bp) / (const @ total)
-    # the per-piece blocks of W / r + C
+    # the pieces the ghost penalty couples to another's pressure (the cut band) keep their pressures in the
+    # factorised block, whole ``W / r + C`` there; every other piece's block, ``W / r`` alone, is eliminated
     P = spaces.pres  # (n_pieces, n_p)
     k = P.shape[1]
     D = (Mm / _AUGMENTATION + Cm).tocsr()
-    rows = np.repeat(P, k, axis=1).ravel()
-    cols = np.tile(P, (1, k)).ravel()
-    blocks = np.asarray(D[rows, cols]).reshape(len(P), k, k)
-    # a floor under each block, a millionth of a whole cell's W / r, keeps D^-1 (and so A + B^T D^-1 B)
-    # well-conditioned where a sliver's 1, x, y are nearly dependent; D only preconditions
-    blocks += np.eye(k)[None] * (1e-6 * cell_mass / _AUGMENTATION)[:, None, None]
-    inv = np.linalg.inv(blocks)
-    Dinv = sp.csr_matrix((inv.ravel(), (rows, cols)), shape=D.shape)
+    piece_of = np.empty(D.shape[0], dtype=np.int64)
+    piece_of[P.ravel()] = np.repeat(np.arange(len(P)), k)
+    Cc = Cm.tocoo()
+    across = (piece_of[Cc.row] != piece_of[Cc.col]) & (Cc.data != 0)
+    band = np.zeros(len(P), dtype=bool)
+    band[piece_of[Cc.row[across]]] = True
+    # a floor under each block, a millionth of a whole cell's W / r, keeps D well-conditioned where a sliver's
+    # 1, x, y are nearly dependent; D only preconditions
+    floor = 1e-6 * cell_mass / _AUGMENTATION
+    Pe = P[~band]
+    rows = np.repeat(Pe, k, axis=1).ravel()
+    cols = np.tile(Pe, (1, k)).ravel()
+    blocks = np.asarray(D[rows, cols]).reshape(len(Pe), k, k) + np.eye(k)[None] * floor[~band][:, None, None]
+    Dinv = sp.csr_matrix((np.linalg.inv(blocks).ravel(), (rows, cols)), shape=D.shape)
+    kept = np.sort(P[band].ravel())
+    D2 = D[kept][:, kept] + sp.diags(floor[piece_of[kept]])
+    B2 = B[kept]
     Ar = (A + B.T @ Dinv @ B).tocsr()
-    upper = sp.triu(Ar, format="csr")
-    upper.sort_indices()
-    fac = factorize(upper, solver, upper=True)
-    K = sp.bmat([[A, B.T], [B, -Cm]], format="csr")
     n_u = len(fu)
+    upper = sp.bmat([[sp.triu(Ar, format="csr"), B2.T], [None, sp.triu(-D2, format="csr")]], format="csr")
+    upper.sort_indices()
+    d = np.abs(upper.diagonal())
+    scale = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
+    upper.data *= scale[np.repeat(np.arange(upper.shape[0]), np.diff(upper.indptr))] * scale[upper.indices]
+    fac = factorize(upper, solver, upper=True, indefinite=len(kept) > 0, quasi_definite=True, one_off=True)
+    BT = B.T.tocsr()
+    K = spla.LinearOperator((n_u + B.shape[0],) * 2, dtype=float,
+                            matvec=lambda y: np.concatenate([A @ y[:n_u] + BT @ y[n_u:], B @ y[:n_u] - Cm @ y[n_u:]]))
 
     def prec(r):
         ru, rp = r[:n_u], r[n_u:]
-        u = fac.solve(ru + B.T @ (Dinv @ rp))
-        return np.concatenate([u, Dinv @ (B @ u - rp)])
+        z = scale * fac.solve(scale * np.concatenate([ru + BT @ (Dinv @ rp), rp[kept]]))
+        u = z[:n_u]
+        p = Dinv @ (B @ u - rp)
+        p[kept] = z[n_u:]
+        return np.concatenate([u, p])
 
     b = np.concatenate([bu, bp])
     bnorm = max(np.linalg.norm(b), 1e-300)
@@ -809,16 +847,15 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         pt_cell = g.piece_cell[pt_piece]
         N, G, x, _, det, inv = _basis(mesh, pt_cell, pt_xi)
         dV = pt_w * det
-        eta_pt = eta_m[g.piece_material[pt_piece]]
         area += np.bincount(pt_piece, weights=dV, minlength=g.n_pieces)
-        pieces, K = _reduce(pt_piece, _viscous(G, dV * eta_pt))
-        A.add(vdofs[pieces], vdofs[pieces], K)
         psi, _ = _pressure_values(mesh, spaces.pressure_space, pt_cell, pt_xi, x, inv)
-        div = -np.einsum("nk,njb->nkjb", psi, G).reshape(len(pt_piece), psi.shape[1], 2 * nb) * dV[:, None, None]
-        pieces, Bl = _reduce(pt_piece, div)
-        B.add(spaces.pres[pieces], vdofs[pieces], Bl)
-        pieces, Ml = _reduce(pt_piece, np.einsum("nk,nl->nkl", psi, psi) * (dV / eta_pt)[:, None, None])
-        Mreg.add(spaces.pres[pieces], spaces.pres[pieces], Ml)
+        first, (Gp, wp, psip) = _padded(pt_piece, G, dV, psi)
+        pieces = pt_piece[first]
+        A.add(vdofs[pieces], vdofs[pieces], _viscous_pieces(Gp, wp * eta_m[g.piece_material[pieces]][:, None]))
+        psiw = np.swapaxes(psip * wp[:, :, None], 1, 2)  # (P, n_p, q)
+        B.add(spaces.pres[pieces], vdofs[pieces], -(psiw @ Gp.reshape(Gp.shape[0], Gp.shape[1], 2 * nb)))
+        Mreg.add(spaces.pres[pieces], spaces.pres[pieces],
+                 (psiw @ psip) / eta_m[g.piece_material[pieces]][:, None, None])
         np.add.at(total, spaces.pres[pt_piece].ravel(), (psi * dV[:, None]).ravel())
         if problem.body_force is not None and not buoyant:
             f = problem.body_force(x)
@@ -846,10 +883,7 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         Jm = _jump(Ns)
         Avg = np.concatenate([ka[:, None, None] * _traction(Gs, nrm, ea), kb[:, None, None] * _traction(Gs, nrm, eb)],
                              axis=2)
-        JA = np.einsum("nci,ncj->nij", Jm, Avg)
-        Kn = (-JA - np.swapaxes(JA, 1, 2) + lam[:, None, None] * np.einsum("nci,ncj->nij", Jm, Jm)) * ds[:, None, None]
         dofs = np.concatenate([vdofs[pa], vdofs[pb]], axis=1)
-        A.add(dofs, dofs, Kn)
         if buoyant:  # the hydrostatic pressures' jump, a traction on the pieces' other average
             rho = problem.material_density
             jump = (rho[g.piece_material[pa]] - rho[g.piece_material[pb]]) * ((xs - origin) @ gvec)
@@ -858,9 +892,18 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         psis, _ = _pressure_values(mesh, spaces.pressure_space, g.seg_cell, g.seg_xi, xs, invs)
         Q = np.concatenate([ka[:, None] * psis, kb[:, None] * psis], axis=1)
         nJ = np.einsum("nc,nci->ni", nrm, Jm)
-        Bn = np.einsum("nk,ni->nki", Q, nJ) * ds[:, None, None]
+        # summed per (cell, pair) in batched products: one block each instead of one per point
+        order = np.argsort(inv_k, kind="stable")
+        first, (Jp, Ap, wJp, Qw, nJp) = _padded(inv_k[order], Jm[order], Avg[order], Jm[order] * ds[order, None, None],
+                                               Q[order] * ds[order, None], nJ[order])
+        P, q, _, m = Jp.shape
+        Jp, Ap, wJp = Jp.reshape(P, 2 * q, m), Ap.reshape(P, 2 * q, m), wJp.reshape(P, 2 * q, m)
+        JA = np.swapaxes(wJp, 1, 2) @ Ap
+        rep = order[first]  # a point of each (cell, pair)
+        Kn = -JA - np.swapaxes(JA, 1, 2) + lam[rep][:, None, None] * (np.swapaxes(wJp, 1, 2) @ Jp)
+        A.add(dofs[rep], dofs[rep], Kn)
         pd = np.concatenate([spaces.pres[pa], spaces.pres[pb]], axis=1)
-        B.add(pd, dofs, Bn)
+        B.add(pd[rep], dofs[rep], np.swapaxes(Qw, 1, 2) @ nJp)
 
     # ghost penalties across the faces beside cut cells, per material both cells hold
     _ghost_penalties(mesh, disc, g, spaces, vdofs, eta_m, gu, gp, h, A, C)

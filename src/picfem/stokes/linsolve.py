@@ -97,7 +97,7 @@ class _Pardiso:
     # MKL): analysis (11) once per pattern, numeric factorisation (22) per
     # matrix, solve (33) per right-hand side.
     def __init__(self, A: sp.csr_matrix, upper: bool = False, indefinite: bool = False, one_off: bool = False,
-                 ordering: np.ndarray | None = None):
+                 ordering: np.ndarray | None = None, quasi_definite: bool = False):
         self._A = A if upper else sp.triu(A, format="csr")
         self._A.sort_indices()
         if not np.diff(self._A.indptr).all():
@@ -117,7 +117,7 @@ class _Pardiso:
         try:
             t0 = time.perf_counter()
             if self._solver is None:
-                self._solver = _blank_pardiso(self._mtype)
+                self._solver = _blank_pardiso(self._mtype, quasi_definite=quasi_definite)
                 if ordering is not None:
                     self._solver.set_iparm(5, 1)
                 elif one_off and self._A.shape[0] < _MINIMUM_DEGREE_BELOW:
@@ -212,7 +212,7 @@ class _Pardiso:
             return
 
 
-def _blank_pardiso(mtype: int = 2):
+def _blank_pardiso(mtype: int = 2, *, quasi_definite: bool = False):
     _point_pypardiso_at_mkl()
     from pypardiso import PyPardisoSolver
 
@@ -232,8 +232,9 @@ def _blank_pardiso(mtype: int = 2):
     # saddle points (zero pressure block): tiny pivots perturbed to 1e-13, with
     # symmetric scaling and weighted matching, as PARDISO advises for them
     solver.set_iparm(10, 13 if indefinite else 8)
-    solver.set_iparm(11, 1 if indefinite else 0)
-    solver.set_iparm(13, 1 if indefinite else 0)
+    # (a quasi-definite matrix has an LDL^T in any order: neither, at half the time)
+    solver.set_iparm(11, 1 if indefinite and not quasi_definite else 0)
+    solver.set_iparm(13, 1 if indefinite and not quasi_definite else 0)
     solver.set_iparm(18, -1)  # report the factor's entries
     return solver
 
@@ -340,7 +341,7 @@ def symmetric_matvec(U: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
 
 
 def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, indefinite: bool = False,
-              one_off: bool = False, ordering: np.ndarray | None = None) -> Factor:
+              one_off: bool = False, ordering: np.ndarray | None = None, quasi_definite: bool = False) -> Factor:
     """Factorise the symmetric matrix ``A`` with the named back-end.
 
     Parameters
@@ -354,6 +355,10 @@ def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, inde
     indefinite : bool
         ``A`` is indefinite (a saddle point): PARDISO with pivoting (``mtype -2``)
         or SuperLU.
+    quasi_definite : bool
+        With ``indefinite``: ``A`` is ``[[H, B^T], [B, -G]]`` with ``H`` and ``G`` positive definite, whose
+        ``LDL^T`` exists in any elimination order; PARDISO then skips the scaling and weighted matching that
+        a zero pressure block needs (the factorisation in about half the time).
     one_off : bool
         No other matrix of this pattern will follow (a single run): PARDISO keeps no analysis and,
         given no ``ordering``, orders it for the quickest analysis (minimum degree, below 10^5 unknowns).
@@ -388,7 +393,8 @@ def factorize(A: sp.spmatrix, solver: str = "auto", *, upper: bool = False, inde
             raise ValueError(f"ordering must be a permutation of the {A.shape[0]} unknowns")
     log.debug("factorising %d x %d matrix (%d nonzeros) with %s", A.shape[0], A.shape[1], A.nnz, solver)
     if solver == "pardiso":
-        return _Pardiso(sp.csr_matrix(A), upper=upper, indefinite=indefinite, one_off=one_off, ordering=ordering)
+        return _Pardiso(sp.csr_matrix(A), upper=upper, indefinite=indefinite, one_off=one_off, ordering=ordering,
+                        quasi_definite=quasi_definite and indefinite)
     if upper:
         A = A + sp.triu(A, k=1, format="csr").T
     t0 = time.perf_counter()
