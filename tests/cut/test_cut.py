@@ -177,6 +177,15 @@ def test_bad_uses_of_cut_are_clear_errors():
         run_model("inclusion", n=9, viscosity="Cut", averaging="harmonic")
 
 
+def test_the_preconditioner_leaves_only_the_augmentation_to_the_iteration():
+    # the cut band's pressures factorised with the velocity: a few steps, Q1 and Q2 (eliminated per piece,
+    # the ghost penalty's coupling took GMRES 23 and 39 iterations here)
+    for element, n in (("Q1", 33), ("Q2", 17)):
+        s = run_model("inclusion", element=element, n=n, param=0.35, viscosity="Cut").summary
+        assert s["cut"]["solver"] == "gmres" and s["cut"]["iterations"] <= 8, (element, s["cut"])
+        assert s["div_residual"] < 1e-8
+
+
 def test_a_solve_that_misses_its_residual_is_an_error(monkeypatch):
     monkeypatch.setattr(cut_solve, "_RESIDUAL_TOL", 1e-300)
     with pytest.raises(SolveNotConvergedError, match="relative residual"):

@@ -56,6 +56,22 @@ def test_pardiso_orders_a_one_off_by_minimum_degree_and_keeps_no_analysis():
 
 
 @pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
+def test_a_quasi_definite_matrix_is_factorised_without_matching_and_solved_exactly():
+    # [[H, B^T], [B, -G]], H and G positive definite: an LDL^T in any order, so no scaling or matching
+    rng = np.random.default_rng(3)
+    H = _spd(20, 0)
+    Bq = sp.random(60, 400, density=0.05, random_state=4, format="csr")
+    G = sp.diags(rng.uniform(1e-4, 1e-2, 60))
+    K = sp.bmat([[H, Bq.T], [Bq, -G]], format="csr")
+    b = rng.normal(size=460)
+    fac = factorize(sp.triu(K, format="csr"), "pardiso", upper=True, indefinite=True, quasi_definite=True)
+    assert fac._solver.get_iparm(11) == 0 and fac._solver.get_iparm(13) == 0
+    assert np.linalg.norm(K @ fac.solve(b) - b) <= 1e-10 * np.linalg.norm(b)
+    full = factorize(sp.triu(K, format="csr"), "pardiso", upper=True, indefinite=True)  # a saddle point's rule
+    assert full._solver.get_iparm(11) == 1 and full._solver.get_iparm(13) == 1
+
+
+@pytest.mark.skipif("pardiso" not in available_solvers(), reason="pypardiso not installed")
 def test_pardiso_empty_row_is_singular():
     A = sp.csr_matrix(np.diag([1.0, 0.0, 2.0]))
     A.eliminate_zeros()
