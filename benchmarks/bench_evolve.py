@@ -4,7 +4,8 @@ For each scheme, element and resolution: the whole process's wall time, the firs
 against the published 0.00309 at t = 209, the initial growth rate (the slope of log vrms over t <= 60)
 against linear theory's 0.01094, the share of the step time spent on the particles, and each material's
 area drift at the end and its largest over the run (the end's is one snapshot of a quantity that wanders
-as the layers overturn). Writes benchmarks/results/evolve.{json,md}.
+as the layers overturn). Then Direct and Cut at twice the finest Q1 resolution, to t = 400 (the first
+peak and the growth rate). Writes benchmarks/results/evolve.{json,md}.
 Run: python benchmarks/bench_evolve.py [--quick] [--schemes A,B]
 (--quick: the 64-cell Q1 Direct run only, five times, medians; --schemes: re-run only those schemes' cases and
 keep the others' recorded rows from benchmarks/results/evolve.json; each finished case is kept in
@@ -31,13 +32,16 @@ SCHEMES = ("Direct", "Element", "Gauss-Hm2", "Fitted", "Cut")  # beyond the pape
 CASES = [(v, "Q1", n, 1.0) for v in SCHEMES for n in (32, 64)] + \
         [(v, "Q2", n, 1.0) for v in SCHEMES for n in (16, 32)] + \
         [(v, "Q1", 64, 10.0) for v in SCHEMES]  # a viscosity contrast: the schemes differ
+# the first peak at twice the finest resolution, to t = 400 (past the peak; the drift is the table's)
+FINER = [(v, "Q1", 128, 1.0) for v in ("Direct", "Cut")]
+FINER_T_END = 400.0
 
 
-def run(viscosity, element, n, ratio):
+def run(viscosity, element, n, ratio, t_end=2000.0):
     out = Path(tempfile.mkdtemp(prefix="picfem-rt-"))
     t = time.perf_counter()
     p = subprocess.run([sys.executable, "-m", "picfem.cli", "evolve", "rayleigh-taylor", "--element", element,
-                        "--n", str(n), "--viscosity", viscosity, "--t-end", "2000", "--every", "100000",
+                        "--n", str(n), "--viscosity", viscosity, "--t-end", f"{t_end:g}", "--every", "100000",
                         "--checkpoint-every", "100000", "--viscosity-ratio", str(ratio), "--out", str(out), "--json"],
                        capture_output=True, text=True, check=True)
     wall = time.perf_counter() - t
@@ -62,7 +66,7 @@ def _excursion(r):
 
 
 def row(key, r):
-    v, el, n, _, ratio = key.split()
+    v, el, n, _, ratio = key.split()[:5]
     n, ratio = int(n), float(ratio)
     d = r["area_drift"]
     iso = ratio == 1  # the published figures are for the isoviscous case
@@ -75,6 +79,16 @@ def row(key, r):
             f"| {g} | {d.get('area_0', 0):+.2e}, {d.get('area_1', 0):+.2e} | {_excursion(r)} "
             f"| {r['particle_share']:.0%} "
             f"| {r['wall']:.1f} s |")
+
+
+def finer_row(key, r):
+    v, el, n = key.split()[:3]
+    n = int(n)
+
+    def vs(x, ref):
+        return f"{x:.5g} ({100 * (x / ref - 1):+.1f} %)"
+    return (f"| {v} | {el} | {n} x {round(n / 0.9142)} | {r['steps']} | {vs(r['peak'], PEAK)} "
+            f"| {vs(r['peak_time'], PEAK_T)} | {vs(r['growth'], GROWTH)} | {r['wall']:.1f} s |")
 
 
 def main():
@@ -101,8 +115,9 @@ def main():
     if progress_file.exists():
         saved = json.loads(progress_file.read_text())
         progress = saved["cases"] if commit is not None and saved.get("commit") == commit else {}
-    for v, el, n, ratio in cases:
-        key = f"{v} {el} {n} ratio {ratio:g}"
+    finer = [] if quick else [c + (FINER_T_END,) for c in FINER]
+    for v, el, n, ratio, *t_end in cases + finer:
+        key = f"{v} {el} {n} ratio {ratio:g}" + (f" to {t_end[0]:g}" if t_end else "")
         if only is not None and v not in only and key in recorded:
             r = recorded[key]
         elif key in progress:
@@ -114,12 +129,16 @@ def main():
                 r[k] = float(np.median([x[k] for x in runs]))
                 r[k + "_all"] = [x[k] for x in runs]
         else:
-            r = run(v, el, n, ratio)
+            r = run(v, el, n, ratio, *t_end)
         out["cases"][key] = r
         progress[key] = r
         progress_file.parent.mkdir(parents=True, exist_ok=True)
         progress_file.write_text(json.dumps({"commit": commit, "cases": progress}))
-        md.append(row(key, r))
+        if t_end and (v, el, n, ratio) == FINER[0]:
+            md += ["", f"The first peak at twice the resolution (isoviscous, to t = {FINER_T_END:g}):", "",
+                   "| scheme | element | cells | steps | first vrms peak (vs 0.00309) | at t (vs 209) "
+                   "| growth rate (vs 0.01094) | wall |", "|---|---|---|---|---|---|---|---|"]
+        md.append(finer_row(key, r) if t_end else row(key, r))
         print(md[-1], flush=True)
     write("evolve_quick" if quick else "evolve", out, "\n".join(md) + "\n")
     progress_file.unlink(missing_ok=True)
