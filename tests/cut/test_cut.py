@@ -186,6 +186,27 @@ def test_the_preconditioner_leaves_only_the_augmentation_to_the_iteration():
         assert s["div_residual"] < 1e-8
 
 
+def test_the_recovered_stress_takes_the_zero_shear_traction_of_free_slip_sides():
+    # SolCx: free slip on every side, so sigma_xy = 0 there exactly; the recovery imposes it (the solve only
+    # tends to it), and the error a cell away falls (Q1, N = 75, member 0.33: 0.057 -> 0.0055)
+    on = run_model("solcx", element="Q1", n=75, param=0.33, viscosity="Cut")
+    off = run_model("solcx", element="Q1", n=75, param=0.33, viscosity="Cut", scheme_options={"shear_free": 0})
+    mesh = on.solution.mesh
+    side = np.isclose(mesh.cell_coords[..., 0], 0.0) | np.isclose(mesh.cell_coords[..., 0], 1.0) | \
+        np.isclose(mesh.cell_coords[..., 1], 0.0) | np.isclose(mesh.cell_coords[..., 1], 1.0)
+    assert np.abs(on.stress.values[..., 2][side]).max() == 0.0
+    assert np.abs(off.stress.values[..., 2][side]).max() > 1e-3
+    band = lambda r: r.summary["errors"]["band_1h"]["max_normalised"]["sxy"]  # noqa: E731
+    assert band(on) < 0.2 * band(off)
+    # a periodic pair of sides has no such condition, nor a side whose tangential velocity is prescribed
+    # (simple shear: periodic in x, driven top and base): nothing changes
+    a = run_model("simple-shear", n=33, param=0.63, viscosity="Cut").summary["errors"]
+    b = run_model("simple-shear", n=33, param=0.63, viscosity="Cut", scheme_options={"shear_free": 0}).summary["errors"]
+    assert a["max"]["sxy"] == b["max"]["sxy"] and a["rms"]["sxy"] == b["rms"]["sxy"]
+    with pytest.raises(ValueError, match="0 or 1"):
+        run_model("solcx", n=9, viscosity="Cut", scheme_options={"shear_free": 2})
+
+
 def test_a_solve_that_misses_its_residual_is_an_error(monkeypatch):
     monkeypatch.setattr(cut_solve, "_RESIDUAL_TOL", 1e-300)
     with pytest.raises(SolveNotConvergedError, match="relative residual"):

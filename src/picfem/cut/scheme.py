@@ -25,6 +25,8 @@ OPTIONS = {
     "penalty": ("Nitsche's penalty, times the degree squared (default 8)", float),
     "gamma_u": ("the velocity's ghost penalty (default 0.05)", float),
     "gamma_p": ("the pressure's ghost penalty (default 0.05)", float),
+    "shear_free": ("1 for the recovered stress to take the zero tangential traction of the sides whose "
+                   "tangential velocity is free (sigma_xy = 0 there: the default), 0 not to", int),
 }
 _GEOMETRY = ("sigma", "curvature", "k")
 
@@ -35,8 +37,8 @@ def check_options(options: dict) -> dict:
     Raises
     ------
     ValueError
-        For an unknown option, or a value that is not a positive number (``curvature``: 0 or 1; ``gamma_*``
-        may be 0).
+        For an unknown option, or a value that is not a positive number (``curvature``, ``shear_free``: 0 or
+        1; ``gamma_*`` may be 0).
     """
     out = {}
     for name, value in (options or {}).items():
@@ -49,9 +51,10 @@ def check_options(options: dict) -> dict:
             raise ValueError(f"Cut's option {name}={value!r} is not a number") from None
         if kind is int and float(value) != v:
             raise ValueError(f"Cut's option {name}={value!r} must be a whole number")
-        ok = (v in (0, 1)) if name == "curvature" else (v >= 0 if name.startswith("gamma") else v > 0)
+        switch = name in ("curvature", "shear_free")
+        ok = (v in (0, 1)) if switch else (v >= 0 if name.startswith("gamma") else v > 0)
         if not (np.isfinite(v) and ok):
-            expected = "0 or 1" if name == "curvature" else "a number >= 0" if name.startswith("gamma") else \
+            expected = "0 or 1" if switch else "a number >= 0" if name.startswith("gamma") else \
                 "a positive number"
             raise ValueError(f"Cut's option {name}={value!r}: expected {expected}")
         out[name] = v

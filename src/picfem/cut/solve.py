@@ -224,6 +224,9 @@ class CutSolution:
     timings : dict
     info : dict
         Unknowns, pieces, cut cells, the residual reached, GMRES's iterations.
+    shear_free : (n_vel_pairs,) ndarray of bool, optional
+        The velocity copies on a side whose tangential velocity is free (its tangential traction is zero);
+        ``None``: the recovery does not impose it.
     """
 
     disc: object
@@ -236,6 +239,7 @@ class CutSolution:
     timings: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
     hydrostatic: tuple | None = None  # (g, origin, mean, rho per material): p += rho_m g . (x - origin) - mean
+    shear_free: np.ndarray | None = None  # (n_vel_pairs,) bool: copies on a side whose tangential traction is zero
 
     @property
     def mesh(self):
@@ -366,7 +370,10 @@ class CutSolution:
 
     def recover_nodal(self) -> "CutStressField":
         """``tau_xx, tau_yy, tau_xy`` averaged to each velocity copy of a node: every piece's own stress at its
-        cell's nodes, weighted by the piece's area (the ``sides`` idea, per material piece)."""
+        cell's nodes, weighted by the piece's area (the ``sides`` idea, per material piece); ``tau_xy = 0`` at
+        the copies of :attr:`shear_free` (a side's zero tangential traction: SolCx Q1, N = 133, member 0.33,
+        its error a cell away 0.032 without, 0.0042 with; the shear zone's RMS difference away from the tips
+        21.5 MPa without, 12.5 with)."""
         g = self.geometry
         el = self.mesh.element
         nb = el.n_basis
@@ -380,6 +387,8 @@ class CutSolution:
         np.add.at(total, pairs, f * w[:, None])
         weight = np.bincount(pairs, weights=w, minlength=self.spaces.n_vel_pairs)
         values = total / np.maximum(weight, 1e-300)[:, None]
+        if self.shear_free is not None:  # the natural condition of a side whose tangential velocity is free
+            values[self.shear_free, 2] = 0.0
         mesh = self.mesh
         at_nodes = self.fields_in_cells(np.arange(mesh.n_cells), el.nodes, values)[..., 3:]
         return CutStressField(at_nodes, mesh, values)
@@ -753,7 +762,7 @@ def _solve_augmented(Am, Bm, Cm, Mm, rhs, x_all, fixed, total, const, spaces, so
 
 def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = None, penalty: float | None = None,
               gamma_u: float | None = None, gamma_p: float | None = None, solver: str = "auto",
-              disc=None) -> CutSolution:
+              disc=None, shear_free: bool = True) -> CutSolution:
     """Solve ``problem`` with the cut finite element method on its unmoved mesh (module docstring).
 
     Parameters
@@ -771,6 +780,11 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         ghost penalties' weights (:data:`CUT_DEFAULTS`).
     disc : Discretisation, optional
         The mesh's discretisation with that element pair (whole cells use its quadrature and kernels).
+    shear_free : bool
+        The recovered stress (:meth:`CutSolution.recover_nodal`) takes ``sigma_xy = 0`` at the velocity copies
+        on a side whose tangential velocity is free: the zero tangential traction that the weak form imposes
+        there (naturally, so the discrete stress only tends to it). Not on periodic sides, nor at a corner
+        whose tangential velocity the other side prescribes.
 
     Raises
     ------
@@ -925,6 +939,7 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     in_whole[spaces.vel[whole_piece].ravel()] = True
     value = node_value[(2 * pair_node[:, None] + np.arange(2)[None]).ravel()]
     fixed = np.isfinite(value) & np.repeat(in_whole, 2)
+    shear_free = np.isin(pair_node, _shear_free_nodes(mesh, node_value)) if shear_free else None
     Ab, Bb, rhs_b = _weak_dirichlet(mesh, problem.bcs, g, spaces, scores, eta_m, pen, area, vdofs)
     Am = Am + Ab
     Bm = Bm + Bb
@@ -972,4 +987,19 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
             "velocity_unknowns": int(nv), "pressure_unknowns": int(npr), "residual": float(res), "iterations": it,
             "solver": how}
     return CutSolution(disc, g, eta_m, spaces, vel, pres, scores, {"assemble": t1 - t0, "solve": t2 - t1}, info,
-                       hydrostatic)
+                       hydrostatic, shear_free)
+
+
+def _shear_free_nodes(mesh, node_value) -> np.ndarray:
+    """The velocity nodes on a side of the box whose tangential velocity is free there: the side's tangential
+    traction, ``sigma_xy`` on the box's axis-aligned sides, is zero (the weak form's natural condition; a
+    corner node whose tangential velocity the other side prescribes is not one; a periodic pair of sides has
+    none)."""
+    out = []
+    for side, nodes in mesh.boundaries.items():
+        if mesh.periodic_x and side in ("left", "right"):
+            continue
+        tangential = 1 if side in ("left", "right") else 0
+        dof = mesh.node_dof[nodes]
+        out.append(dof[~np.isfinite(node_value[2 * dof + tangential])])
+    return np.unique(np.concatenate(out)) if out else np.zeros(0, dtype=np.int64)
