@@ -207,6 +207,15 @@ def test_the_recovered_stress_takes_the_zero_shear_traction_of_free_slip_sides()
         run_model("solcx", n=9, viscosity="Cut", scheme_options={"shear_free": 2})
 
 
+def test_without_an_indefinite_factorisation_the_band_is_eliminated_and_the_solution_is_the_same(monkeypatch):
+    # (CHOLMOD factorises positive definite matrices only: the former preconditioner, more iterations)
+    kept = run_model("inclusion", element="Q2", n=17, param=0.35, viscosity="Cut").summary
+    monkeypatch.setattr(cut_solve, "_keeps_band", lambda solver: False)
+    elim = run_model("inclusion", element="Q2", n=17, param=0.35, viscosity="Cut").summary
+    assert elim["cut"]["iterations"] > 2 * kept["cut"]["iterations"] and elim["div_residual"] < 1e-8
+    assert elim["errors"]["rms"]["vx"] == pytest.approx(kept["errors"]["rms"]["vx"], rel=1e-6)
+
+
 def test_a_solve_that_misses_its_residual_is_an_error(monkeypatch):
     monkeypatch.setattr(cut_solve, "_RESIDUAL_TOL", 1e-300)
     with pytest.raises(SolveNotConvergedError, match="relative residual"):

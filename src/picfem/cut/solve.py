@@ -664,6 +664,13 @@ def _richardson(K, b, y, prec, bnorm, count):
     return y, res
 
 
+def _keeps_band(solver: str) -> bool:
+    """Whether the preconditioner keeps the cut band's pressures (an indefinite factorisation): not with
+    CHOLMOD, which factorises positive definite matrices only; every piece's block is eliminated then, and
+    GMRES iterates on the ghost penalty's coupling (the same solution, in more iterations)."""
+    return solver != "cholmod"
+
+
 def _solve_augmented(Am, Bm, Cm, Mm, rhs, x_all, fixed, total, const, spaces, solver, cell_mass):
     """GMRES on the saddle point, preconditioned by its augmented-Lagrangian block factorisation.
 
@@ -701,7 +708,8 @@ def _solve_augmented(Am, Bm, Cm, Mm, rhs, x_all, fixed, total, const, spaces, so
     Cc = Cm.tocoo()
     across = (piece_of[Cc.row] != piece_of[Cc.col]) & (Cc.data != 0)
     band = np.zeros(len(P), dtype=bool)
-    band[piece_of[Cc.row[across]]] = True
+    if _keeps_band(solver):
+        band[piece_of[Cc.row[across]]] = True
     # a floor under each block, a millionth of a whole cell's W / r, keeps D well-conditioned where a sliver's
     # 1, x, y are nearly dependent; D only preconditions
     floor = 1e-6 * cell_mass / _AUGMENTATION
