@@ -198,6 +198,7 @@ def test_the_recovered_stress_takes_the_zero_shear_traction_of_free_slip_sides()
     assert np.abs(off.stress.values[..., 2][side]).max() > 1e-3
     band = lambda r: r.summary["errors"]["band_1h"]["max_normalised"]["sxy"]  # noqa: E731
     assert band(on) < 0.2 * band(off)
+    assert on.summary["scheme_options"] is None and off.summary["scheme_options"] == {"shear_free": 0}
     # a periodic pair of sides has no such condition, nor a side whose tangential velocity is prescribed
     # (simple shear: periodic in x, driven top and base): nothing changes
     a = run_model("simple-shear", n=33, param=0.63, viscosity="Cut").summary["errors"]

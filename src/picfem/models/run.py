@@ -473,6 +473,7 @@ def _identity(ctx, pipe, placement, recovery) -> dict:
         "interface": problem.interface,
         "viscosity": pipe.viscosity,
         "viscosity_used": "Direct" if placement.fallback is not None else pipe.viscosity,
+        "scheme_options": dict(pipe.scheme_options) or None,  # as given (--scheme-option): what ran
         "averaging": pipe.averaging,
         "recovery": recovery,
         "pressure_normalisation": pipe.how or None,
