@@ -106,7 +106,8 @@ def fields(study_dir: Path):
                 run.stress = run.stress.copy()
                 run.stress[free, 2] = 0.0  # the stored nodal stress is per mesh node, as the model's mesh numbers them
             d = compare(run, reference)["difference"]
-            res[label] = {k: [d[k]["sxy"], d[k]["sII"]] for k in ("rms_away_from_tips", "rms_away_from_tips_and_corners")}
+            res[label] = {k: [d[k]["sxy"], d[k]["sII"]]
+                          for k in ("rms_away_from_tips", "rms_away_from_tips_and_corners")}
         rows.append({"study": name, "shape": list(shape), "runs": res})
     return rows
 

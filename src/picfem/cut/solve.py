@@ -18,9 +18,9 @@ pressure space per piece: ``Q1`` a constant, ``Q2`` ``1, x, y``, ``Q2-Q1`` a bil
 Boundary conditions are strong on the copies that whole cells hold and weak (Nitsche) on cut cells' sides.
 
 The saddle point is solved by GMRES preconditioned with its augmented-Lagrangian block factorisation
-(:func:`_solve_augmented`: the velocity and the cut band's pressures factorised together), or, for Q2-Q1 and where GMRES stalls, factorised whole with its pressure block
-regularised by ``1e-10`` of the (``1 / eta``-weighted) pressure mass and refined against the unregularised
-system (:func:`_solve_direct`).
+(:func:`_solve_augmented`: the velocity and the cut band's pressures factorised together), or, for
+Q2-Q1 and where GMRES stalls, factorised whole with its pressure block regularised by ``1e-10`` of the
+(``1 / eta``-weighted) pressure mass and refined against the unregularised system (:func:`_solve_direct`).
 """
 
 from __future__ import annotations
