@@ -196,11 +196,15 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
         f = share_grid(mesh, positions, material, m, sigma=sigma, weights=weights, refine=bins)
         if curvature and f.shape[0] > 2 and f.shape[1] > 2:
             f = f + _curvature_shift(f, dx / bins, dy / bins, sigma)
-            if bins == 1:  # straight stretches: three times the smoothing, where the curvature allows it
+            if bins == 1:  # straight stretches: six times the smoothing, where the curvature allows it
                 wide = WIDE_SMOOTHING * sigma
                 fw = share_grid(mesh, positions, material, m, sigma=wide, weights=weights)
                 fw = fw + _curvature_shift(fw, dx, dy, wide)
-                w = np.clip(1.0 - np.abs(_curvature(f, dx, dy, sigma)) * WIDE_RADII * wide * max(dx, dy), 0.0, 1.0)
+                # the bend judged on the wide field itself (the ordinary field's noisy curvature switched between
+                # the two along a straight interface, and the switching put slopes into it), and the wide field
+                # used only where its interface agrees with the ordinary one's
+                w = np.clip(1.0 - np.abs(_curvature(fw, dx, dy, wide)) * WIDE_RADII * wide * max(dx, dy), 0.0, 1.0)
+                w = w * _agreement(f, fw, sigma, wide)
                 f = w * fw + (1.0 - w) * f
         out.append(grid_interpolant(mesh, f))
     return out
@@ -208,8 +212,28 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
 
 #: The wider smoothing of straight stretches, in smoothing widths, and how many of its widths a radius of
 #: curvature must exceed for it to be used whole (below, a blend; a sharper bend keeps the ordinary one).
-WIDE_SMOOTHING = 3.0
+WIDE_SMOOTHING = 6.0
 WIDE_RADII = 6.0
+
+
+#: How far (cells) the wide smoothing's half level may lie from the ordinary one's for the wide one to be used.
+AGREE_CELLS = 0.1
+
+
+def _agreement(f, fw, sigma, wide):
+    """(ny, nx) 1 where the wide field's half level lies within :data:`AGREE_CELLS` of the ordinary one's,
+    0 within a wide width of where it does not (a layer it thins, a corner it rounds, a feature it loses),
+    blended over a wide width. Each field's distance to its half level, in cells, from its smoothed-step
+    profile, ``sqrt(2 s^2) erfinv(2 f - 1)``, ``s^2`` the smoothing's variance with the binning's."""
+    from scipy.ndimage import gaussian_filter, minimum_filter
+    from scipy.special import erfinv
+
+    dn = np.sqrt(2.0 * (sigma**2 + 0.25)) * erfinv(np.clip(2.0 * f - 1.0, -0.999, 0.999))
+    dw = np.sqrt(2.0 * (wide**2 + 0.25)) * erfinv(np.clip(2.0 * fw - 1.0, -0.999, 0.999))
+    near = (np.abs(f - 0.5) < 0.45) & (np.abs(fw - 0.5) < 0.45)  # both fields within their profiles
+    a = np.where(near, np.clip(2.0 - np.abs(dn - dw) / AGREE_CELLS, 0.0, 1.0), 1.0)
+    size = 2 * int(np.ceil(wide)) + 1
+    return np.clip(gaussian_filter(minimum_filter(a, size=size, mode="nearest"), wide, mode="nearest"), 0.0, 1.0)
 
 
 def _curvature(f, dx, dy, sigma):
