@@ -217,6 +217,26 @@ def test_without_an_indefinite_factorisation_the_band_is_eliminated_and_the_solu
     assert elim["errors"]["rms"]["vx"] == pytest.approx(kept["errors"]["rms"]["vx"], rel=1e-6)
 
 
+def test_the_wide_smoothing_keeps_off_a_layer_it_would_thin(monkeypatch):
+    # a stiff layer 13 cells thick at 30 degrees: smoothed six times as wide, its interfaces move in by cells;
+    # where the wide field's half level disagrees with the ordinary one's, the ordinary one is kept
+    from picfem.cut import scores as cut_scores
+
+    opts = {"angle": 30.0, "offsets": (-0.1, 0.1), "viscosities": (1.0, 1e3, 1.0)}
+    kept = run_model("laminate", n=133, param=0.37, viscosity="Cut", model_options=opts).summary["interface_error"]
+    monkeypatch.setattr(cut_scores, "_agreement", lambda f, fw, sigma, wide: np.ones_like(f))
+    thinned = run_model("laminate", n=133, param=0.37, viscosity="Cut", model_options=opts).summary["interface_error"]
+    assert kept["rms_cells"] < 0.2 and thinned["rms_cells"] > 2 * kept["rms_cells"]
+
+
+def test_a_straight_interface_is_smoothed_along_its_length():
+    # simple shear, members outside the studies': the wide smoothing takes the error a cell away well below
+    # the ordinary smoothing's (0.0067 at member 0.35 with one width everywhere)
+    band = [run_model("simple-shear", n=133, param=m, viscosity="Cut").summary["errors"]["band_1h"]["max_normalised"]
+            ["sxy"] for m in (0.2, 0.45, 0.8)]
+    assert np.mean(band) < 0.0012
+
+
 def test_a_solve_that_misses_its_residual_is_an_error(monkeypatch):
     monkeypatch.setattr(cut_solve, "_RESIDUAL_TOL", 1e-300)
     with pytest.raises(SolveNotConvergedError, match="relative residual"):

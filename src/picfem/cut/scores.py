@@ -130,12 +130,14 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     Smoothing a curved region's indicator moves its half level towards the centre of curvature by
     ``s^2 kappa / 2``, ``s^2 = (sigma^2 + 1/4) h^2`` the variance of the smoothing, the binning and the
     bilinear interpolation together (as ``Fitted``'s closed fit); with ``curvature`` each share is corrected
-    by ``s^2 kappa |grad f| / 2``, ``kappa = -div(grad f / |grad f|)`` from the smoothed field itself, and
-    where the radius of curvature exceeds six times three times the smoothing, the share smoothed three
-    times as wide (corrected alike) takes over, blended in below that: the particles' noise averages out
-    further along straight stretches (simple shear, N = 133, members 0.2 / 0.45 / 0.8 outside the studies':
-    a cell away 0.0029 / 0.0028 / 0.0032 twice as wide, 0.0017 / 0.0020 / 0.0023 three times) and bends
-    keep their width.
+    by ``s^2 kappa |grad f| / 2``, ``kappa = -div(grad f / |grad f|)`` from the smoothed field itself. Along
+    straight stretches the share smoothed six times as wide (corrected alike) takes over: whole where its own
+    radius of curvature exceeds six of its widths, blended in below that, and only where its half level lies
+    within :data:`AGREE_CELLS` of the ordinary one's (:func:`_agreement`: a layer thinner than the wide
+    smoothing, which it would thin, and a corner, which it would round, keep the ordinary width). The
+    particles' noise then averages out further along the interface (simple shear, members 0.2 / 0.45 / 0.8
+    outside the studies', mean a cell away at N = 133: 0.0018 three times as wide, 0.0007 six times, 0.00025
+    twelve times; Q2, N = 67: 0.0017, 0.0012, 0.0016).
 
     A feature thinner than the smoothing (a weak zone a cell thick) would lose the vote everywhere: where a
     material's reconstructed area falls below half its particles' share of the box, every material is
