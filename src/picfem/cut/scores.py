@@ -195,12 +195,12 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
     dx, dy = mesh.cell_size
     out = []
     for m in range(n_materials):
-        f = share_grid(mesh, positions, material, m, sigma=sigma, weights=weights, refine=bins)
+        f = share_grid(mesh, positions, material, m, sigma=sigma, weights=weights, refine=bins, walls="linear")
         if curvature and f.shape[0] > 2 and f.shape[1] > 2:
             f = f + _curvature_shift(f, dx / bins, dy / bins, sigma)
             if bins == 1:  # straight stretches: six times the smoothing, where the curvature allows it
                 wide = WIDE_SMOOTHING * sigma
-                fw = share_grid(mesh, positions, material, m, sigma=wide, weights=weights)
+                fw = share_grid(mesh, positions, material, m, sigma=wide, weights=weights, walls="linear")
                 fw = fw + _curvature_shift(fw, dx, dy, wide)
                 # the bend judged on the wide field itself (the ordinary field's noisy curvature switched between
                 # the two along a straight interface, and the switching put slopes into it), and the wide field

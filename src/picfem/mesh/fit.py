@@ -119,10 +119,19 @@ def material_level_set(mesh: Mesh, positions: np.ndarray, material: np.ndarray, 
 
 
 def share_grid(mesh: Mesh, positions: np.ndarray, material: np.ndarray, which: int, *, sigma: float | None = None,
-               weights: np.ndarray | None = None, refine: int = 1) -> np.ndarray:
+               weights: np.ndarray | None = None, refine: int = 1, walls: str = "nearest") -> np.ndarray:
     """(ny, nx) the smoothed share of material ``which`` in each bin of the mesh's regular grid of the box
     (see :func:`material_level_set`, whose field this is before the 0.5 is taken off); ``refine`` bins per
-    cell and axis (``sigma`` then in those bins)."""
+    cell and axis (``sigma`` then in those bins).
+
+    ``walls``: how the smoothing treats the box's (non-periodic) sides. ``"nearest"``: the bins along a
+    side repeated beyond it (an interface meeting the side obliquely is bent towards its normal within a
+    couple of smoothing widths: the two layers at 30 degrees, N = 133, crossed the side 1.05 cells from
+    the true crossing); ``"linear"``: at each bin the share of a weighted least-squares plane over the
+    window, cut off at the sides (:func:`_local_linear`; 0.62 cells there; the same as ``"nearest"`` away
+    from the sides, where the window is whole)."""
+    if walls not in ("nearest", "linear"):
+        raise ValueError(f"walls must be 'nearest' or 'linear', got {walls!r}")
     from scipy.ndimage import gaussian_filter
 
     nx, ny = mesh.shape
@@ -137,9 +146,47 @@ def share_grid(mesh: Mesh, positions: np.ndarray, material: np.ndarray, which: i
     counts = np.bincount(b, weights=w, minlength=nx * ny)
     ones = np.bincount(b, weights=w * (material == which), minlength=nx * ny)
     modes = ("nearest", "wrap" if mesh.periodic_x else "nearest")  # axes (y, x)
+    if walls == "linear":
+        return _local_linear(ones.reshape(ny, nx), counts.reshape(ny, nx), sigma, mesh.periodic_x)
     share = gaussian_filter(ones.reshape(ny, nx), sigma, mode=modes, truncate=3.0)
     weight = gaussian_filter(counts.reshape(ny, nx), sigma, mode=modes, truncate=3.0)
     return share / np.maximum(weight, 1e-300)
+
+
+def _local_linear(ones, counts, sigma, periodic_x):
+    """(ny, nx) the share at each bin from a weighted least-squares plane over the bins about it (the bins'
+    weights times a Gaussian of ``sigma`` bins, cut off at the box's sides): exact for a share linear over
+    the window, so a side that cuts the window off tilts an interface that meets it far less than a padding
+    does. Where the window is whole and the weights even, the plane's value is the plain smoothed share.
+    Periodic in x: the plane is fitted in y only (the window is symmetric in x)."""
+    from scipy.ndimage import gaussian_filter
+
+    ny, nx = ones.shape
+    modes = ("constant", "wrap" if periodic_x else "constant")
+    Y, X = np.mgrid[0:ny, 0:nx].astype(float)
+    g = lambda a: gaussian_filter(a, sigma, mode=modes, truncate=3.0, cval=0.0)  # noqa: E731
+    w, s = counts, ones
+    if periodic_x:
+        X = np.zeros_like(X)
+    m0, mx, my = g(w), g(w * X), g(w * Y)
+    mxx, mxy, myy = g(w * X * X), g(w * X * Y), g(w * Y * Y)
+    s0, sx, sy = g(s), g(s * X), g(s * Y)
+    # moments about each bin
+    cx, cy = mx - X * m0, my - Y * m0
+    cxx = mxx - 2 * X * mx + X * X * m0
+    cyy = myy - 2 * Y * my + Y * Y * m0
+    cxy = mxy - X * my - Y * mx + X * Y * m0
+    tx, ty = sx - X * s0, sy - Y * s0
+    M = np.stack([np.stack([m0, cx, cy], -1), np.stack([cx, cxx, cxy], -1), np.stack([cy, cxy, cyy], -1)], -2)
+    r = np.stack([s0, tx, ty], -1)
+    if periodic_x:
+        M[..., 1, :] = 0.0
+        M[..., :, 1] = 0.0
+        M[..., 1, 1] = 1.0
+        r[..., 1] = 0.0
+    M = M + np.eye(3) * 1e-12 * np.maximum(m0, 1e-300)[..., None, None]
+    a = np.linalg.solve(M, r[..., None])[..., 0, 0]
+    return np.clip(a, 0.0, 1.0)
 
 
 def grid_interpolant(mesh: Mesh, field: np.ndarray):
