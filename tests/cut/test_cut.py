@@ -237,6 +237,19 @@ def test_a_straight_interface_is_smoothed_along_its_length():
     assert np.mean(band) < 0.0012
 
 
+def test_an_interface_meeting_a_side_obliquely_keeps_its_crossing(monkeypatch):
+    # two layers at 30 degrees: the least-squares plane at the sides against the repeated-bin padding
+    from picfem.mesh import fit
+
+    opts = {"angle": 30.0, "offsets": (0.05,), "viscosities": (1.0, 1e3)}
+    lin = run_model("laminate", n=75, param=0.37, viscosity="Cut", model_options=opts).summary
+    plain = fit.share_grid
+    monkeypatch.setattr(fit, "share_grid", lambda *a, **k: plain(*a, **{**k, "walls": "nearest"}))
+    near = run_model("laminate", n=75, param=0.37, viscosity="Cut", model_options=opts).summary
+    assert lin["interface_error"]["max_cells"] < 0.6 < 0.8 < near["interface_error"]["max_cells"]
+    assert lin["errors"]["rms"]["sxy"] < 0.7 * near["errors"]["rms"]["sxy"]
+
+
 def test_a_solve_that_misses_its_residual_is_an_error(monkeypatch):
     monkeypatch.setattr(cut_solve, "_RESIDUAL_TOL", 1e-300)
     with pytest.raises(SolveNotConvergedError, match="relative residual"):

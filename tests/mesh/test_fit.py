@@ -154,3 +154,26 @@ def test_graph_rule_near_the_box_sides_respaces_fewer_rows():
     r = run_model("simple-shear", element="Q2", n=7, param=0.5, viscosity="Fitted", recovery="sides")
     assert r.summary["viscosity_used"] == "Fitted" and r.summary["fit"]["cut_cells"] == 0
     assert r.summary["errors"]["max_normalised"]["sxy"] < 0.1  # measured 0.054
+
+
+def test_the_local_plane_smoothing_reproduces_a_linear_share_up_to_the_sides():
+    # a share linear across the box (a lattice of particles, materials by an equidistributed sequence): the
+    # least-squares plane is exact to the sequence's discrepancy in every bin, the sides' too, where the
+    # repeated-bin padding bends it; where the window is whole the two are the same
+    from picfem.mesh import box_mesh
+    from picfem.mesh.fit import share_grid
+
+    mesh = box_mesh(40, 30)
+    X, Y = np.meshgrid((np.arange(800) + 0.5) / 800, (np.arange(600) + 0.5) / 600)
+    pts = np.column_stack([X.ravel(), Y.ravel()])
+    u = (np.arange(len(pts)) * 0.6180339887498949) % 1.0
+    mat = (u < 0.1 + 0.6 * pts[:, 0] + 0.2 * pts[:, 1]).astype(int)
+    xc, yc = (np.arange(40) + 0.5) / 40, (np.arange(30) + 0.5) / 30
+    exact = 0.1 + 0.6 * xc[None, :] + 0.2 * yc[:, None]
+    lin = share_grid(mesh, pts, mat, 1, sigma=2.0, walls="linear")
+    near = share_grid(mesh, pts, mat, 1, sigma=2.0, walls="nearest")
+    assert np.abs(lin - exact).max() < 0.003
+    assert np.abs(near - exact)[:, 0].min() > 0.003 and np.abs(near - exact).max() > 0.015
+    assert np.allclose(lin[10:-10, 10:-10], near[10:-10, 10:-10], atol=1e-9)
+    with pytest.raises(ValueError, match="walls"):
+        share_grid(mesh, pts, mat, 1, walls="reflect")
