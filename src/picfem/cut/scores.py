@@ -200,7 +200,9 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
             f = f + _curvature_shift(f, dx / bins, dy / bins, sigma)
             if bins == 1:  # straight stretches: six times the smoothing, where the curvature allows it
                 wide = WIDE_SMOOTHING * sigma
-                fw = share_grid(mesh, positions, material, m, sigma=wide, weights=weights, walls="linear")
+                # (with the bins along the sides repeated: the wide window, cut off by a side, would bend a step
+                # far from it under the plane's fit; where it meets a side, the agreement below keeps it off)
+                fw = share_grid(mesh, positions, material, m, sigma=wide, weights=weights)
                 fw = fw + _curvature_shift(fw, dx, dy, wide)
                 # the bend judged on the wide field itself (the ordinary field's noisy curvature switched between
                 # the two along a straight interface, and the switching put slopes into it), and the wide field
