@@ -195,7 +195,11 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
     dx, dy = mesh.cell_size
     out = []
     for m in range(n_materials):
-        f = share_grid(mesh, positions, material, m, sigma=sigma, weights=weights, refine=bins, walls="linear")
+        # the least-squares plane where a side cuts the window off (an oblique interface meeting the side is
+        # not bent); not on the fine bins, where a zone a few bins thick is no plane (the paper's zone at
+        # 266 x 66 cells: a cell away 5.6 with the padding, 6.6 with the plane)
+        f = share_grid(mesh, positions, material, m, sigma=sigma, weights=weights, refine=bins,
+                       walls="linear" if bins == 1 else "nearest")
         if curvature and f.shape[0] > 2 and f.shape[1] > 2:
             f = f + _curvature_shift(f, dx / bins, dy / bins, sigma)
             if bins == 1:  # straight stretches: six times the smoothing, where the curvature allows it
