@@ -238,16 +238,20 @@ def test_a_straight_interface_is_smoothed_along_its_length():
 
 
 def test_an_interface_meeting_a_side_obliquely_keeps_its_crossing(monkeypatch):
-    # two layers at 30 degrees: the least-squares plane at the sides against the repeated-bin padding
+    # two layers at 30 degrees: the least-squares plane at the sides and the interpolant's slope carried to
+    # them, against the repeated-bin padding and the held outermost values
     from picfem.mesh import fit
 
     opts = {"angle": 30.0, "offsets": (0.05,), "viscosities": (1.0, 1e3)}
     lin = run_model("laminate", n=75, param=0.37, viscosity="Cut", model_options=opts).summary
-    plain = fit.share_grid
+    plain, interp = fit.share_grid, fit.grid_interpolant
     monkeypatch.setattr(fit, "share_grid", lambda *a, **k: plain(*a, **{**k, "walls": "nearest"}))
+    monkeypatch.setattr(fit, "grid_interpolant", lambda *a, **k: interp(*a, **{**k, "edge": "nearest"}))
     near = run_model("laminate", n=75, param=0.37, viscosity="Cut", model_options=opts).summary
-    assert lin["interface_error"]["max_cells"] < 0.6 < 0.8 < near["interface_error"]["max_cells"]
-    assert lin["errors"]["rms"]["sxy"] < 0.7 * near["errors"]["rms"]["sxy"]
+    assert lin["interface_error"]["max_cells"] < 0.5 < 0.8 < near["interface_error"]["max_cells"]
+    assert lin["errors"]["rms"]["sxy"] < 0.5 * near["errors"]["rms"]["sxy"]
+    with pytest.raises(ValueError, match="edge"):
+        interp(box_mesh(4, 4), np.zeros((4, 4)), edge="reflect")
 
 
 def test_a_solve_that_misses_its_residual_is_an_error(monkeypatch):

@@ -214,7 +214,7 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
                 w = np.clip(1.0 - np.abs(_curvature(fw, dx, dy, wide)) * WIDE_RADII * wide * max(dx, dy), 0.0, 1.0)
                 w = w * _agreement(f, fw, sigma, wide)
                 f = w * fw + (1.0 - w) * f
-        out.append(grid_interpolant(mesh, f))
+        out.append(grid_interpolant(mesh, f, edge="linear" if bins == 1 else "nearest"))
     return out
 
 

@@ -189,24 +189,37 @@ def _local_linear(ones, counts, sigma, periodic_x):
     return np.clip(a, 0.0, 1.0)
 
 
-def grid_interpolant(mesh: Mesh, field: np.ndarray):
+def grid_interpolant(mesh: Mesh, field: np.ndarray, *, edge: str = "nearest"):
     """``f(points)`` (n,): the bilinear interpolant of a field on the bin centres of :func:`share_grid` (any
-    number of bins per cell: the field's shape says)."""
+    number of bins per cell: the field's shape says). Between the outermost bin centres and the box's
+    (non-periodic) sides, half a bin, ``edge="nearest"`` holds the outermost value and ``edge="linear"``
+    carries the last two bins' slope on (an interface meeting a side obliquely then meets it where its
+    course leads, not bent along the side's normal: the two layers at 30 degrees, N = 133, crossed 0.62
+    cells from the true crossing with the first, 0.49 with the second)."""
+    if edge not in ("nearest", "linear"):
+        raise ValueError(f"edge must be 'nearest' or 'linear', got {edge!r}")
     from scipy.ndimage import map_coordinates
 
     ny, nx = field.shape
     xmin, xmax, ymin, ymax = mesh.bounds
     dx, dy = (xmax - xmin) / nx, (ymax - ymin) / ny
     grid = field
+    lin = edge == "linear"
     if mesh.periodic_x:
         field = np.concatenate([field[:, -1:], field, field[:, :1]], axis=1)
+    elif lin and field.shape[1] > 1:
+        field = np.concatenate([2 * field[:, :1] - field[:, 1:2], field, 2 * field[:, -1:] - field[:, -2:-1]], axis=1)
+    if lin and field.shape[0] > 1:
+        field = np.concatenate([2 * field[:1] - field[1:2], field, 2 * field[-1:] - field[-2:-1]], axis=0)
+    shift_x = 1.0 if (mesh.periodic_x or lin) else 0.0
+    shift_y = 1.0 if lin else 0.0
 
     def f(points):
         points = np.asarray(points, dtype=float)
         if len(points) == 0:
             return np.zeros(0)
-        fi = (points[:, 0] - xmin) / dx - 0.5 + (1.0 if mesh.periodic_x else 0.0)
-        fj = (points[:, 1] - ymin) / dy - 0.5
+        fi = (points[:, 0] - xmin) / dx - 0.5 + shift_x
+        fj = (points[:, 1] - ymin) / dy - 0.5 + shift_y
         return map_coordinates(field, [fj, fi], order=1, mode="nearest")
 
     f.grid = grid  # the field on the bin centres, as given
