@@ -231,8 +231,9 @@ AGREE_CELLS = 0.1
 def _agreement(f, fw, sigma, wide):
     """(ny, nx) 1 where the wide field's half level lies within :data:`AGREE_CELLS` of the ordinary one's
     (falling to 0 at twice that), 0 within a wide width of where it does not (a layer it thins, a corner it
-    rounds, a feature it loses), blended over a wide width. Each field's distance to its half level, in cells, from its smoothed-step
-    profile, ``sqrt(2 s^2) erfinv(2 f - 1)``, ``s^2`` the smoothing's variance with the binning's."""
+    rounds, a feature it loses), blended over a wide width. Each field's distance to its half level, in
+    cells, from its smoothed-step profile, ``sqrt(2 s^2) erfinv(2 f - 1)``, ``s^2`` the smoothing's variance
+    with the binning's."""
     from scipy.ndimage import gaussian_filter, minimum_filter
     from scipy.special import erfinv
 

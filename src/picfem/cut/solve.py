@@ -916,8 +916,9 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
         nJ = np.einsum("nc,nci->ni", nrm, Jm)
         # summed per (cell, pair) in batched products: one block each instead of one per point
         order = np.argsort(inv_k, kind="stable")
-        first, (Jp, Ap, wJp, Qw, nJp) = _padded(inv_k[order], Jm[order], Avg[order], Jm[order] * ds[order, None, None],
-                                               Q[order] * ds[order, None], nJ[order])
+        Jo, dso = Jm[order], ds[order]
+        first, (Jp, Ap, wJp, Qw, nJp) = _padded(inv_k[order], Jo, Avg[order], Jo * dso[:, None, None],
+                                               Q[order] * dso[:, None], nJ[order])
         P, q, _, m = Jp.shape
         Jp, Ap, wJp = Jp.reshape(P, 2 * q, m), Ap.reshape(P, 2 * q, m), wJp.reshape(P, 2 * q, m)
         JA = np.swapaxes(wJp, 1, 2) @ Ap
