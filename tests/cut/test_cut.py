@@ -238,20 +238,65 @@ def test_a_straight_interface_is_smoothed_along_its_length():
 
 
 def test_an_interface_meeting_a_side_obliquely_keeps_its_crossing(monkeypatch):
-    # two layers at 30 degrees: the least-squares plane at the sides and the interpolant's slope carried to
-    # them, against the repeated-bin padding and the held outermost values
+    # two layers at 30 degrees: the step fitted where a side cuts the window off, against the least-squares
+    # plane alone (and the interpolant's slope carried to the side), and against the repeated-bin padding and
+    # the held outermost values
+    from picfem.cut import walls
     from picfem.mesh import fit
 
     opts = {"angle": 30.0, "offsets": (0.05,), "viscosities": (1.0, 1e3)}
+    step = run_model("laminate", n=75, param=0.37, viscosity="Cut", model_options=opts).summary
+    plain_steps = walls.wall_steps
+    monkeypatch.setattr(walls, "wall_steps", lambda ones, counts, f, *a: walls.WallSteps(f, np.zeros(f.shape, bool)))
     lin = run_model("laminate", n=75, param=0.37, viscosity="Cut", model_options=opts).summary
     plain, interp = fit.share_grid, fit.grid_interpolant
     monkeypatch.setattr(fit, "share_grid", lambda *a, **k: plain(*a, **{**k, "walls": "nearest"}))
     monkeypatch.setattr(fit, "grid_interpolant", lambda *a, **k: interp(*a, **{**k, "edge": "nearest"}))
     near = run_model("laminate", n=75, param=0.37, viscosity="Cut", model_options=opts).summary
-    assert lin["interface_error"]["max_cells"] < 0.5 < 0.8 < near["interface_error"]["max_cells"]
+    assert step["interface_error"]["max_cells"] < 0.1 < 0.3 < lin["interface_error"]["max_cells"] < 0.5
+    assert 0.8 < near["interface_error"]["max_cells"]  # measured 0.042, 0.43, 0.93
+    band = lambda r: r["errors"]["band_1h"]["max_normalised"]["sxy"]  # noqa: E731
+    assert band(step) < 0.05 * band(lin)  # measured 0.91 against 43
     assert lin["errors"]["rms"]["sxy"] < 0.5 * near["errors"]["rms"]["sxy"]
+    assert step["errors"]["rms"]["sxy"] < 0.25 * lin["errors"]["rms"]["sxy"]
     with pytest.raises(ValueError, match="edge"):
         interp(box_mesh(4, 4), np.zeros((4, 4)), edge="reflect")
+    assert plain_steps is not walls.wall_steps
+
+
+def test_the_step_fitted_at_a_side_puts_a_straight_interface_where_it_is():
+    # exact area shares (a fine lattice of particles) of a line at 30 degrees meeting the bottom: every fitted
+    # bin's share is the smoothed step's of the true line, where the plane's is off; a window holding a corner
+    # of the material (two lines) keeps the plane
+    from scipy.special import ndtr
+
+    from picfem.cut.walls import wall_steps
+    from picfem.mesh import box_mesh
+    from picfem.mesh.fit import binned_shares, share_grid
+
+    mesh = box_mesh(40, 20, bounds=(0.0, 2.0, 0.0, 1.0))
+    k = 24  # particles per bin and axis
+    X, Y = np.meshgrid((np.arange(40 * k) + 0.5) / (20 * k), (np.arange(20 * k) + 0.5) / (20 * k))
+    pts = np.column_stack([X.ravel(), Y.ravel()])
+    n = np.array([-np.sin(np.pi / 6), np.cos(np.pi / 6)])
+    dist = (pts - [0.8, 0.0]) @ n * 20  # signed distance in bins
+    sigma = 2.0
+    for mat, one_line in (((dist > 0).astype(int), True), (((dist > 0) & (pts[:, 0] < 1.1)).astype(int), False)):
+        ones, counts = binned_shares(mesh, pts, mat, 1)
+        plane = share_grid(mesh, pts, mat, 1, sigma=sigma, walls="linear")
+        got = wall_steps(ones, counts, plane, sigma, False)
+        xc, yc = (np.arange(40) + 0.5) / 20, (np.arange(20) + 0.5) / 20
+        Xc, Yc = np.meshgrid(xc, yc)
+        d = (np.column_stack([Xc.ravel(), Yc.ravel()]) - [0.8, 0.0]) @ n * 20
+        exact = ndtr(d.reshape(Xc.shape) / np.sqrt(sigma**2 + 1 / 12))
+        at = got.fitted & (np.abs(exact - 0.5) < 0.3)
+        if one_line:
+            assert at[:2].sum() >= 4 and np.abs(got.share - exact)[at].max() < 0.01
+            assert np.abs(plane - exact)[:2][at[:2]].max() > 0.05
+        else:  # the corner at (1.1, 0.17), within the window's reach of the bottom: the bins about it keep the plane
+            corner = np.hypot(Xc - 1.1, Yc - 0.17) < 0.1
+            assert corner.sum() >= 8 and not (got.fitted & corner).any()
+            assert np.array_equal(got.share[~got.fitted], plane[~got.fitted])
 
 
 def test_a_solve_that_misses_its_residual_is_an_error(monkeypatch):

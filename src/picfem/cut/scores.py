@@ -190,18 +190,26 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
 
 
 def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvature, bins):
-    from ..mesh.fit import grid_interpolant, share_grid
+    from ..mesh.fit import binned_shares, grid_interpolant, share_grid
+    from .walls import wall_steps
 
     dx, dy = mesh.cell_size
     out = []
     for m in range(n_materials):
-        # the least-squares plane where a side cuts the window off (an oblique interface meeting the side is
-        # not bent); not on the fine bins, where a zone a few bins thick is no plane (the paper's zone at
-        # 266 x 66 cells: a cell away 5.6 with the padding, 6.6 with the plane)
+        # where a side cuts the window off, the least-squares plane and, near an interface, a straight step
+        # fitted to the shares (:mod:`picfem.cut.walls`); neither on the fine bins, where a zone a few bins
+        # thick is no plane (the paper's zone at 266 x 66 cells: a cell away 5.6 with the padding, 6.6 with
+        # the plane, 14.8 with the step)
         f = share_grid(mesh, positions, material, m, sigma=sigma, weights=weights, refine=bins,
                        walls="linear" if bins == 1 else "nearest")
+        steps = None
+        if bins == 1:
+            ones, counts = binned_shares(mesh, positions, material, m, weights=weights)
+            steps = wall_steps(ones, counts, f, sigma, mesh.periodic_x)
+            f = steps.share
         if curvature and f.shape[0] > 2 and f.shape[1] > 2:
-            f = f + _curvature_shift(f, dx / bins, dy / bins, sigma)
+            shift = _curvature_shift(f, dx / bins, dy / bins, sigma)
+            f = f + (shift if steps is None else np.where(steps.fitted, 0.0, shift))
             if bins == 1:  # straight stretches: six times the smoothing, where the curvature allows it
                 wide = WIDE_SMOOTHING * sigma
                 # (with the bins along the sides repeated: the wide window, cut off by a side, would bend a step

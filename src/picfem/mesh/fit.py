@@ -134,23 +134,31 @@ def share_grid(mesh: Mesh, positions: np.ndarray, material: np.ndarray, which: i
         raise ValueError(f"walls must be 'nearest' or 'linear', got {walls!r}")
     from scipy.ndimage import gaussian_filter
 
+    sigma = default_sigma(mesh) if sigma is None else float(sigma)
+    ones, counts = binned_shares(mesh, positions, material, which, weights=weights, refine=refine)
+    modes = ("nearest", "wrap" if mesh.periodic_x else "nearest")  # axes (y, x)
+    if walls == "linear":
+        return _local_linear(ones, counts, sigma, mesh.periodic_x)
+    share = gaussian_filter(ones, sigma, mode=modes, truncate=3.0)
+    weight = gaussian_filter(counts, sigma, mode=modes, truncate=3.0)
+    return share / np.maximum(weight, 1e-300)
+
+
+def binned_shares(mesh: Mesh, positions: np.ndarray, material: np.ndarray, which: int, *,
+                  weights: np.ndarray | None = None, refine: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """``(ones, counts)``, each (ny, nx): the weight of material ``which``'s particles and of all particles in
+    each bin of :func:`share_grid`'s grid (``refine`` bins per cell and axis)."""
     nx, ny = mesh.shape
     nx, ny = nx * refine, ny * refine
     xmin, xmax, ymin, ymax = mesh.bounds
     dx, dy = (xmax - xmin) / nx, (ymax - ymin) / ny
-    sigma = default_sigma(mesh) if sigma is None else float(sigma)
     bi = np.clip(((positions[:, 0] - xmin) / dx).astype(np.int64), 0, nx - 1)
     bj = np.clip(((positions[:, 1] - ymin) / dy).astype(np.int64), 0, ny - 1)
     b = bj * nx + bi
     w = np.ones(len(b)) if weights is None else np.asarray(weights, dtype=float)
     counts = np.bincount(b, weights=w, minlength=nx * ny)
     ones = np.bincount(b, weights=w * (material == which), minlength=nx * ny)
-    modes = ("nearest", "wrap" if mesh.periodic_x else "nearest")  # axes (y, x)
-    if walls == "linear":
-        return _local_linear(ones.reshape(ny, nx), counts.reshape(ny, nx), sigma, mesh.periodic_x)
-    share = gaussian_filter(ones.reshape(ny, nx), sigma, mode=modes, truncate=3.0)
-    weight = gaussian_filter(counts.reshape(ny, nx), sigma, mode=modes, truncate=3.0)
-    return share / np.maximum(weight, 1e-300)
+    return ones.reshape(ny, nx), counts.reshape(ny, nx)
 
 
 def _local_linear(ones, counts, sigma, periodic_x):
