@@ -266,8 +266,9 @@ def test_an_interface_meeting_a_side_obliquely_keeps_its_crossing(monkeypatch):
 
 def test_the_step_fitted_at_a_side_puts_a_straight_interface_where_it_is():
     # exact area shares (a fine lattice of particles) of a line at 30 degrees meeting the bottom: every fitted
-    # bin's share is the smoothed step's of the true line, where the plane's is off; a window holding a corner
-    # of the material (two lines) keeps the plane
+    # bin's share is the smoothed step's of the true line, where the plane's is off; so for a vertical line a
+    # quarter bin from the bins' centres (the bins' exact shares as the model); a window holding a corner of
+    # the material (two lines) keeps the plane
     from scipy.special import ndtr
 
     from picfem.cut.walls import wall_steps
@@ -278,15 +279,22 @@ def test_the_step_fitted_at_a_side_puts_a_straight_interface_where_it_is():
     k = 24  # particles per bin and axis
     X, Y = np.meshgrid((np.arange(40 * k) + 0.5) / (20 * k), (np.arange(20 * k) + 0.5) / (20 * k))
     pts = np.column_stack([X.ravel(), Y.ravel()])
+    sigma = 2.0
+    xc, yc = (np.arange(40) + 0.5) / 20, (np.arange(20) + 0.5) / 20
+    Xc, Yc = np.meshgrid(xc, yc)
+    vertical = (pts[:, 0] > 0.8125).astype(int)
+    ones, counts = binned_shares(mesh, pts, vertical, 1)
+    plane = share_grid(mesh, pts, vertical, 1, sigma=sigma, walls="linear")
+    got = wall_steps(ones, counts, plane, sigma, False)
+    exact = ndtr((Xc - 0.8125) * 20 / np.sqrt(sigma**2 + 1 / 12))
+    at = got.fitted & (np.abs(exact - 0.5) < 0.3)
+    assert at.sum() >= 8 and np.abs(got.share - exact)[at].max() < 0.005
     n = np.array([-np.sin(np.pi / 6), np.cos(np.pi / 6)])
     dist = (pts - [0.8, 0.0]) @ n * 20  # signed distance in bins
-    sigma = 2.0
     for mat, one_line in (((dist > 0).astype(int), True), (((dist > 0) & (pts[:, 0] < 1.1)).astype(int), False)):
         ones, counts = binned_shares(mesh, pts, mat, 1)
         plane = share_grid(mesh, pts, mat, 1, sigma=sigma, walls="linear")
         got = wall_steps(ones, counts, plane, sigma, False)
-        xc, yc = (np.arange(40) + 0.5) / 20, (np.arange(20) + 0.5) / 20
-        Xc, Yc = np.meshgrid(xc, yc)
         d = (np.column_stack([Xc.ravel(), Yc.ravel()]) - [0.8, 0.0]) @ n * 20
         exact = ndtr(d.reshape(Xc.shape) / np.sqrt(sigma**2 + 1 / 12))
         at = got.fitted & (np.abs(exact - 0.5) < 0.3)

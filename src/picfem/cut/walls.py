@@ -6,18 +6,23 @@ bins) nor a least-squares plane over what is left of it (:func:`picfem.mesh.fit.
 keeps it there: the two layers at 30 degrees at N = 133 crossed the bottom side 0.43 cells from the true
 crossing with the plane and its curvature correction, whose curvature the cut-off window bends too.
 
-Here each bin whose window a side cuts off, near an interface, gets the step ``Phi((n . x - c) / s_b)`` (a
-line of normal ``n`` at ``c`` from the bin, the bins' own width ``s_b^2 = 1/12``) fitted to the raw
-shares over that window, with the smoothing's Gaussian and the bins' weights, by damped Gauss-Newton in
-the line's angle and offset from the plane's line, the step narrowed from two bins to ``s_b`` as it goes.
+Here each bin whose window a side cuts off, near an interface, gets a straight step fitted to the raw shares
+over that window, with the smoothing's Gaussian and the bins' weights, by damped Gauss-Newton in the line's
+angle and offset ``c`` from the bin, from the plane's line: first the smoothed step ``Phi((n . x - c) / s)``
+with ``s`` narrowed from two bins to the bins' own width, then each bin's exact share on the line's side (a
+smoothed step there put SolCx's vertical interface, a quarter bin from a bin's centre, 0.025 cells off
+through the sides' windows, against the plane's 0.008).
 The bin's share is then the smoothed step's at its centre, ``Phi(-c / s)``, ``s^2 = sigma^2 + 1/12``: the
 value a whole window would give a straight interface, so the two meet without a seam where the window
 becomes whole. A window the step does not fit (a corner, two interfaces, a sliver of one) keeps the plane.
-Between the outermost bins and the side the interpolant carries the last two bins' slope, as before: the
-outermost steps' own values one bin beyond the side, which their angle's noise moves, put SolCx's vertical
-interface 0.045 cells off at the bottom where the slope keeps it within 0.01 (Q1, N = 133), and took the
-two layers at 30 degrees no nearer on average over 8 particle layouts (0.073 / 0.049 / 0.063 cells at N = 33
-/ 75 / 133, against 0.068 / 0.048 / 0.064).
+Between the outermost bins and the side the interpolant carries the last two bins' slope, as before.
+
+Measured and not kept (the two layers at 30 degrees, the largest distance of the reconstructed interface
+from the true one, mean over 8 particle layouts, Q1 N = 33 / 75 / 133): the outermost steps' own values one
+bin beyond the side for the interpolant, 0.073 / 0.049 / 0.063 cells against 0.068 / 0.048 / 0.064 (with the
+smoothed step as the model; and SolCx's vertical interface 0.045 cells off at the bottom, Q1 N = 133, where
+the slope keeps it within 0.01); windows 1.5, 2 and 3 times as wide, 0.063 / 0.045 / 0.060, 0.063 / 0.045 /
+0.059 and 0.060 / 0.044 / 0.059 against 0.065 / 0.048 / 0.065.
 """
 
 from __future__ import annotations
@@ -95,11 +100,10 @@ def wall_steps(ones: np.ndarray, counts: np.ndarray, share: np.ndarray, sigma: f
     W = c * np.exp(-(ox**2 + oy**2) / (2.0 * sigma**2))[None]
     theta, off = _plane_line(W, r, ox, oy)
     theta, off = _fit_step(W, r, ox, oy, theta, off)
-    t = (np.cos(theta)[:, None] * ox[None] + np.sin(theta)[:, None] * oy[None] - off[:, None]) / _BIN_WIDTH
     m0 = np.maximum(W.sum(1), 1e-300)
     mean = (W * r).sum(1) / m0
     var = (W * (r - mean[:, None]) ** 2).sum(1) / m0
-    rel = (W * (r - ndtr(t)) ** 2).sum(1) / m0 / np.maximum(var, 1e-300)
+    rel = (W * (r - _step_model(theta, off, ox, oy, None)[0]) ** 2).sum(1) / m0 / np.maximum(var, 1e-300)
     ok = (rel < STEP_RESIDUAL) & (np.abs(off) <= R) & np.isfinite(off) & np.isfinite(theta)
     s = np.sqrt(sigma**2 + 1.0 / 12.0)
     out[ty[ok], tx[ok]] = ndtr(-off[ok] / s)
@@ -118,22 +122,15 @@ def _plane_line(W, r, ox, oy):
 
 
 def _fit_step(W, r, ox, oy, theta, off):
-    """Damped Gauss-Newton on ``sum W (r - Phi((n . o - c) / s))^2`` in (angle, c), per window; a step is taken
-    only where it lowers the sum (else the damping grows), ``s`` narrowed from two bins to the bins' width."""
+    """Damped Gauss-Newton on ``sum W (r - m(o))^2`` in (angle, c), per window; a step is taken only where it
+    lowers the sum (else the damping grows). ``m`` is first the smoothed step ``Phi((n . o - c) / s)``, ``s``
+    narrowed from two bins to the bins' width (a sharp start would see only the bins its line crosses),
+    then the share of each bin that the line leaves on its side (:func:`_bin_share`)."""
     lam = np.full(len(theta), 1e-2)
-
-    def misfit(th, cc, s):
-        t = (np.cos(th)[:, None] * ox[None] + np.sin(th)[:, None] * oy[None] - cc[:, None]) / s
-        return (W * (r - ndtr(t)) ** 2).sum(1)
-
-    widths = np.concatenate([np.geomspace(2.0, _BIN_WIDTH, _NARROWING), np.full(_FINAL, _BIN_WIDTH)])
+    widths = list(np.geomspace(2.0, _BIN_WIDTH, _NARROWING)) + [None] * _FINAL
     for s in widths:
-        cs, sn = np.cos(theta), np.sin(theta)
-        t = (cs[:, None] * ox[None] + sn[:, None] * oy[None] - off[:, None]) / s
-        res = r - ndtr(t)
-        dens = np.exp(-0.5 * t * t) / (np.sqrt(2.0 * np.pi) * s)
-        jt = dens * (-sn[:, None] * ox[None] + cs[:, None] * oy[None])  # d model / d angle
-        jc = -dens  # d model / d c
+        m, jc, jt = _step_model(theta, off, ox, oy, s)
+        res = r - m
         a11, a12, a22 = (W * jt * jt).sum(1), (W * jt * jc).sum(1), (W * jc * jc).sum(1)
         g1, g2 = (W * jt * res).sum(1), (W * jc * res).sum(1)
         before = (W * res**2).sum(1)
@@ -141,7 +138,36 @@ def _fit_step(W, r, ox, oy, theta, off):
         det = b11 * b22 - a12 * a12
         dth = np.clip((b22 * g1 - a12 * g2) / det, -0.3, 0.3)
         dc = np.clip((b11 * g2 - a12 * g1) / det, -1.0, 1.0)
-        better = misfit(theta + dth, off + dc, s) <= before
+        after = (W * (r - _step_model(theta + dth, off + dc, ox, oy, s)[0]) ** 2).sum(1)
+        better = after <= before
         theta, off = np.where(better, theta + dth, theta), np.where(better, off + dc, off)
         lam = np.where(better, lam / 3.0, lam * 10.0)
     return theta, off
+
+
+def _step_model(theta, off, ox, oy, s):
+    """The model's values at the window's bins and their derivatives in ``c`` and the angle: the smoothed step
+    of width ``s`` bins, or with ``s=None`` each bin's share on the line's side."""
+    cs, sn = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    d = cs * ox[None] + sn * oy[None] - off[:, None]
+    along = -sn * ox[None] + cs * oy[None]
+    if s is not None:
+        dens = np.exp(-0.5 * (d / s) ** 2) / (np.sqrt(2.0 * np.pi) * s)
+        return ndtr(d / s), -dens, dens * along
+    m, dens = _bin_share(d, np.abs(cs), np.abs(sn))
+    eps = 1e-5  # the angle also turns the bin under the line: its derivative by differences
+    dp = _bin_share(d + eps * along, np.abs(np.cos(theta + eps))[:, None], np.abs(np.sin(theta + eps))[:, None])[0]
+    dm = _bin_share(d - eps * along, np.abs(np.cos(theta - eps))[:, None], np.abs(np.sin(theta - eps))[:, None])[0]
+    return m, -dens, (dp - dm) / (2.0 * eps)
+
+
+def _bin_share(d, a, b):
+    """The share of a unit bin on the positive side of a line at signed distance ``d`` from its centre whose
+    normal has components ``a``, ``b`` (absolute): the distribution of the bin's projection on the normal, two
+    uniform widths ``a`` and ``b`` added (a trapezoid), and its density."""
+    a, b = np.maximum(a, b), np.maximum(np.minimum(a, b), 1e-9)
+    p, q = 0.5 * (a + b), 0.5 * (a - b)
+    x = np.abs(d)
+    dens = np.where(x <= q, 1.0 / a, np.clip(p - x, 0.0, None) / (a * b))
+    upper = np.where(x <= q, 0.5 + x / a, 1.0 - np.clip(p - x, 0.0, None) ** 2 / (2.0 * a * b))  # F(|d|)
+    return np.where(d >= 0, upper, 1.0 - upper), dens
