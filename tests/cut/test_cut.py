@@ -8,6 +8,7 @@ import shapely
 
 from picfem.cut import cut_geometry, region_scores, solve_cut
 from picfem.cut import solve as cut_solve
+from picfem.cut import scores as cut_scores
 from picfem.measures.errors import ErrorEvaluator
 from picfem.mesh import box_mesh
 from picfem.models import build_problem, run_model
@@ -247,7 +248,7 @@ def test_an_interface_meeting_a_side_obliquely_keeps_its_crossing(monkeypatch):
     opts = {"angle": 30.0, "offsets": (0.05,), "viscosities": (1.0, 1e3)}
     step = run_model("laminate", n=75, param=0.37, viscosity="Cut", model_options=opts).summary
     plain_steps = walls.wall_steps
-    monkeypatch.setattr(walls, "wall_steps", lambda ones, counts, f, *a: walls.WallSteps(f, np.zeros(f.shape, bool)))
+    monkeypatch.setattr(walls, "wall_steps", lambda ones, counts, f, *a, **k: walls.WallSteps(f, np.zeros(f.shape, bool)))
     lin = run_model("laminate", n=75, param=0.37, viscosity="Cut", model_options=opts).summary
     plain, interp = fit.share_grid, fit.grid_interpolant
     monkeypatch.setattr(fit, "share_grid", lambda *a, **k: plain(*a, **{**k, "walls": "nearest"}))
@@ -262,6 +263,18 @@ def test_an_interface_meeting_a_side_obliquely_keeps_its_crossing(monkeypatch):
     with pytest.raises(ValueError, match="edge"):
         interp(box_mesh(4, 4), np.zeros((4, 4)), edge="reflect")
     assert plain_steps is not walls.wall_steps
+
+
+def test_a_thin_zone_crossing_a_side_takes_what_the_fitted_matrices_leave(monkeypatch):
+    # the paper's zone (member 0.1, 266 x 66 cells): the fine bins along the sides take each matrix's step
+    # fitted on the ordinary bins, and the zone, which no step fits, what the two leave; without them the
+    # fine bins' padding moves the zone where it crosses the sides
+    a = run_model("laminate", n=133, param=0.1, viscosity="Cut").summary
+    monkeypatch.setattr(cut_scores, "_near_sides", lambda shape, reach, periodic: np.zeros(shape, bool))
+    b = run_model("laminate", n=133, param=0.1, viscosity="Cut").summary
+    band = lambda r: r["errors"]["band_1h"]["max_normalised"]["sxy"]  # noqa: E731
+    assert band(a) < 0.25 * band(b)  # measured 1.79 against 17.1
+    assert a["errors"]["rms"]["sxy"] < 0.5 * b["errors"]["rms"]["sxy"]  # 0.071 against 0.33
 
 
 def test_the_step_fitted_at_a_side_puts_a_straight_interface_where_it_is():

@@ -139,6 +139,11 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     outside the studies', mean a cell away at N = 133: 0.0018 three times as wide, 0.0007 six times, 0.00025
     twelve times; Q2, N = 67: 0.0017, 0.0012, 0.0016).
 
+    Where a box side cuts the smoothing window off, each material's share near an interface is a straight
+    step fitted to the particles' shares over what is left of the window (:mod:`picfem.cut.walls`), and
+    where every material a bin holds but one has its step, that one takes what the others leave (a zone
+    thinner than the window between two fitted sides; :func:`_complement`).
+
     A feature thinner than the smoothing (a weak zone a cell thick) would lose the vote everywhere: where a
     material's reconstructed area falls below half its particles' share of the box, every material is
     reconstructed again on bins of a quarter cell, smoothed over one such bin, or over 0.75 or 0.5 of one
@@ -146,8 +151,10 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     of bins thick (the paper's zone at 134 x 34 cells, member 0.37, kept 83 % of its area over one bin and
     98 % over half a bin, and its error a cell away fell from 318 to 16). A material that one bin's
     smoothing loses is refused all the same (kept by a narrower one, it is a string of particles, and the
-    run is worse than Element's). ``report`` (a dict) then gets ``"bins_per_cell": 4``, the materials that
-    needed it and the ``"fine_smoothing"`` taken.
+    run is worse than Element's). Along the sides, within the fine smoothing's reach, the fine bins take the
+    steps fitted on the ordinary bins (the paper's zone, member 0.1, at 266 x 66 cells: a cell away 17.1
+    with the fine bins' padding, 1.8 with the steps). ``report`` (a dict) then gets ``"bins_per_cell": 4``,
+    the materials that needed it and the ``"fine_smoothing"`` taken.
 
     Raises
     ------
@@ -190,26 +197,35 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
 
 
 def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvature, bins):
-    from ..mesh.fit import binned_shares, grid_interpolant, share_grid
+    from ..mesh.fit import binned_shares, default_sigma, grid_interpolant, share_grid
     from .walls import wall_steps
 
     dx, dy = mesh.cell_size
-    out = []
+    grids, fits = [], []
+    coarse = sigma if bins == 1 else default_sigma(mesh)
     for m in range(n_materials):
         # where a side cuts the window off, the least-squares plane and, near an interface, a straight step
-        # fitted to the shares (:mod:`picfem.cut.walls`); neither on the fine bins, where a zone a few bins
-        # thick is no plane (the paper's zone at 266 x 66 cells: a cell away 5.6 with the padding, 6.6 with
-        # the plane, 14.8 with the step)
+        # fitted to the shares (:mod:`picfem.cut.walls`); the plane not on the fine bins, where a zone a few
+        # bins thick is no plane (the paper's zone at 266 x 66 cells: a cell away 5.6 with the padding, 6.6
+        # with the plane)
         f = share_grid(mesh, positions, material, m, sigma=sigma, weights=weights, refine=bins,
                        walls="linear" if bins == 1 else "nearest")
-        steps = None
-        if bins == 1:
-            ones, counts = binned_shares(mesh, positions, material, m, weights=weights)
-            steps = wall_steps(ones, counts, f, sigma, mesh.periodic_x)
-            f = steps.share
+        ones, counts = binned_shares(mesh, positions, material, m, weights=weights)
+        plane = f if bins == 1 else share_grid(mesh, positions, material, m, sigma=coarse, weights=weights,
+                                               walls="linear")
+        steps = wall_steps(ones, counts, plane, coarse, mesh.periodic_x, refine=bins, sigma_out=sigma)
+        fitted = steps.fitted
+        if bins > 1:  # the fine bins' own window reaches 3 sigma of them: only there is the side in the way
+            fitted = fitted & _near_sides(f.shape, int(np.ceil(3.0 * sigma)), mesh.periodic_x)
+        grids.append(np.where(fitted, steps.share, f))
+        fits.append(fitted)
+    _complement(grids, fits)
+    out = []
+    for m in range(n_materials):
+        f, fitted = grids[m], fits[m]
         if curvature and f.shape[0] > 2 and f.shape[1] > 2:
             shift = _curvature_shift(f, dx / bins, dy / bins, sigma)
-            f = f + (shift if steps is None else np.where(steps.fitted, 0.0, shift))
+            f = f + np.where(fitted, 0.0, shift)
             if bins == 1:  # straight stretches: six times the smoothing, where the curvature allows it
                 wide = WIDE_SMOOTHING * sigma
                 # (with the bins along the sides repeated: the wide window, cut off by a side, would bend a step
@@ -224,6 +240,28 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
                 f = w * fw + (1.0 - w) * f
         out.append(grid_interpolant(mesh, f, edge="linear" if bins == 1 else "nearest"))
     return out
+
+
+def _near_sides(shape, reach, periodic_x):
+    """(ny, nx) the bins within ``reach`` bins of a (non-periodic) side."""
+    ny, nx = shape
+    iy, ix = np.mgrid[0:ny, 0:nx]
+    near = (iy < reach) | (iy >= ny - reach)
+    return near if periodic_x else near | (ix < reach) | (ix >= nx - reach)
+
+
+def _complement(grids, fits):
+    """Where every material but one that a bin holds had its step fitted, that one takes what the others leave
+    (a zone thinner than the window, which no step fits, between two fitted sides): in place."""
+    G, Fm = np.stack(grids), np.stack(fits)
+    held = G > 0.002
+    unfitted = held & ~Fm
+    one = (unfitted.sum(0) == 1) & Fm.any(0)
+    for m in range(len(grids)):
+        at = one & unfitted[m]
+        if at.any():
+            rest = G.sum(0) - G[m]
+            grids[m] = np.where(at, np.clip(1.0 - rest, 0.0, 1.0), grids[m])
 
 
 #: The wider smoothing of straight stretches, in smoothing widths, and how many of its widths a radius of

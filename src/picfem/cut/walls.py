@@ -58,7 +58,8 @@ class WallSteps:
     fitted: np.ndarray
 
 
-def wall_steps(ones: np.ndarray, counts: np.ndarray, share: np.ndarray, sigma: float, periodic_x: bool) -> WallSteps:
+def wall_steps(ones: np.ndarray, counts: np.ndarray, share: np.ndarray, sigma: float, periodic_x: bool, *,
+               refine: int = 1, sigma_out: float | None = None) -> WallSteps:
     """The steps fitted where a (non-periodic) side cuts a bin's window off (see the module).
 
     Parameters
@@ -72,6 +73,9 @@ def wall_steps(ones: np.ndarray, counts: np.ndarray, share: np.ndarray, sigma: f
         The smoothing width, in bins (the window reaches ``3 sigma``).
     periodic_x : bool
         Whether the box is periodic in x (only the top and bottom then cut windows off).
+    refine, sigma_out : int, float
+        The result on ``refine`` bins per bin and axis, smoothed as by ``sigma_out`` of those bins (default
+        ``sigma``): each fine bin takes its bin's step.
     """
     ny, nx = share.shape
     R = int(np.ceil(3.0 * sigma))
@@ -80,8 +84,9 @@ def wall_steps(ones: np.ndarray, counts: np.ndarray, share: np.ndarray, sigma: f
     if not periodic_x:
         cut_off |= (ix < R) | (ix >= nx - R)
     ty, tx = np.nonzero(cut_off & (share > 0.002) & (share < 0.998))
-    out = share.copy()
-    fitted = np.zeros(share.shape, dtype=bool)
+    rf = int(refine)
+    out = np.repeat(np.repeat(share, rf, axis=0), rf, axis=1) if rf > 1 else share.copy()
+    fitted = np.zeros(out.shape, dtype=bool)
     if len(ty) == 0 or ny < 2 or nx < 2:
         return WallSteps(out, fitted)
     oy, ox = (o.ravel().astype(float) for o in np.mgrid[-R:R + 1, -R:R + 1])
@@ -105,9 +110,14 @@ def wall_steps(ones: np.ndarray, counts: np.ndarray, share: np.ndarray, sigma: f
     var = (W * (r - mean[:, None]) ** 2).sum(1) / m0
     rel = (W * (r - _step_model(theta, off, ox, oy, None)[0]) ** 2).sum(1) / m0 / np.maximum(var, 1e-300)
     ok = (rel < STEP_RESIDUAL) & (np.abs(off) <= R) & np.isfinite(off) & np.isfinite(theta)
-    s = np.sqrt(sigma**2 + 1.0 / 12.0)
-    out[ty[ok], tx[ok]] = ndtr(-off[ok] / s)
-    fitted[ty[ok], tx[ok]] = True
+    so = sigma if sigma_out is None else float(sigma_out)
+    s = np.sqrt(so**2 + 1.0 / 12.0)
+    sub = (np.arange(rf) + 0.5) / rf - 0.5  # the fine bins' centres about their bin's, in bins
+    for j, dy in enumerate(sub):
+        for i, dx in enumerate(sub):
+            d = np.cos(theta[ok]) * dx + np.sin(theta[ok]) * dy - off[ok]
+            out[ty[ok] * rf + j, tx[ok] * rf + i] = ndtr(rf * d / s)
+            fitted[ty[ok] * rf + j, tx[ok] * rf + i] = True
     return WallSteps(out, fitted)
 
 
