@@ -213,10 +213,13 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
         ones, counts = binned_shares(mesh, positions, material, m, weights=weights)
         plane = f if bins == 1 else share_grid(mesh, positions, material, m, sigma=coarse, weights=weights,
                                                walls="linear")
-        steps = wall_steps(ones, counts, plane, coarse, mesh.periodic_x, refine=bins, sigma_out=sigma)
+        # (the fine bins' own window reaches 3 sigma of them: only there is the side in the way)
+        fine_reach = int(np.ceil(3.0 * sigma))
+        steps = wall_steps(ones, counts, plane, coarse, mesh.periodic_x, refine=bins, sigma_out=sigma,
+                           reach=None if bins == 1 else -(-fine_reach // bins))
         fitted = steps.fitted
-        if bins > 1:  # the fine bins' own window reaches 3 sigma of them: only there is the side in the way
-            fitted = fitted & _near_sides(f.shape, int(np.ceil(3.0 * sigma)), mesh.periodic_x)
+        if bins > 1:
+            fitted = fitted & _near_sides(f.shape, fine_reach, mesh.periodic_x)
         grids.append(np.where(fitted, steps.share, f))
         fits.append(fitted)
     _complement(grids, fits)

@@ -34,6 +34,9 @@ from scipy.special import ndtr
 
 __all__ = ["WallSteps", "wall_steps"]
 
+#: The bins fitted: those whose share lies between this and one minus it (the half level's neighbours; the
+#: bins beyond hold the interpolant's zero no nearer).
+STEP_SHARE = 0.02
 #: A window keeps the plane where the step leaves more than this fraction of the shares' weighted variance.
 STEP_RESIDUAL = 0.1
 #: Gauss-Newton steps while the step narrows from two bins to the bins' own width, and after.
@@ -59,7 +62,7 @@ class WallSteps:
 
 
 def wall_steps(ones: np.ndarray, counts: np.ndarray, share: np.ndarray, sigma: float, periodic_x: bool, *,
-               refine: int = 1, sigma_out: float | None = None) -> WallSteps:
+               refine: int = 1, sigma_out: float | None = None, reach: int | None = None) -> WallSteps:
     """The steps fitted where a (non-periodic) side cuts a bin's window off (see the module).
 
     Parameters
@@ -76,14 +79,17 @@ def wall_steps(ones: np.ndarray, counts: np.ndarray, share: np.ndarray, sigma: f
     refine, sigma_out : int, float
         The result on ``refine`` bins per bin and axis, smoothed as by ``sigma_out`` of those bins (default
         ``sigma``): each fine bin takes its bin's step.
+    reach : int, optional
+        Fit only the bins this close to a side (default: all whose window the side cuts off).
     """
     ny, nx = share.shape
     R = int(np.ceil(3.0 * sigma))
+    near = R if reach is None else min(R, int(reach))
     iy, ix = np.mgrid[0:ny, 0:nx]
-    cut_off = (iy < R) | (iy >= ny - R)
+    cut_off = (iy < near) | (iy >= ny - near)
     if not periodic_x:
-        cut_off |= (ix < R) | (ix >= nx - R)
-    ty, tx = np.nonzero(cut_off & (share > 0.002) & (share < 0.998))
+        cut_off |= (ix < near) | (ix >= nx - near)
+    ty, tx = np.nonzero(cut_off & (share > STEP_SHARE) & (share < 1.0 - STEP_SHARE))
     rf = int(refine)
     out = np.repeat(np.repeat(share, rf, axis=0), rf, axis=1) if rf > 1 else share.copy()
     fitted = np.zeros(out.shape, dtype=bool)
