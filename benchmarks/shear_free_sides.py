@@ -35,14 +35,9 @@ FIELD_STUDIES = {"shear-zone": (300, 150), "fault-network": (400, 200)}
 
 def _free_nodes(problem):
     """The mesh's velocity nodes whose sigma_xy the rule sets to zero (the Cut solve's own selection)."""
-    from picfem.cut.solve import _shear_free_nodes
-    from picfem.stokes.bc import constrained_dofs
+    from picfem.stokes.bc import shear_free_nodes
 
-    mesh = problem.mesh
-    fixed, values = constrained_dofs(mesh, problem.bcs)
-    node_value = np.full(2 * mesh.n_dof_nodes, np.nan)
-    node_value[fixed] = values
-    return _shear_free_nodes(mesh, node_value)
+    return shear_free_nodes(problem.mesh, problem.bcs)
 
 
 def _with_rule(stress, nodes):

@@ -36,7 +36,7 @@ import scipy.sparse as sp
 from ..fem.elements import lagrange_element
 from ..recovery.field import StressField
 from ..stokes.assembly import divergence_local, load_local, pressure_mass_local, viscous_local
-from ..stokes.bc import constrained_dofs
+from ..stokes.bc import constrained_dofs, shear_free_nodes
 from ..stokes.discretisation import PAIRS, discretise, pair_name, pressure_basis
 from ..stokes.errors import SolveNotConvergedError
 from ..stokes.linsolve import SingularSystemError, factorize
@@ -948,7 +948,7 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     in_whole[spaces.vel[whole_piece].ravel()] = True
     value = node_value[(2 * pair_node[:, None] + np.arange(2)[None]).ravel()]
     fixed = np.isfinite(value) & np.repeat(in_whole, 2)
-    shear_free = np.isin(pair_node, _shear_free_nodes(mesh, node_value)) if shear_free else None
+    shear_free = np.isin(pair_node, shear_free_nodes(mesh, problem.bcs)) if shear_free else None
     Ab, Bb, rhs_b = _weak_dirichlet(mesh, problem.bcs, g, spaces, scores, eta_m, pen, area, vdofs)
     Am = Am + Ab
     Bm = Bm + Bb
@@ -998,17 +998,3 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     return CutSolution(disc, g, eta_m, spaces, vel, pres, scores, {"assemble": t1 - t0, "solve": t2 - t1}, info,
                        hydrostatic, shear_free)
 
-
-def _shear_free_nodes(mesh, node_value) -> np.ndarray:
-    """The velocity nodes on a side of the box whose tangential velocity is free there: the side's tangential
-    traction, ``sigma_xy`` on the box's axis-aligned sides, is zero (the weak form's natural condition; a
-    corner node whose tangential velocity the other side prescribes is not one; a periodic pair of sides has
-    none)."""
-    out = []
-    for side, nodes in mesh.boundaries.items():
-        if mesh.periodic_x and side in ("left", "right"):
-            continue
-        tangential = 1 if side in ("left", "right") else 0
-        dof = mesh.node_dof[nodes]
-        out.append(dof[~np.isfinite(node_value[2 * dof + tangential])])
-    return np.unique(np.concatenate(out)) if out else np.zeros(0, dtype=np.int64)

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..mesh.structured import Mesh
 
-__all__ = ["Dirichlet", "free_slip", "constrained_dofs"]
+__all__ = ["Dirichlet", "free_slip", "constrained_dofs", "shear_free_nodes"]
 
 Value = Union[float, Callable[[np.ndarray], np.ndarray]]
 
@@ -75,3 +75,21 @@ def constrained_dofs(mesh: Mesh, bcs) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"the boundary conditions prescribe every velocity unknown of the {nx} x {ny} mesh: there "
                          "is nothing to solve; use more cells")
     return dofs, value[dofs]
+
+
+def shear_free_nodes(mesh: Mesh, bcs) -> np.ndarray:
+    """The velocity nodes (indices of ``mesh``'s velocity nodes) on a side of the box whose tangential velocity
+    ``bcs`` leave free there: the side's tangential traction, ``sigma_xy`` on the box's axis-aligned sides, is
+    zero (the weak form's natural condition). A corner node whose tangential velocity the other side
+    prescribes is not one; a periodic pair of sides has none."""
+    fixed, values = constrained_dofs(mesh, bcs)
+    node_value = np.full(2 * mesh.n_dof_nodes, np.nan)
+    node_value[fixed] = values
+    out = []
+    for side, nodes in mesh.boundaries.items():
+        if mesh.periodic_x and side in ("left", "right"):
+            continue
+        tangential = 1 if side in ("left", "right") else 0
+        dof = mesh.node_dof[nodes]
+        out.append(dof[~np.isfinite(node_value[2 * dof + tangential])])
+    return np.unique(np.concatenate(out)) if out else np.zeros(0, dtype=np.int64)
