@@ -213,6 +213,10 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
         ones, counts = binned_shares(mesh, positions, material, m, weights=weights)
         plane = f if bins == 1 else share_grid(mesh, positions, material, m, sigma=coarse, weights=weights,
                                                walls="linear")
+        if n_materials == 2 and m == 0:  # two materials: the first takes what the second's steps leave
+            grids.append(f)
+            fits.append(np.zeros(f.shape, dtype=bool))
+            continue
         # (the fine bins' own window reaches 3 sigma of them: only there is the side in the way)
         fine_reach = int(np.ceil(3.0 * sigma))
         steps = wall_steps(ones, counts, plane, coarse, mesh.periodic_x, refine=bins, sigma_out=sigma,
@@ -265,6 +269,7 @@ def _complement(grids, fits):
         if at.any():
             rest = G.sum(0) - G[m]
             grids[m] = np.where(at, np.clip(1.0 - rest, 0.0, 1.0), grids[m])
+            fits[m] = fits[m] | at  # made of steps: no smoothing's shift to undo
 
 
 #: The wider smoothing of straight stretches, in smoothing widths, and how many of its widths a radius of

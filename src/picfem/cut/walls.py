@@ -40,7 +40,7 @@ STEP_SHARE = 0.02
 #: A window keeps the plane where the step leaves more than this fraction of the shares' weighted variance.
 STEP_RESIDUAL = 0.1
 #: Gauss-Newton steps while the step narrows from two bins to the bins' own width, and after.
-_NARROWING, _FINAL = 12, 6
+_NARROWING, _FINAL = 8, 4
 _BIN_WIDTH = np.sqrt(1.0 / 12.0)
 
 
@@ -171,10 +171,9 @@ def _step_model(theta, off, ox, oy, s):
         dens = np.exp(-0.5 * (d / s) ** 2) / (np.sqrt(2.0 * np.pi) * s)
         return ndtr(d / s), -dens, dens * along
     m, dens = _bin_share(d, np.abs(cs), np.abs(sn))
-    eps = 1e-5  # the angle also turns the bin under the line: its derivative by differences
-    dp = _bin_share(d + eps * along, np.abs(np.cos(theta + eps))[:, None], np.abs(np.sin(theta + eps))[:, None])[0]
-    dm = _bin_share(d - eps * along, np.abs(np.cos(theta - eps))[:, None], np.abs(np.sin(theta - eps))[:, None])[0]
-    return m, -dens, (dp - dm) / (2.0 * eps)
+    # (the angle also turns each bin under the line, a term left out: Gauss-Newton's fixed point, where the
+    # residual vanishes for shares the model reproduces, is the same, and one evaluation costs half of three)
+    return m, -dens, dens * along
 
 
 def _bin_share(d, a, b):
