@@ -201,22 +201,25 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
     from .walls import wall_steps
 
     dx, dy = mesh.cell_size
-    grids, fits = [], []
+    grids, fits, coarse_bins = [], [], []
     coarse = sigma if bins == 1 else default_sigma(mesh)
     for m in range(n_materials):
         # where a side cuts the window off, the least-squares plane and, near an interface, a straight step
         # fitted to the shares (:mod:`picfem.cut.walls`); the plane not on the fine bins, where a zone a few
         # bins thick is no plane (the paper's zone at 266 x 66 cells: a cell away 5.6 with the padding, 6.6
         # with the plane)
+        binned = binned_shares(mesh, positions, material, m, weights=weights)  # (ones, counts) per cell
+        fine = binned if bins == 1 else binned_shares(mesh, positions, material, m, weights=weights, refine=bins)
         f = share_grid(mesh, positions, material, m, sigma=sigma, weights=weights, refine=bins,
-                       walls="linear" if bins == 1 else "nearest")
-        ones, counts = binned_shares(mesh, positions, material, m, weights=weights)
-        plane = f if bins == 1 else share_grid(mesh, positions, material, m, sigma=coarse, weights=weights,
-                                               walls="linear")
+                       walls="linear" if bins == 1 else "nearest", binned=fine)
+        coarse_bins.append(binned)
         if n_materials == 2 and m == 0:  # two materials: the first takes what the second's steps leave
             grids.append(f)
             fits.append(np.zeros(f.shape, dtype=bool))
             continue
+        plane = f if bins == 1 else share_grid(mesh, positions, material, m, sigma=coarse, weights=weights,
+                                               walls="linear", binned=binned)
+        ones, counts = binned
         # (the fine bins' own window reaches 3 sigma of them: only there is the side in the way)
         fine_reach = int(np.ceil(3.0 * sigma))
         steps = wall_steps(ones, counts, plane, coarse, mesh.periodic_x, refine=bins, sigma_out=sigma,
@@ -237,7 +240,7 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
                 wide = WIDE_SMOOTHING * sigma
                 # (with the bins along the sides repeated: the wide window, cut off by a side, would bend a step
                 # far from it under the plane's fit; where it meets a side, the agreement below keeps it off)
-                fw = share_grid(mesh, positions, material, m, sigma=wide, weights=weights)
+                fw = share_grid(mesh, positions, material, m, sigma=wide, weights=weights, binned=coarse_bins[m])
                 fw = fw + _curvature_shift(fw, dx, dy, wide)
                 # the bend judged on the wide field itself (the ordinary field's noisy curvature switched between
                 # the two along a straight interface, and the switching put slopes into it), and the wide field

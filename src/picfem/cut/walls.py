@@ -35,8 +35,12 @@ from scipy.special import ndtr
 __all__ = ["WallSteps", "wall_steps"]
 
 #: The bins fitted: those whose share lies between this and one minus it (the half level's neighbours; the
-#: bins beyond hold the interpolant's zero no nearer).
-STEP_SHARE = 0.02
+#: bins beyond hold the interpolant's zero no nearer: 0.05 and 0.02 alike, 0.1 not).
+STEP_SHARE = 0.05
+#: The bins fitted lie within this many smoothing widths of a side (the plane's window, 3 widths, is cut off
+#: further in, but by its faint tail: 2 widths and 3 put the two layers at 30 degrees as near, 1.5 not), and
+#: each fit's window reaches this many (2.5 and 3 alike, 2 not; a fit costs the window's area).
+STEP_REACH, STEP_WINDOW = 2.0, 2.5
 #: A window keeps the plane where the step leaves more than this fraction of the shares' weighted variance.
 STEP_RESIDUAL = 0.1
 #: Gauss-Newton steps while the step narrows from two bins to the bins' own width, and after.
@@ -84,7 +88,7 @@ def wall_steps(ones: np.ndarray, counts: np.ndarray, share: np.ndarray, sigma: f
     """
     ny, nx = share.shape
     R = int(np.ceil(3.0 * sigma))
-    near = R if reach is None else min(R, int(reach))
+    near = int(np.ceil(STEP_REACH * sigma)) if reach is None else min(R, int(reach))
     iy, ix = np.mgrid[0:ny, 0:nx]
     cut_off = (iy < near) | (iy >= ny - near)
     if not periodic_x:
@@ -95,8 +99,9 @@ def wall_steps(ones: np.ndarray, counts: np.ndarray, share: np.ndarray, sigma: f
     fitted = np.zeros(out.shape, dtype=bool)
     if len(ty) == 0 or ny < 2 or nx < 2:
         return WallSteps(out, fitted)
-    oy, ox = (o.ravel().astype(float) for o in np.mgrid[-R:R + 1, -R:R + 1])
-    keep = ox**2 + oy**2 <= (3.0 * sigma) ** 2
+    Rw = int(np.ceil(STEP_WINDOW * sigma))
+    oy, ox = (o.ravel().astype(float) for o in np.mgrid[-Rw:Rw + 1, -Rw:Rw + 1])
+    keep = ox**2 + oy**2 <= (STEP_WINDOW * sigma) ** 2
     oy, ox = oy[keep], ox[keep]
     Y = ty[:, None] + oy[None].astype(np.int64)
     X = tx[:, None] + ox[None].astype(np.int64)

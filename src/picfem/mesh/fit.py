@@ -119,7 +119,8 @@ def material_level_set(mesh: Mesh, positions: np.ndarray, material: np.ndarray, 
 
 
 def share_grid(mesh: Mesh, positions: np.ndarray, material: np.ndarray, which: int, *, sigma: float | None = None,
-               weights: np.ndarray | None = None, refine: int = 1, walls: str = "nearest") -> np.ndarray:
+               weights: np.ndarray | None = None, refine: int = 1, walls: str = "nearest",
+               binned: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """(ny, nx) the smoothed share of material ``which`` in each bin of the mesh's regular grid of the box
     (see :func:`material_level_set`, whose field this is before the 0.5 is taken off); ``refine`` bins per
     cell and axis (``sigma`` then in those bins).
@@ -129,13 +130,15 @@ def share_grid(mesh: Mesh, positions: np.ndarray, material: np.ndarray, which: i
     couple of smoothing widths: the two layers at 30 degrees, N = 133, crossed the side 1.05 cells from
     the true crossing); ``"linear"``: at each bin the share of a weighted least-squares plane over the
     window, cut off at the sides (:func:`_local_linear`; 0.62 cells there; the same as ``"nearest"`` away
-    from the sides, where the window is whole)."""
+    from the sides, where the window is whole). ``binned``: the particles' ``(ones, counts)`` on
+    these bins (:func:`binned_shares`), when the caller has them already."""
     if walls not in ("nearest", "linear"):
         raise ValueError(f"walls must be 'nearest' or 'linear', got {walls!r}")
     from scipy.ndimage import gaussian_filter
 
     sigma = default_sigma(mesh) if sigma is None else float(sigma)
-    ones, counts = binned_shares(mesh, positions, material, which, weights=weights, refine=refine)
+    ones, counts = binned_shares(mesh, positions, material, which, weights=weights, refine=refine) \
+        if binned is None else binned
     modes = ("nearest", "wrap" if mesh.periodic_x else "nearest")  # axes (y, x)
     if walls == "linear":
         return _local_linear(ones, counts, sigma, mesh.periodic_x)
