@@ -6,15 +6,17 @@ bins) nor a least-squares plane over what is left of it (:func:`picfem.mesh.fit.
 keeps it there: the two layers at 30 degrees at N = 133 crossed the bottom side 0.43 cells from the true
 crossing with the plane and its curvature correction, whose curvature the cut-off window bends too.
 
-Here each bin whose window a side cuts off, near an interface, gets a straight step fitted to the raw shares
-over that window, with the smoothing's Gaussian and the bins' weights, by damped Gauss-Newton in the line's
+Here each bin within two smoothing widths of a side (:data:`STEP_REACH`), near an interface, gets a straight
+step fitted to the raw shares over a window of 2.5 widths (:data:`STEP_WINDOW`), cut off by the side, with
+the smoothing's Gaussian and the bins' weights, by damped Gauss-Newton in the line's
 angle and offset ``c`` from the bin, from the plane's line: first the smoothed step ``Phi((n . x - c) / s)``
 with ``s`` narrowed from two bins to the bins' own width, then each bin's exact share on the line's side (a
 smoothed step there put SolCx's vertical interface, a quarter bin from a bin's centre, 0.025 cells off
 through the sides' windows, against the plane's 0.008).
 The bin's share is then the smoothed step's at its centre, ``Phi(-c / s)``, ``s^2 = sigma^2 + 1/12``: the
-value a whole window would give a straight interface, so the two meet without a seam where the window
-becomes whole. A window the step does not fit (a corner, two interfaces, a sliver of one) keeps the plane.
+value a whole window would give a straight interface, so the two meet without a seam where the fits stop. A
+window the step does not fit (a corner, two interfaces, a sliver of one) keeps the plane. Of two materials
+only the second's step is fitted: the first takes what it leaves (:func:`picfem.cut.scores.particle_scores`).
 Between the outermost bins and the side the interpolant carries the last two bins' slope, as before.
 
 Measured and not kept (the two layers at 30 degrees, the largest distance of the reconstructed interface
