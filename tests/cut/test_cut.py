@@ -221,8 +221,6 @@ def test_without_an_indefinite_factorisation_the_band_is_eliminated_and_the_solu
 def test_the_wide_smoothing_keeps_off_a_layer_it_would_thin(monkeypatch):
     # a stiff layer 13 cells thick at 30 degrees: smoothed six times as wide, its interfaces move in by cells;
     # where the wide field's half level disagrees with the ordinary one's, the ordinary one is kept
-    from picfem.cut import scores as cut_scores
-
     opts = {"angle": 30.0, "offsets": (-0.1, 0.1), "viscosities": (1.0, 1e3, 1.0)}
     kept = run_model("laminate", n=133, param=0.37, viscosity="Cut", model_options=opts).summary["interface_error"]
     monkeypatch.setattr(cut_scores, "_agreement", lambda f, fw, sigma, wide: np.ones_like(f))
@@ -247,22 +245,21 @@ def test_an_interface_meeting_a_side_obliquely_keeps_its_crossing(monkeypatch):
 
     opts = {"angle": 30.0, "offsets": (0.05,), "viscosities": (1.0, 1e3)}
     step = run_model("laminate", n=75, param=0.37, viscosity="Cut", model_options=opts).summary
-    plain_steps = walls.wall_steps
-    monkeypatch.setattr(walls, "wall_steps", lambda ones, counts, f, *a, **k: walls.WallSteps(f, np.zeros(f.shape, bool)))
+    monkeypatch.setattr(cut_scores, "wall_steps",
+                        lambda ones, counts, f, *a, **k: walls.WallSteps(f, np.zeros(f.shape, bool)))
     lin = run_model("laminate", n=75, param=0.37, viscosity="Cut", model_options=opts).summary
     plain, interp = fit.share_grid, fit.grid_interpolant
     monkeypatch.setattr(fit, "share_grid", lambda *a, **k: plain(*a, **{**k, "walls": "nearest"}))
     monkeypatch.setattr(fit, "grid_interpolant", lambda *a, **k: interp(*a, **{**k, "edge": "nearest"}))
     near = run_model("laminate", n=75, param=0.37, viscosity="Cut", model_options=opts).summary
     assert step["interface_error"]["max_cells"] < 0.1 < 0.3 < lin["interface_error"]["max_cells"] < 0.5
-    assert 0.8 < near["interface_error"]["max_cells"]  # measured 0.042, 0.43, 0.93
+    assert 0.8 < near["interface_error"]["max_cells"]  # measured 0.037, 0.43, 0.93
     band = lambda r: r["errors"]["band_1h"]["max_normalised"]["sxy"]  # noqa: E731
-    assert band(step) < 0.05 * band(lin)  # measured 0.91 against 43
+    assert band(step) < 0.05 * band(lin)  # measured 0.43 against 43
     assert lin["errors"]["rms"]["sxy"] < 0.5 * near["errors"]["rms"]["sxy"]
     assert step["errors"]["rms"]["sxy"] < 0.25 * lin["errors"]["rms"]["sxy"]
     with pytest.raises(ValueError, match="edge"):
         interp(box_mesh(4, 4), np.zeros((4, 4)), edge="reflect")
-    assert plain_steps is not walls.wall_steps
 
 
 def test_a_thin_zone_crossing_a_side_takes_what_the_fitted_matrices_leave(monkeypatch):
@@ -270,7 +267,7 @@ def test_a_thin_zone_crossing_a_side_takes_what_the_fitted_matrices_leave(monkey
     # fitted on the ordinary bins, and the zone, which no step fits, what the two leave; without them the
     # fine bins' padding moves the zone where it crosses the sides
     a = run_model("laminate", n=133, param=0.1, viscosity="Cut").summary
-    monkeypatch.setattr(cut_scores, "_near_sides", lambda shape, reach, periodic: np.zeros(shape, bool))
+    monkeypatch.setattr(cut_scores, "near_sides", lambda shape, reach, periodic: np.zeros(shape, bool))
     b = run_model("laminate", n=133, param=0.1, viscosity="Cut").summary
     band = lambda r: r["errors"]["band_1h"]["max_normalised"]["sxy"]  # noqa: E731
     assert band(a) < 0.25 * band(b)  # measured 1.79 against 17.1

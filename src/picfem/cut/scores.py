@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .walls import near_sides, wall_steps
+
 __all__ = ["region_scores", "particle_scores"]
 
 
@@ -198,7 +200,6 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
 
 def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvature, bins):
     from ..mesh.fit import binned_shares, default_sigma, grid_interpolant, share_grid
-    from .walls import wall_steps
 
     dx, dy = mesh.cell_size
     grids, fits, coarse_bins = [], [], []
@@ -226,7 +227,7 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
                            reach=None if bins == 1 else -(-fine_reach // bins))
         fitted = steps.fitted
         if bins > 1:
-            fitted = fitted & _near_sides(f.shape, fine_reach, mesh.periodic_x)
+            fitted = fitted & near_sides(f.shape, fine_reach, mesh.periodic_x)
         grids.append(np.where(fitted, steps.share, f))
         fits.append(fitted)
     _complement(grids, fits)
@@ -252,14 +253,6 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
     return out
 
 
-def _near_sides(shape, reach, periodic_x):
-    """(ny, nx) the bins within ``reach`` bins of a (non-periodic) side."""
-    ny, nx = shape
-    iy, ix = np.mgrid[0:ny, 0:nx]
-    near = (iy < reach) | (iy >= ny - reach)
-    return near if periodic_x else near | (ix < reach) | (ix >= nx - reach)
-
-
 def _complement(grids, fits):
     """Where every material but one that a bin holds had its step fitted, that one takes what the others leave
     (a zone thinner than the window, which no step fits, between two fitted sides): in place."""
@@ -267,11 +260,11 @@ def _complement(grids, fits):
     held = G > 0.002
     unfitted = held & ~Fm
     one = (unfitted.sum(0) == 1) & Fm.any(0)
+    total = G.sum(0)
     for m in range(len(grids)):
         at = one & unfitted[m]
         if at.any():
-            rest = G.sum(0) - G[m]
-            grids[m] = np.where(at, np.clip(1.0 - rest, 0.0, 1.0), grids[m])
+            grids[m] = np.where(at, np.clip(1.0 - (total - G[m]), 0.0, 1.0), grids[m])
             fits[m] = fits[m] | at  # made of steps: no smoothing's shift to undo
 
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import ndtr
 
-__all__ = ["WallSteps", "wall_steps"]
+__all__ = ["WallSteps", "wall_steps", "near_sides"]
 
 #: The bins fitted: those whose share lies between this and one minus it (the half level's neighbours; the
 #: bins beyond hold the interpolant's zero no nearer: 0.05 and 0.02 alike, 0.1 not).
@@ -79,23 +79,19 @@ def wall_steps(ones: np.ndarray, counts: np.ndarray, share: np.ndarray, sigma: f
     share : (ny, nx) ndarray
         The smoothed share (the plane's, :func:`picfem.mesh.fit.share_grid` with ``walls="linear"``).
     sigma : float
-        The smoothing width, in bins (the window reaches ``3 sigma``).
+        The smoothing width, in bins (its window reaches ``3 sigma``; each fit's, :data:`STEP_WINDOW` widths).
     periodic_x : bool
         Whether the box is periodic in x (only the top and bottom then cut windows off).
     refine, sigma_out : int, float
         The result on ``refine`` bins per bin and axis, smoothed as by ``sigma_out`` of those bins (default
         ``sigma``): each fine bin takes its bin's step.
     reach : int, optional
-        Fit only the bins this close to a side (default: all whose window the side cuts off).
+        Fit only the bins this close to a side (default: :data:`STEP_REACH` widths).
     """
     ny, nx = share.shape
     R = int(np.ceil(3.0 * sigma))
     near = int(np.ceil(STEP_REACH * sigma)) if reach is None else min(R, int(reach))
-    iy, ix = np.mgrid[0:ny, 0:nx]
-    cut_off = (iy < near) | (iy >= ny - near)
-    if not periodic_x:
-        cut_off |= (ix < near) | (ix >= nx - near)
-    ty, tx = np.nonzero(cut_off & (share > STEP_SHARE) & (share < 1.0 - STEP_SHARE))
+    ty, tx = np.nonzero(near_sides(share.shape, near, periodic_x) & (share > STEP_SHARE) & (share < 1.0 - STEP_SHARE))
     rf = int(refine)
     out = np.repeat(np.repeat(share, rf, axis=0), rf, axis=1) if rf > 1 else share.copy()
     fitted = np.zeros(out.shape, dtype=bool)
@@ -132,6 +128,14 @@ def wall_steps(ones: np.ndarray, counts: np.ndarray, share: np.ndarray, sigma: f
             out[ty[ok] * rf + j, tx[ok] * rf + i] = ndtr(rf * d / s)
             fitted[ty[ok] * rf + j, tx[ok] * rf + i] = True
     return WallSteps(out, fitted)
+
+
+def near_sides(shape, reach: int, periodic_x: bool) -> np.ndarray:
+    """(ny, nx) the bins within ``reach`` bins of a (non-periodic) side."""
+    ny, nx = shape
+    iy, ix = np.mgrid[0:ny, 0:nx]
+    near = (iy < reach) | (iy >= ny - reach)
+    return near if periodic_x else near | (ix < reach) | (ix >= nx - reach)
 
 
 def _plane_line(W, r, ox, oy):
