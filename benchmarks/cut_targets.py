@@ -38,7 +38,10 @@ HELD_OUT = [("simple-shear", {"param": 0.63}, "simple shear, alpha 0.63"),
             ("inclusion", {"param": 0.42}, "strong inclusion, delta 0.42"),
             ("inclusion-weak", {"param": 0.58}, "weak inclusion, delta 0.58"),
             ("laminate", {"param": 0.37, "angle": 30.0, "offsets": (0.05,), "viscosities": (1.0, 1e3)},
-             "laminate, two layers at 30 degrees, alpha 0.37")]
+             "laminate, two layers at 30 degrees, alpha 0.37"),
+            # the side steps' constants were chosen on the 30-degree case above; this shape was not looked at
+            ("laminate", {"param": 0.6, "angle": 50.0, "offsets": (-0.12,), "viscosities": (1.0, 1e3)},
+             "laminate, two layers at 50 degrees, alpha 0.6")]
 HELD_N = {"Q1": (33, 75, 133), "Q2": (17, 37, 67)}
 
 
