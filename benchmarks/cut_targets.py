@@ -84,12 +84,12 @@ def studies():
     return rows
 
 
-def _errors(model, element, n, method, options):
+def _errors(model, element, n, method, options, scheme_options=None):
     from picfem.models import run_model
 
     kw = {k: v for k, v in options.items() if k != "param"}
     s = run_model(model, element=element, n=n, param=options.get("param"), viscosity=method, recovery="nodal",
-                  model_options=kw or None).summary
+                  model_options=kw or None, scheme_options=scheme_options).summary
     e = s["errors"]
     return {"band": e["band_1h"]["max_normalised"]["sxy"], "rms_vx": e["rms"]["vx"], "rms_sxy": e["rms"]["sxy"],
             "standard": e["max_normalised"]["sxy"]}
@@ -101,6 +101,8 @@ def held_out():
         for element in ("Q1", "Q2"):
             ns = HELD_N[element]
             res = {m: [_errors(model, element, n, m, options) for n in ns] for m in ("Cut", "Element", "Gauss-Hm2")}
+            # the same runs on the model's own shapes: the discretisation's error, the reconstruction's taken out
+            res["Cut, exact shapes"] = [_errors(model, element, n, "Cut", options, {"exact_shapes": 1}) for n in ns]
             w = _width(model)
             rate = float(np.polyfit(np.log([w / n for n in ns]), np.log([r["band"] for r in res["Cut"]]), 1)[0])
             rows.append({"label": label, "element": element, "n": list(ns), "rate": rate, "runs": res})
@@ -145,15 +147,18 @@ def main():
                   f"{f(b['rms_sxy']['value'])} | {f(r['fitted_sides'].get(BAND))} |")
     md += ["", "## Members and shapes the constants were not chosen on", "",
            "One member each, at three N; a cell away (max τxy) and the standard RMS τxy, beside Element and "
-           "Gauss-Hm2 (nodal averaging).", "",
-           "| case | element | N | a cell away: Cut (rate) | Element | Gauss-Hm2 | RMS τxy: Cut / Element / Gauss-Hm2 |",
-           "|---|---|---|---|---|---|---|"]
+           "Gauss-Hm2 (nodal averaging), and Cut on the model's exact shapes (`--scheme-option exact_shapes=1`: "
+           "what is left without the reconstruction's error).", "",
+           "| case | element | N | a cell away: Cut (rate) | Element | Gauss-Hm2 | Cut, exact shapes "
+           "| RMS τxy: Cut / Element / Gauss-Hm2 |",
+           "|---|---|---|---|---|---|---|---|"]
     for r in out["held_out"]:
         runs = r["runs"]
         md.append(f"| {r['label']} | {r['element']} | {', '.join(map(str, r['n']))} | "
                   f"{', '.join(f(x['band']) for x in runs['Cut'])} ({r['rate']:.2f}) | "
                   f"{', '.join(f(x['band']) for x in runs['Element'])} | "
                   f"{', '.join(f(x['band']) for x in runs['Gauss-Hm2'])} | "
+                  f"{', '.join(f(x['band']) for x in runs['Cut, exact shapes'])} | "
                   f"{f(runs['Cut'][-1]['rms_sxy'])} / {f(runs['Element'][-1]['rms_sxy'])} / "
                   f"{f(runs['Gauss-Hm2'][-1]['rms_sxy'])} |")
     md += ["", "## Cost", "", "Median wall time of 3 runs in process (after one warm-up), nodal averaging.", "",

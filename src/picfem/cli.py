@@ -344,7 +344,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_evolve(args) -> int:
-    from .evolve import EvolveSettings, evolve
+    from .evolve import EvolveSettings, evolve, first_peak
 
     value = _param_of(args)
     settings = EvolveSettings(t0=args.t0, t_end=args.t_end, steps=args.steps, courant=args.courant, dt=args.dt,
@@ -365,13 +365,11 @@ def cmd_evolve(args) -> int:
     if not h:
         print(f"{res['model']}: nothing to do (the checkpoint in {args.out} is at the end already)")
         return 0
-    v = [r["vrms"] for r in h]
-    peak = next((i for i in range(1, len(v) - 1) if v[i] >= v[i - 1] and v[i] > v[i + 1]),
-                max(range(len(v)), key=v.__getitem__))
+    peak_time, peak = first_peak([r["time"] for r in h], [r["vrms"] for r in h])
     areas = [k for k in h[0] if k.startswith("area_")]
     drift = {k: (h[-1][k] - h[0][k]) / h[0][k] if h[0][k] else 0.0 for k in areas}
     summary = {"model": res["model"], "steps": len(h), "time": h[-1]["time"] + h[-1]["dt"],
-               "first_vrms_peak": v[peak], "first_vrms_peak_time": h[peak]["time"],
+               "first_vrms_peak": peak, "first_vrms_peak_time": peak_time,
                "area_drift": drift, "particles_added": sum(r["added"] for r in h),
                "particles_removed": sum(r["removed"] for r in h), "clamped": sum(r["clamped"] for r in h),
                "particle_share_of_step_time": sum(r["particle_seconds"] for r in h) / sum(r["step_seconds"] for r in h),

@@ -13,21 +13,13 @@ from picfem.measures.errors import ErrorEvaluator
 from picfem.mesh import box_mesh
 from picfem.models import build_problem, run_model
 from picfem.models.base import Disc
-from picfem.stokes.bc import Dirichlet
+from picfem.stokes.bc import FluxCorrected
 from picfem.stokes.errors import SolveNotConvergedError
 from picfem.stokes.linsolve import factorize
 
 
 def _exact_scores(problem):
     return region_scores(problem.info.regions, problem.mesh.bounds, len(problem.material_viscosity))
-
-
-def _with_exact_boundaries(problem):
-    """The model's sides carrying its exact velocity as it is (no discrete flux correction)."""
-    ex = problem.exact
-    bcs = tuple(Dirichlet(b.boundary, b.component, (lambda c: (lambda x: ex.velocity(x)[:, c]))(b.component))
-                for b in problem.bcs)
-    return dataclasses.replace(problem, bcs=bcs)
 
 
 def _random_points(problem, n, seed):
@@ -79,17 +71,40 @@ def test_three_materials_between_straight_lines_have_their_exact_areas():
     ("Q1", (0.05,), (1.0, 1e3)), ("Q2", (0.05,), (1.0, 1e3)), ("Q2-Q1", (0.05,), (1.0, 1e3)),
     ("Q1", (-0.1, 0.1), (1.0, 1e-4, 1.0)),  # three layers with a weak zone
 ])
-def test_an_oblique_laminate_is_reproduced(element, offsets, viscosities):
+def test_an_oblique_laminate_is_reproduced_on_its_exact_shapes(element, offsets, viscosities):
     # piecewise-linear velocity, piecewise-constant stress and pressure, contrast 1e3 (two layers) or 1e-4 (a
-    # zone), the interfaces at 30 degrees through cells and through the box's sides: in the cut space, so
-    # reproduced to rounding
-    problem = _with_exact_boundaries(build_problem("laminate", element=element, n=16, angle=30.0, offsets=offsets,
-                                                   viscosities=viscosities))
-    scores = _exact_scores(problem)
-    sol = solve_cut(problem, cut_geometry(problem.mesh, scores), scores)
-    err, scale = _max_errors(problem, sol)
+    # zone), the interfaces at 30 degrees through cells and through the box's sides: in the cut space, so a run
+    # on the model's own shapes reproduces it to rounding. The sides carry the exact velocity: the nodal
+    # interpolants' flux correction the model's data carry is not Cut's (with it: errors of 0.2-3 times the
+    # largest tau_xy a cell away, two layers at 50 degrees, measured)
+    r = run_model("laminate", element=element, n=16, viscosity="Cut", scheme_options={"exact_shapes": 1},
+                  model_options={"angle": 30.0, "offsets": offsets, "viscosities": viscosities})
+    assert r.summary["cut"]["shapes"] == "exact" and r.summary["scheme_options"] == {"exact_shapes": 1}
+    shifts = [b.value.shift for b in r.problem.bcs if isinstance(b.value, FluxCorrected)]
+    assert len(shifts) == 4 and shifts[0] != 0.0  # the correction is there, for the nodal schemes
+    err, scale = _max_errors(r.problem, r.solution)
     assert np.all(err[:2] <= 1e-8 * scale[:2])
     assert np.all(err[3:] <= 1e-6 * scale[3:].max())
+    e = r.summary["errors"]
+    assert e["band_1h"]["max_normalised"]["sxy"] < 1e-6 and e["max_normalised"]["vx"] < 1e-8
+    assert r.summary["interface_error"]["max_cells"] < 1e-9
+
+
+def test_exact_shapes_need_shapes_and_a_still_model(tmp_path):
+    from picfem.cut.scheme import place_cut
+    from picfem.evolve import EvolveSettings, evolve
+    from picfem.models import define_model
+
+    problem = define_model(n=8, boundary=dict.fromkeys(("left", "right", "bottom", "top"), "free-slip"),
+                           materials=lambda xy: (xy[:, 1] > 0.4).astype(int), material_viscosity=[1.0, 1e2],
+                           material_density=[1.0, 2.0], gravity=(0.0, -1.0))
+    with pytest.raises(ValueError, match="has no shapes of its materials"):
+        place_cut(problem, None, None, {"exact_shapes": 1})
+    with pytest.raises(ValueError, match="expected 0 or 1"):
+        run_model("inclusion", n=9, viscosity="Cut", scheme_options={"exact_shapes": 2})
+    with pytest.raises(ValueError, match="do not move with the flow"):
+        evolve("rayleigh-taylor", n=16, viscosity="Cut", settings=EvolveSettings(steps=1),
+               scheme_options={"exact_shapes": 1}, out=tmp_path / "rt")
 
 
 def test_equal_viscosities_across_a_cut_give_the_uncut_linear_flow():
@@ -369,7 +384,6 @@ def test_a_zone_inside_cells_with_one_material_on_both_sides_slips():
     # a weak zone a third of a cell thick, the same matrix above and below it: each node about the zone has a
     # copy per side (the matrix's two parts in a cell are two pieces), so the laminate is reproduced
     problem = build_problem("laminate", n=16, angle=10.0, offsets=(-0.02, 0.02), viscosities=(1.0, 1e-3, 1.0))
-    problem = _with_exact_boundaries(problem)
     zone = shapely.difference(problem.info.regions[0][1], problem.info.regions[1][1])
     problem = dataclasses.replace(problem, material_viscosity=np.array([1.0, 1e-3]))
     scores = region_scores([(1, zone)], problem.mesh.bounds, 2)

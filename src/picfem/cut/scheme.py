@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import CutGeometry, cut_geometry
-from .scores import particle_scores
+from .scores import particle_scores, region_scores
 
 __all__ = ["OPTIONS", "CutPlacement", "place_cut", "check_options"]
 
@@ -25,10 +25,13 @@ OPTIONS = {
     "penalty": ("Nitsche's penalty, times the degree squared (default 8)", float),
     "gamma_u": ("the velocity's ghost penalty (default 0.05)", float),
     "gamma_p": ("the pressure's ghost penalty (default 0.05)", float),
+    "exact_shapes": ("1 to cut along the model's own shapes (its regions) instead of the particles' "
+                     "reconstruction: the discretisation's error alone, the reconstruction's share of a run's "
+                     "taken out (not in evolve, where the shapes do not move); 0, the default, reconstructs", int),
     "shear_free": ("1 for the recovered stress to take the zero tangential traction of the sides whose "
                    "tangential velocity is free (sigma_xy = 0 there: the default), 0 not to", int),
 }
-_GEOMETRY = ("sigma", "curvature", "k")
+_GEOMETRY = ("sigma", "curvature", "k", "exact_shapes")
 
 
 def check_options(options: dict) -> dict:
@@ -51,7 +54,7 @@ def check_options(options: dict) -> dict:
             raise ValueError(f"Cut's option {name}={value!r} is not a number") from None
         if kind is int and float(value) != v:
             raise ValueError(f"Cut's option {name}={value!r} must be a whole number")
-        switch = name in ("curvature", "shear_free")
+        switch = name in ("curvature", "shear_free", "exact_shapes")
         ok = (v in (0, 1)) if switch else (v >= 0 if name.startswith("gamma") else v > 0)
         if not (np.isfinite(v) and ok):
             expected = "0 or 1" if switch else "a number >= 0" if name.startswith("gamma") else \
@@ -81,18 +84,27 @@ def place_cut(problem, disc, swarm, options: dict) -> CutPlacement:
         For a model with a viscosity field instead of materials (there is no interface to cut along).
     ReconstructionError
         For a material thinner than the reconstruction resolves.
+    ValueError
+        With ``exact_shapes``, for a model without shapes of its materials.
     """
     if problem.viscosity_at is not None:
         raise ValueError(f"model {problem.model!r} has a viscosity field, not materials: the Cut scheme needs "
                          "materials with interfaces between them (use Direct or a Gauss scheme)")
     t0 = time.perf_counter()
-    area = disc.qp.dV.sum(axis=1)  # each particle stands for its cell's area over its cell's particles
-    weights = (area / np.maximum(swarm.counts, 1))[swarm.cell]
+    if options.get("exact_shapes") and not problem.info.regions:
+        raise ValueError(f"model {problem.model!r} has no shapes of its materials (regions): Cut's exact_shapes=1 "
+                         "needs them; leave it 0 to reconstruct the particles' interfaces")
     n_materials = max(len(problem.material_viscosity), int(swarm.material.max()) + 1)
-    report = {}
-    scores = particle_scores(problem.mesh, swarm.positions, swarm.material, n_materials,
-                             sigma=options.get("sigma"), weights=weights,
-                             curvature=bool(options.get("curvature", 1)), report=report)
+    if options.get("exact_shapes"):
+        scores = region_scores(problem.info.regions, problem.mesh.bounds, n_materials)
+        report = {"shapes": "exact"}
+    else:
+        area = disc.qp.dV.sum(axis=1)  # each particle stands for its cell's area over its cell's particles
+        weights = (area / np.maximum(swarm.counts, 1))[swarm.cell]
+        report = {}
+        scores = particle_scores(problem.mesh, swarm.positions, swarm.material, n_materials,
+                                 sigma=options.get("sigma"), weights=weights,
+                                 curvature=bool(options.get("curvature", 1)), report=report)
     geometry = cut_geometry(problem.mesh, scores, k=int(options.get("k", 4)))
     return CutPlacement(geometry, scores, time.perf_counter() - t0, report)
 

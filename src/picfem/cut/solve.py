@@ -36,7 +36,7 @@ import scipy.sparse as sp
 from ..fem.elements import lagrange_element
 from ..recovery.field import StressField
 from ..stokes.assembly import divergence_local, load_local, pressure_mass_local, viscous_local
-from ..stokes.bc import constrained_dofs, shear_free_nodes
+from ..stokes.bc import constrained_dofs, exact_data, shear_free_nodes
 from ..stokes.discretisation import PAIRS, discretise, pair_name, pressure_basis
 from ..stokes.errors import SolveNotConvergedError
 from ..stokes.linsolve import SingularSystemError, factorize
@@ -939,7 +939,10 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
 
     # Dirichlet conditions: strongly on a material's copy of a node that a whole cell of that material holds,
     # weakly (Nitsche) on the cut cells' sides, where a copy may lie outside its material
-    fixed_dofs, fixed_vals = constrained_dofs(mesh, problem.bcs)
+    # (the exact data, without a flux correction made for nodal interpolants: the cut cells' sides integrate it,
+    # and whole cells' sides carry data the interpolant holds or nearly)
+    bcs = exact_data(problem.bcs)
+    fixed_dofs, fixed_vals = constrained_dofs(mesh, bcs)
     node_value = np.full(2 * mesh.n_dof_nodes, np.nan)
     node_value[fixed_dofs] = fixed_vals
     pair_node = np.zeros(spaces.n_vel_pairs, dtype=np.int64)
@@ -948,8 +951,8 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     in_whole[spaces.vel[whole_piece].ravel()] = True
     value = node_value[(2 * pair_node[:, None] + np.arange(2)[None]).ravel()]
     fixed = np.isfinite(value) & np.repeat(in_whole, 2)
-    shear_free = np.isin(pair_node, shear_free_nodes(mesh, problem.bcs)) if shear_free else None
-    Ab, Bb, rhs_b = _weak_dirichlet(mesh, problem.bcs, g, spaces, scores, eta_m, pen, area, vdofs)
+    shear_free = np.isin(pair_node, shear_free_nodes(mesh, bcs)) if shear_free else None
+    Ab, Bb, rhs_b = _weak_dirichlet(mesh, bcs, g, spaces, scores, eta_m, pen, area, vdofs)
     Am = Am + Ab
     Bm = Bm + Bb
     rhs += rhs_b

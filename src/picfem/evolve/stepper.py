@@ -261,6 +261,9 @@ class _Evolution:
         # a time step is a run's solve: the same pipeline, with the step's swarm and the densities it carries
         self.pipe = Pipeline(ctx, viscosity=viscosity, averaging=averaging, solver=solver,
                              pressure_normalisation=pressure_normalisation, scheme_options=scheme_options)
+        if self.pipe.scheme_options.get("exact_shapes"):
+            raise ValueError("Cut's exact_shapes=1 cuts along the model's shapes at the start, which do not move with "
+                             "the flow: evolve reconstructs the particles' interfaces (leave exact_shapes 0)")
         _check_densities(self.problem, density)
         self.settings, self.recovery, self.density, self.seed = settings, recovery, density, seed
         problem = self.problem

@@ -9,6 +9,7 @@ import numpy as np
 from ..analytic import Inclusion, SimpleShear, SolCx, SolKz
 from ..fem.elements import element_by_name
 from ..mesh import box_mesh, sine_distortion
+from ..stokes.bc import FluxCorrected
 from .base import Disc, ModelSpec, check_n, register_model
 from .define import define_model, half_box
 
@@ -194,8 +195,8 @@ def inclusion(element: str = "Q1", n: int = 33, delta: float | None = 0.5, inter
     c = boundary_flux_correction(mesh, exact.velocity)
     vx = lambda xy: exact.velocity(xy)[:, 0]  # noqa: E731
     vy = lambda xy: exact.velocity(xy)[:, 1]  # noqa: E731
-    boundary = {"left": {"vx": lambda xy: vx(xy) + c, "vy": vy}, "right": {"vx": lambda xy: vx(xy) - c, "vy": vy},
-                "bottom": {"vx": vx, "vy": lambda xy: vy(xy) + c}, "top": {"vx": vx, "vy": lambda xy: vy(xy) - c}}
+    boundary = {"left": {"vx": FluxCorrected(vx, c), "vy": vy}, "right": {"vx": FluxCorrected(vx, -c), "vy": vy},
+                "bottom": {"vx": vx, "vy": FluxCorrected(vy, c)}, "top": {"vx": vx, "vy": FluxCorrected(vy, -c)}}
     cx, cy = centre
     return define_model(
         "inclusion", mesh=mesh, boundary=boundary,

@@ -14,6 +14,7 @@ import numpy as np
 from ..analytic import Laminate
 from ..fem.elements import element_by_name
 from ..mesh import box_mesh
+from ..stokes.bc import FluxCorrected
 from .analytic_models import boundary_flux_correction
 from .base import ModelSpec, mesh_shape, register_model
 from .define import define_model, half_box
@@ -64,14 +65,16 @@ def laminate(element: str = "Q1", n=None, interface=None, alpha: float | None = 
     exact = Laminate(angle, offsets, viscosities, tau=tau)  # checks the layers
     mesh = box_mesh(nx, ny, bounds=BOX, degree=element_by_name(element).degree)
     # the interpolant of the exact velocity on the sides carries a small flux where a kink meets a side:
-    # a uniform normal correction of that size makes it vanish (as for the inclusions)
+    # a uniform normal correction of that size makes it vanish (as for the inclusions); Cut, which integrates
+    # the data itself on its cut cells' sides, takes the exact velocity
     c = boundary_flux_correction(mesh, exact.velocity)
 
-    def comp(k, shift=0.0):
-        return lambda xy: exact.velocity(xy)[:, k] + shift
+    def comp(k):
+        return lambda xy: exact.velocity(xy)[:, k]
 
-    boundary = {"left": {"vx": comp(0, c), "vy": comp(1)}, "right": {"vx": comp(0, -c), "vy": comp(1)},
-                "bottom": {"vx": comp(0), "vy": comp(1, c)}, "top": {"vx": comp(0), "vy": comp(1, -c)}}
+    vx, vy = comp(0), comp(1)
+    boundary = {"left": {"vx": FluxCorrected(vx, c), "vy": vy}, "right": {"vx": FluxCorrected(vx, -c), "vy": vy},
+                "bottom": {"vx": vx, "vy": FluxCorrected(vy, c)}, "top": {"vx": vx, "vy": FluxCorrected(vy, -c)}}
     regions = [(k, half_box(BOX, exact.n, off)) for k, off in enumerate(exact.offsets, start=1)]
     return define_model("laminate", mesh=mesh, element=element, boundary=boundary, materials=exact.region,
                         material_viscosity=exact.eta, exact=exact, regions=regions,

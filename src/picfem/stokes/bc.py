@@ -9,7 +9,7 @@ import numpy as np
 
 from ..mesh.structured import Mesh
 
-__all__ = ["Dirichlet", "free_slip", "constrained_dofs", "shear_free_nodes"]
+__all__ = ["Dirichlet", "FluxCorrected", "free_slip", "constrained_dofs", "shear_free_nodes", "exact_data"]
 
 Value = Union[float, Callable[[np.ndarray], np.ndarray]]
 
@@ -30,6 +30,27 @@ class Dirichlet:
     boundary: str
     component: int
     value: Value = 0.0
+
+
+@dataclass(frozen=True)
+class FluxCorrected:
+    """A prescribed velocity component ``exact(x) + shift``: an exact field and a uniform shift of its normal
+    component that makes the flux of its nodal interpolant vanish on an all-Dirichlet box
+    (:func:`picfem.models.analytic_models.boundary_flux_correction`). A scheme that integrates the data
+    itself along the sides (``Cut``'s Nitsche terms on its cut cells) takes ``exact`` alone
+    (:func:`exact_data`): the shift would add a flux there instead of removing one."""
+
+    exact: Callable[[np.ndarray], np.ndarray]
+    shift: float = 0.0
+
+    def __call__(self, xy):
+        return np.asarray(self.exact(xy), dtype=float) + self.shift
+
+
+def exact_data(bcs) -> list[Dirichlet]:
+    """``bcs`` with each :class:`FluxCorrected` value replaced by its exact field."""
+    return [Dirichlet(bc.boundary, bc.component, bc.value.exact) if isinstance(bc.value, FluxCorrected) else bc
+            for bc in bcs]
 
 
 def free_slip(*boundaries: str) -> list[Dirichlet]:
