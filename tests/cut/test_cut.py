@@ -90,6 +90,23 @@ def test_an_oblique_laminate_is_reproduced_on_its_exact_shapes(element, offsets,
     assert r.summary["interface_error"]["max_cells"] < 1e-9
 
 
+def test_a_zone_half_a_cell_thick_is_reproduced_on_its_exact_shapes_with_the_finer_sub_grid():
+    # the paper's zone, 0.43 cells thick at 134 x 33: with 4 sub-squares per axis its two interfaces share
+    # sub-squares and the linear triangles lose its shape (0.012 a cell away, measured); with 8, the
+    # default for exact shapes and for the reconstruction's quarter-cell bins, it lies in the cut space
+    r = run_model("laminate", n="134x33", param=0.1, viscosity="Cut", scheme_options={"exact_shapes": 1})
+    assert r.summary["cut"]["sub_squares"] == 8
+    e = r.summary["errors"]
+    assert e["max_normalised"]["sxy"] < 1e-6 and e["max_normalised"]["vx"] < 1e-8
+    coarse = run_model("laminate", n="134x33", param=0.1, viscosity="Cut",
+                       scheme_options={"exact_shapes": 1, "k": 4}).summary
+    assert coarse["cut"]["sub_squares"] == 4 and coarse["errors"]["band_1h"]["max_normalised"]["sxy"] > 1e-3
+    # from the particles: the fine bins, and the finer sub-grid with them; an ordinary run keeps 4
+    thin = run_model("laminate", n="134x33", param=0.1, viscosity="Cut").summary["cut"]
+    assert thin["bins_per_cell"] == 4 and thin["sub_squares"] == 8
+    assert run_model("inclusion", n=17, viscosity="Cut").summary["cut"]["sub_squares"] == 4
+
+
 def test_exact_shapes_need_shapes_and_a_still_model(tmp_path):
     from picfem.cut.scheme import place_cut
     from picfem.evolve import EvolveSettings, evolve

@@ -21,7 +21,8 @@ __all__ = ["OPTIONS", "CutPlacement", "place_cut", "check_options"]
 OPTIONS = {
     "sigma": ("the reconstruction's smoothing width in cells (default max(1, N^(1/3) / 2))", float),
     "curvature": ("1 to correct the smoothed interface for its curvature (default), 0 not to", int),
-    "k": ("sub-squares per axis of a cut cell (default 4)", int),
+    "k": ("sub-squares per axis of a cut cell (default 4; 8 where the reconstruction takes quarter-cell bins "
+          "for a material thinner than its smoothing, and with exact_shapes)", int),
     "penalty": ("Nitsche's penalty, times the degree squared (default 8)", float),
     "gamma_u": ("the velocity's ghost penalty (default 0.05)", float),
     "gamma_p": ("the pressure's ghost penalty (default 0.05)", float),
@@ -32,6 +33,13 @@ OPTIONS = {
                    "tangential velocity is free (sigma_xy = 0 there: the default), 0 not to", int),
 }
 _GEOMETRY = ("sigma", "curvature", "k", "exact_shapes")
+#: Sub-squares per axis of a cut cell: the default, and where a zone may be thinner than half a cell (the
+#: reconstruction's quarter-cell bins, or the exact shapes). The sub-grid's linear triangles interpolate the
+#: scores, so a zone a sub-square or two thick loses its shape in them: the paper's zone (0.43 cells thick at
+#: 134 x 33, member 0.1) on its exact shapes was 0.012 (Q1) and 0.054 (Q2) a cell away with 4, 2e-9 and 5e-9
+#: with 8; from the particles 7.3 -> 2.9 (Q1) and 30 -> 13 (Q2), 16 no better, each doubling the geometry's
+#: time.
+SUB_SQUARES, SUB_SQUARES_THIN = 4, 8
 
 
 def check_options(options: dict) -> dict:
@@ -105,7 +113,11 @@ def place_cut(problem, disc, swarm, options: dict) -> CutPlacement:
         scores = particle_scores(problem.mesh, swarm.positions, swarm.material, n_materials,
                                  sigma=options.get("sigma"), weights=weights,
                                  curvature=bool(options.get("curvature", 1)), report=report)
-    geometry = cut_geometry(problem.mesh, scores, k=int(options.get("k", 4)))
+    k = options.get("k")
+    if k is None:
+        k = SUB_SQUARES_THIN if options.get("exact_shapes") or report.get("bins_per_cell", 1) > 1 else SUB_SQUARES
+    report["sub_squares"] = int(k)
+    geometry = cut_geometry(problem.mesh, scores, k=int(k))
     return CutPlacement(geometry, scores, time.perf_counter() - t0, report)
 
 
