@@ -489,6 +489,24 @@ def _edge_parts(mesh, cells, side, scores, n_gauss, k):
     return np.concatenate(out_c), np.concatenate(out_i), np.concatenate(out_m), xi, np.concatenate(out_w)
 
 
+def _side_cells(mesh) -> dict:
+    """Each side's cells, in order along it."""
+    nx, ny = mesh.shape
+    cid = np.arange(nx * ny).reshape(ny, nx)
+    return {"left": cid[:, 0], "right": cid[:, -1], "bottom": cid[0], "top": cid[-1]}
+
+
+def _cut_side_points(mesh, side, cells, g: CutGeometry, scores):
+    """Quadrature on the material parts of the cut cells' edges on ``side`` that a piece holds:
+    (cell, material, xi, weight, piece)."""
+    _, side_triangles = _sub_edges(g.k)
+    c, i, m, xi, w = _edge_parts(mesh, cells, side, scores, mesh.degree + 2, g.k)
+    tri = side_triangles[side][i, 0]
+    piece = g.entry[g.cut_index[c] * 2 * g.k * g.k + tri, m]
+    ok = piece >= 0
+    return c[ok], m[ok], xi[ok], w[ok], piece[ok]
+
+
 def _weak_dirichlet(mesh, bcs, g: CutGeometry, spaces: _Spaces, scores, eta_m, pen, area, vdofs):
     """Nitsche's terms for the boundary conditions on the sides of cut cells (each material on its part).
 
@@ -497,10 +515,7 @@ def _weak_dirichlet(mesh, bcs, g: CutGeometry, spaces: _Spaces, scores, eta_m, p
     nv, npr = 2 * spaces.n_vel_pairs, spaces.n_pres
     A, B = _Triplets(), _Triplets()
     rhs = np.zeros(nv + npr)
-    nx, ny = mesh.shape
-    cid = np.arange(nx * ny).reshape(ny, nx)
-    side_cells = {"left": cid[:, 0], "right": cid[:, -1], "bottom": cid[0], "top": cid[-1]}
-    _, side_triangles = _sub_edges(g.k)
+    side_cells = _side_cells(mesh)
     nb = mesh.element.n_basis
     for bc in bcs:
         cells = side_cells[bc.boundary]
@@ -508,11 +523,7 @@ def _weak_dirichlet(mesh, bcs, g: CutGeometry, spaces: _Spaces, scores, eta_m, p
         if len(cells) == 0:
             continue
         axis, _, normal = _SIDES[bc.boundary]
-        c, i, m, xi, w = _edge_parts(mesh, cells, bc.boundary, scores, mesh.degree + 2, g.k)
-        tri = side_triangles[bc.boundary][i, 0]
-        piece = g.entry[g.cut_index[c] * 2 * g.k * g.k + tri, m]
-        ok = piece >= 0
-        c, m, xi, w, piece = c[ok], m[ok], xi[ok], w[ok], piece[ok]
+        c, m, xi, w, piece = _cut_side_points(mesh, bc.boundary, cells, g, scores)
         if len(c) == 0:
             continue
         N, G, x, J, _, inv = _basis(mesh, c, xi)
@@ -939,8 +950,10 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
 
     # Dirichlet conditions: strongly on a material's copy of a node that a whole cell of that material holds,
     # weakly (Nitsche) on the cut cells' sides, where a copy may lie outside its material
-    # (the exact data, without a flux correction made for nodal interpolants: the cut cells' sides integrate it,
-    # and whole cells' sides carry data the interpolant holds or nearly)
+    # (the exact data, without the flux correction made for the nodal interpolants: the cut cells' sides
+    # integrate the data; what net flux the whole cells' interpolants leave, the pressure's multiplier takes up.
+    # The cut solve's own shift, the interpolants' flux on the whole cells' sides and the data's on the cut ones,
+    # changed no inclusion run and the laminates' by 0.1 %: measured, not kept)
     bcs = exact_data(problem.bcs)
     fixed_dofs, fixed_vals = constrained_dofs(mesh, bcs)
     node_value = np.full(2 * mesh.n_dof_nodes, np.nan)
