@@ -196,3 +196,16 @@ def test_the_text_summary_gives_the_fields_sizes_with_or_without_an_exact_soluti
     # exact: |v| <= 1, sigma_II = tau_xy = 2.0 (nodal averaging overshoots at the cut row: 2.58)
     assert g["speed_max"] == pytest.approx(1.0) and 2.0 < g["stress_II_max"] < 3.0
     assert abs(g["pressure_min"]) < 1e-9 and abs(g["pressure_max"]) < 1e-9
+
+
+def test_a_cut_run_on_exact_shapes_says_so_and_reproduces_the_laminate(capsys):
+    args = ["run", "laminate", "--n", "40x10", "--angle", "30", "--offsets", "0.05", "--viscosities", "1,1000",
+            "--viscosity", "Cut"]
+    assert main(args + ["--scheme-option", "exact_shapes=1"]) == 0
+    out = capsys.readouterr().out
+    assert "cut along the model's exact shapes" in out and "8 x 8 sub-squares per cell" in out
+    sxy = next(ln for ln in out.splitlines() if ln.startswith("sxy "))
+    assert float(sxy.split()[-1]) < 1e-8  # max/|exact|
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "exact shapes" not in out and "4 x 4 sub-squares per cell" in out and "reconstructed interface" in out

@@ -242,14 +242,18 @@ def _summary_text(s: dict) -> str:
     if s.get("cut"):
         c = s["cut"]
         lines.append(f"cut cells: {c['cut_cells']}, each material's piece with its own unknowns ({c['pieces']} "
-                     f"pieces, {c['unknowns']} unknowns; {c['solver']}, {c['iterations']} iterations)")
+                     f"pieces, {c['unknowns']} unknowns; {c['solver']}, {c['iterations']} iterations"
+                     + (f"; {c['sub_squares']} x {c['sub_squares']} sub-squares per cell" if "sub_squares" in c else "")
+                     + ")")
+        if c.get("shapes") == "exact":
+            lines.append("  cut along the model's exact shapes (exact_shapes=1), not the particles' reconstruction")
         if c.get("thin_materials"):
             lines.append(f"  material(s) {c['thin_materials']} thinner than the smoothing: reconstructed on "
                          f"{c['bins_per_cell']} x {c['bins_per_cell']} bins per cell, smoothed over "
                          f"{c.get('fine_smoothing')} of one")
     if s.get("interface_error"):
         ie = s["interface_error"]
-        kind = "reconstructed" if s.get("cut") else "fitted"
+        kind = ("exact" if s["cut"].get("shapes") == "exact" else "reconstructed") if s.get("cut") else "fitted"
         lines.append(f"{kind} interface off the true one by {ie['max_cells']:.3g} cells at most "
                      f"({ie['rms_cells']:.3g} RMS)")
     if s.get("ranges"):
