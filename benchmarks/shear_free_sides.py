@@ -9,7 +9,8 @@ scheme it can apply to:
    and of Element and Gauss-Hm2 (nodal averaging) without and with it (their recovered sigma_xy set to zero
    at the same nodes).
 2. The shear zone and the fault network against their body-fitted references (the reference studies):
-   RMS sigma_xy / sigma_II away from the tips, and away from the tips and the box's corners, likewise.
+   RMS sigma_xy / sigma_II away from the tips, and away from the tips and the box's corners, likewise; and
+   Cut on the models' exact shapes (``exact_shapes=1``): what is left without the reconstruction's error.
 
 Writes benchmarks/results/shear_free_sides.{json,md}. Run: python benchmarks/shear_free_sides.py [STUDY_DIR]
 (STUDY_DIR: a folder holding shear-zone/ and fault-network/ reference studies to reuse, as
@@ -89,12 +90,14 @@ def fields(study_dir: Path):
         run_reference_study(name, out, figures=False)
         reference = load_reference(out / "body-fitted")
         free = _free_nodes(build_problem(name, n=shape))
-        stem = f"Cut-without_{shape[0]}x{shape[1]}"
-        if not (out / f"{stem}.json").exists():
-            result = run_model(name, n=shape, viscosity="Cut", scheme_options={"shear_free": 0})
-            write_run(result, out, stem=stem, particles=False)
+        for variant, options in (("Cut-without", {"shear_free": 0}), ("Cut-exact", {"exact_shapes": 1})):
+            stem = f"{variant}_{shape[0]}x{shape[1]}"
+            if not (out / f"{stem}.json").exists():
+                result = run_model(name, n=shape, viscosity="Cut", scheme_options=options)
+                write_run(result, out, stem=stem, particles=False)
         res = {}
         for label, stem_, rule in (("Cut", "Cut", False), ("Cut without", "Cut-without", False),
+                                   ("Cut, exact shapes", "Cut-exact", False),
                                    *((m, m, False) for m in SCHEMES), *((f"{m} with", m, True) for m in SCHEMES)):
             run = load_run(out / f"{stem_}_{shape[0]}x{shape[1]}.json")
             if rule:
@@ -125,7 +128,8 @@ def main():
                      for k in ("Cut", "Cut without", *(x for m in SCHEMES for x in (m, f"{m} with")))]
             md.append(f"| {r['element']} | {n} | " + " | ".join(cells) + " |")
     md += ["", "Against the body-fitted references: RMS σxy / σII difference (MPa) away from the tips, then away "
-           "from the tips and the box's corners.", "",
+           "from the tips and the box's corners. *Cut, exact shapes*: cut along the model's own shapes "
+           "(`--scheme-option exact_shapes=1`), not the particles' reconstruction.", "",
            "| study | mesh | run | away from the tips | and from the corners |", "|---|---|---|---|---|"]
     for r in out["fields"]:
         for label, v in r["runs"].items():
