@@ -119,6 +119,8 @@ def test_exact_shapes_need_shapes_and_a_still_model(tmp_path):
         place_cut(problem, None, None, {"exact_shapes": 1})
     with pytest.raises(ValueError, match="expected 0 or 1"):
         run_model("inclusion", n=9, viscosity="Cut", scheme_options={"exact_shapes": 2})
+    with pytest.raises(ValueError, match="which exact_shapes=1 replaces"):
+        run_model("inclusion", n=9, viscosity="Cut", scheme_options={"exact_shapes": 1, "sigma": 2})
     with pytest.raises(ValueError, match="do not move with the flow"):
         evolve("rayleigh-taylor", n=16, viscosity="Cut", settings=EvolveSettings(steps=1),
                scheme_options={"exact_shapes": 1}, out=tmp_path / "rt")

@@ -48,8 +48,8 @@ def check_options(options: dict) -> dict:
     Raises
     ------
     ValueError
-        For an unknown option, or a value that is not a positive number (``curvature``, ``shear_free``: 0 or
-        1; ``gamma_*`` may be 0).
+        For an unknown option, or a value that is not a positive number (``curvature``, ``shear_free``,
+        ``exact_shapes``: 0 or 1; ``gamma_*`` may be 0); ``sigma`` or ``curvature`` with ``exact_shapes``.
     """
     out = {}
     for name, value in (options or {}).items():
@@ -69,6 +69,10 @@ def check_options(options: dict) -> dict:
                 "a positive number"
             raise ValueError(f"Cut's option {name}={value!r}: expected {expected}")
         out[name] = v
+    unused = sorted(k for k in ("sigma", "curvature") if k in out)
+    if out.get("exact_shapes") and unused:
+        raise ValueError(f"Cut's option(s) {unused} shape the particles' reconstruction, which exact_shapes=1 "
+                         "replaces: give one or the other")
     return out
 
 
