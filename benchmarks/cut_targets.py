@@ -109,6 +109,33 @@ def held_out():
     return rows
 
 
+RECONSTRUCTION = [("inclusion", {"param": 0.42}, "strong inclusion, delta 0.42"),
+                  ("solcx", {"param": 0.33}, "SolCx, gamma 0.33"),
+                  ("laminate", {"param": 0.37, "angle": 30.0, "offsets": (0.05,), "viscosities": (1.0, 1e3)},
+                   "two layers at 30 degrees, alpha 0.37")]
+RECONSTRUCTION_PPC = (8, 32, 128)
+
+
+def reconstruction():
+    """The reconstructed interface's distance from the true one (cells), and the error a cell away, against
+    N and particles per cell (Q1, one member each)."""
+    from picfem.models import run_model
+
+    rows = []
+    for model, options, label in RECONSTRUCTION:
+        kw = {k: v for k, v in options.items() if k != "param"}
+        for ppc in RECONSTRUCTION_PPC:
+            res = []
+            for n in HELD_N["Q1"]:
+                s = run_model(model, element="Q1", n=n, param=options["param"], viscosity="Cut", recovery="nodal",
+                              ppc=ppc, model_options=kw or None).summary
+                ie = s["interface_error"]
+                res.append({"max_cells": ie["max_cells"], "rms_cells": ie["rms_cells"],
+                            "band": s["errors"]["band_1h"]["max_normalised"]["sxy"]})
+            rows.append({"label": label, "ppc": ppc, "n": list(HELD_N["Q1"]), "runs": res})
+    return rows
+
+
 def costs(repeats=3):
     from picfem.models import run_model
 
@@ -129,7 +156,8 @@ def costs(repeats=3):
 
 
 def main():
-    out = {"machine": machine(), "studies": studies(), "held_out": held_out(), "costs": costs()}
+    out = {"machine": machine(), "studies": studies(), "held_out": held_out(), "reconstruction": reconstruction(),
+           "costs": costs()}
     f = lambda x: "-" if x is None else f"{x:.2g}"  # noqa: E731
     md = ["# Cut against the targets of an accurate method for any geometry", "",
           "From docs/table_a1/ and docs/beyond/ (full ensembles, the paper's N, 32 particles per cell). *A cell "
@@ -161,6 +189,14 @@ def main():
                   f"{', '.join(f(x['band']) for x in runs['Cut, exact shapes'])} | "
                   f"{f(runs['Cut'][-1]['rms_sxy'])} / {f(runs['Element'][-1]['rms_sxy'])} / "
                   f"{f(runs['Gauss-Hm2'][-1]['rms_sxy'])} |")
+    md += ["", "## The reconstruction against N and particles per cell", "",
+           "Q1, one member each: the largest and the RMS distance of the reconstructed interface from the true one, "
+           "in cells (`interface_error`), and the error a cell away (max τxy), at each N.", "",
+           "| case | particles per cell | N | interface off: max / RMS (cells) | a cell away |", "|---|---|---|---|---|"]
+    for r in out["reconstruction"]:
+        off = ", ".join(f"{x['max_cells']:.3f} / {x['rms_cells']:.3f}" for x in r["runs"])
+        md.append(f"| {r['label']} | {r['ppc']} | {', '.join(map(str, r['n']))} | {off} | "
+                  f"{', '.join(f(x['band']) for x in r['runs'])} |")
     md += ["", "## Cost", "", "Median wall time of 3 runs in process (after one warm-up), nodal averaging.", "",
            "| model | element | N | Cut [s] | Gauss-Hm2 [s] | ratio (target 2) |", "|---|---|---|---|---|---|"]
     for r in out["costs"]:
