@@ -136,22 +136,27 @@ def reconstruction():
     return rows
 
 
-def costs(repeats=3):
+def costs(repeats=7):
+    """Median wall times of Cut and Gauss-Hm2, their runs interleaved (a shared machine's load drifts: run in
+    two blocks, the Q2 inclusion's ratio read 1.5-2.6 from one record to the next), and the median of the
+    per-pair ratios."""
     from picfem.models import run_model
 
     out = []
+    methods = ("Cut", "Gauss-Hm2")
     for model, element, n in (("inclusion", "Q1", 133), ("inclusion", "Q2", 67), ("simple-shear", "Q1", 133),
                               ("solcx", "Q2", 67)):
-        t = {}
-        for method in ("Cut", "Gauss-Hm2"):
-            run_model(model, element=element, n=n, param=0.35, viscosity=method, recovery="nodal")  # warm
-            w = []
-            for _ in range(repeats):
+        w = {m: [] for m in methods}
+        for m in methods:
+            run_model(model, element=element, n=n, param=0.35, viscosity=m, recovery="nodal")  # warm
+        for _ in range(repeats):
+            for m in methods:
                 t0 = time.perf_counter()
-                run_model(model, element=element, n=n, param=0.35, viscosity=method, recovery="nodal")
-                w.append(time.perf_counter() - t0)
-            t[method] = statistics.median(w)
-        out.append({"model": model, "element": element, "n": n, "seconds": t})
+                run_model(model, element=element, n=n, param=0.35, viscosity=m, recovery="nodal")
+                w[m].append(time.perf_counter() - t0)
+        ratio = statistics.median(a / b for a, b in zip(w["Cut"], w["Gauss-Hm2"]))
+        out.append({"model": model, "element": element, "n": n, "seconds": {m: statistics.median(w[m]) for m in methods},
+                    "all": w, "ratio": ratio})
     return out
 
 
@@ -197,12 +202,13 @@ def main():
         off = ", ".join(f"{x['max_cells']:.3f} / {x['rms_cells']:.3f}" for x in r["runs"])
         md.append(f"| {r['label']} | {r['ppc']} | {', '.join(map(str, r['n']))} | {off} | "
                   f"{', '.join(f(x['band']) for x in r['runs'])} |")
-    md += ["", "## Cost", "", "Median wall time of 3 runs in process (after one warm-up), nodal averaging.", "",
+    md += ["", "## Cost", "", "Median wall time of 7 runs in process (after one warm-up), the two methods' runs "
+           "interleaved, nodal averaging; the ratio is the median of the pairs' ratios.", "",
            "| model | element | N | Cut [s] | Gauss-Hm2 [s] | ratio (target 2) |", "|---|---|---|---|---|---|"]
     for r in out["costs"]:
         t = r["seconds"]
         md.append(f"| {r['model']} | {r['element']} | {r['n']} | {t['Cut']:.2f} | {t['Gauss-Hm2']:.2f} | "
-                  f"{t['Cut'] / t['Gauss-Hm2']:.1f} |")
+                  f"{r['ratio']:.1f} |")
     write("cut_targets", out, "\n".join(md) + "\n")
 
 
