@@ -353,7 +353,8 @@ def cmd_evolve(args) -> int:
     value = _param_of(args)
     settings = EvolveSettings(t0=args.t0, t_end=args.t_end, steps=args.steps, courant=args.courant, dt=args.dt,
                               integrator=args.integrator, min_ppc=args.min_ppc, max_ppc=args.max_ppc,
-                              every=args.every, checkpoint_every=args.checkpoint_every, max_dt=args.max_dt)
+                              every=args.every, checkpoint_every=args.checkpoint_every, max_dt=args.max_dt,
+                              max_change=None if args.max_change == 0 else args.max_change)
     opts = _model_options(args)
     from .models.run import FAILURES
 
@@ -685,6 +686,9 @@ def _add_evolve_parser(sub) -> None:
                    help="time step = courant * smallest cell size / max |v| (default 0.5)")
     p.add_argument("--dt", type=float, default=None, help="a fixed time step instead")
     p.add_argument("--max-dt", type=float, default=None, help="an upper bound on the Courant time step")
+    p.add_argument("--max-change", type=float, default=0.03,
+                   help="an upper bound on vrms's relative change over a step, judged from the last step's (the "
+                        "first step takes a tenth of the Courant step); 0 for none (default 0.03)")
     p.add_argument("--integrator", default="rk2", help="rk2 (midpoint, default) or rk4")
     p.add_argument("--min-ppc", type=int, default=None, help="fewest particles per cell (default ppc / 2)")
     p.add_argument("--max-ppc", type=int, default=None, help="most particles per cell (default 2 ppc)")

@@ -109,6 +109,7 @@ def test_killed_evolve_resumes_with_the_same_command(tmp_path):
     (["--dt", "nan"], "time step"),
     (["--courant", "0"], "Courant"),
     (["--courant", "inf"], "Courant"),
+    (["--max-change", "-0.1"], "time step"),
     (["--min-ppc", "40", "--max-ppc", "20"], "must not exceed"),
     (["--integrator", "euler"], "unknown integrator"),
     (["--viscosity", "exact"], "particle scheme"),
@@ -196,3 +197,20 @@ def test_keep_inside_wraps_clamps_and_counts_and_leaves_inside_points_alone():
     periodic = box_mesh(4, 3, bounds=(0, 2, 0, 1), periodic_x=True)
     out, k = keep_inside(periodic, np.array([[2.5, 0.5], [-0.25, 0.5]]))
     assert k == 0 and np.allclose(out[:, 0], [0.5, 1.75])
+
+
+def test_the_steps_follow_the_flow_s_change():
+    # Rayleigh-Taylor grows by about 1 % per time unit while its Courant step is 17 units at 16 x 18: the first
+    # step takes a tenth of it, the next ones at most a 3 % change of vrms at the last step's rate and at most
+    # twice the last step
+    from picfem.evolve import EvolveSettings, evolve
+
+    free = evolve("rayleigh-taylor", n=16, settings=EvolveSettings(steps=1, max_change=None))["history"]
+    h = evolve("rayleigh-taylor", n=16, settings=EvolveSettings(steps=6))["history"]
+    assert h[0]["dt"] == pytest.approx(0.1 * free[0]["dt"], rel=1e-12)
+    for prev, row in zip(h[:-1], h[1:]):
+        rate = abs(np.log(row["vrms"] / prev["vrms"])) / prev["dt"]
+        courant = 0.5 * min(0.9142 / 16, 1.0 / 18) / row["vmax"]  # 16 x 18 cells
+        bound = 0.03 / rate if rate > 0 else np.inf  # no change from one step to the next: no rate
+        assert row["dt"] == pytest.approx(min(courant, bound, 2.0 * prev["dt"]), rel=1e-9)
+    assert max(r["dt"] for r in h[1:]) < 0.5 * free[0]["dt"]  # the bound took over from Courant's

@@ -7,8 +7,9 @@ scheme), records the
 step in the history, moves the particles through the frozen velocity field
 (:func:`~picfem.evolve.advect.advect`) and keeps every cell's population in
 range (:mod:`~picfem.evolve.population`). The time step is ``courant`` times
-the smallest cell size over the largest velocity, or fixed, and never passes
-the end time.
+the smallest cell size over the largest velocity, or fixed, bounded by ``max_dt`` and by ``max_change``
+over the rate at which vrms changed in the last step (the particles move in the flow of the step's start:
+a step in which the flow grows much lags it), and never passes the end time.
 
 A checkpoint (particles, time, step, history) is written atomically every
 ``checkpoint_every`` steps; the same call resumes from the last one, and
@@ -36,6 +37,9 @@ from .population import control_population, material_areas
 
 __all__ = ["EvolveSettings", "evolve", "density_qp", "CHECKPOINT", "HISTORY"]
 
+#: The first step's share of the Courant step where ``max_change`` bounds the steps (no change to judge by yet).
+FIRST_STEP = 0.1
+
 log = logging.getLogger(__name__)
 
 CHECKPOINT = "checkpoint.npz"
@@ -57,6 +61,7 @@ class EvolveSettings:
     every: int = 10
     checkpoint_every: int = 10
     max_dt: float | None = None
+    max_change: float | None = 0.03
 
     def check(self, ppc: int) -> None:
         if self.t_end is None and self.steps is None:
@@ -71,7 +76,7 @@ class EvolveSettings:
             raise ValueError(f"steps must be a whole number >= 1, got {self.steps!r}")
         if not (math.isfinite(self.courant) and self.courant > 0):
             raise ValueError(f"the Courant number must be positive and finite, got {self.courant!r}")
-        for name in ("dt", "max_dt"):
+        for name in ("dt", "max_dt", "max_change"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise ValueError(f"the time step ({name}) must be positive and finite, got {v!r}")
@@ -163,6 +168,7 @@ def _identity(problem, disc, *, viscosity, recovery, ppc, layout, seed, settings
         "courant": settings.courant,
         "dt": settings.dt,
         "max_dt": settings.max_dt,
+        "max_change": settings.max_change,
         "min_ppc": settings.min_ppc,
         "max_ppc": settings.max_ppc,
         "t0": settings.t0,
@@ -340,7 +346,7 @@ class _Evolution:
                             **({"div_residual": exc.div_residual, "iterations": exc.iterations}
                                if isinstance(exc, SolveNotConvergedError) else {})) from exc
 
-    def _dt(self, vmax: float) -> float:
+    def _dt(self, vmax: float, vrms: float) -> float:
         settings = self.settings
         if settings.dt is not None:
             dt = settings.dt
@@ -348,6 +354,17 @@ class _Evolution:
             dt = settings.courant * self.h / vmax if vmax > 0 else (settings.t_end or 1.0) - settings.t0
             if settings.max_dt is not None:
                 dt = min(dt, settings.max_dt)
+            if settings.max_change is not None and vmax > 0:
+                # each step moves the particles in the flow of its start: where the flow grows, a step it grows
+                # much in lags it. The last step's rate of change of vrms bounds the next, which is at most
+                # twice the last (a flow whose particle densities did not change from one step to the next
+                # has the same vrms: no rate to go by); the first, with none, takes a tenth of the Courant step
+                if self.history:
+                    last = self.history[-1]
+                    rate = abs(math.log(vrms / last["vrms"])) / last["dt"] if vrms > 0 and last["vrms"] > 0 else 0.0
+                    dt = min(dt, 2.0 * last["dt"], settings.max_change / rate if rate > 0 else math.inf)
+                else:
+                    dt = FIRST_STEP * dt
         if settings.t_end is not None:
             dt = min(dt, settings.t_end - self.t)
         return dt
@@ -366,7 +383,7 @@ class _Evolution:
         vmax = float(np.abs(sol.velocity).max())
         # the particles move on the unmoved mesh (fast location): the fitted velocity at its nodes
         u_nodes = sol.velocity if s_disc is disc else _velocity_at_nodes(mesh, sol)
-        dt = self._dt(vmax)
+        dt = self._dt(vmax, vrms)
         areas = material_areas(mesh, swarm.cell, swarm.material, len(self.table), self.cell_area)
         if self.out_dir is not None and self.step % settings.every == 0:
             _write_fields(placement.problem, sol, placement.swarm, self.recovery, self.out_dir, self.step, self.t)
