@@ -354,7 +354,7 @@ def cmd_evolve(args) -> int:
     settings = EvolveSettings(t0=args.t0, t_end=args.t_end, steps=args.steps, courant=args.courant, dt=args.dt,
                               integrator=args.integrator, min_ppc=args.min_ppc, max_ppc=args.max_ppc,
                               every=args.every, checkpoint_every=args.checkpoint_every, max_dt=args.max_dt,
-                              max_change=None if args.max_change == 0 else args.max_change)
+                              max_change=args.max_change)
     opts = _model_options(args)
     from .models.run import FAILURES
 
@@ -686,9 +686,10 @@ def _add_evolve_parser(sub) -> None:
                    help="time step = courant * smallest cell size / max |v| (default 0.5)")
     p.add_argument("--dt", type=float, default=None, help="a fixed time step instead")
     p.add_argument("--max-dt", type=float, default=None, help="an upper bound on the Courant time step")
-    p.add_argument("--max-change", type=float, default=0.03,
-                   help="an upper bound on vrms's relative change over a step, judged from the last step's (the "
-                        "first step takes a tenth of the Courant step); 0 for none (default 0.03)")
+    p.add_argument("--max-change", type=float, default=None,
+                   help="an upper bound on vrms's relative change over a step, at its rate over the last 5 steps "
+                        "(the first step takes a tenth of the Courant step, a step at most twice the last); "
+                        "default: none")
     p.add_argument("--integrator", default="rk2", help="rk2 (midpoint, default) or rk4")
     p.add_argument("--min-ppc", type=int, default=None, help="fewest particles per cell (default ppc / 2)")
     p.add_argument("--max-ppc", type=int, default=None, help="most particles per cell (default 2 ppc)")

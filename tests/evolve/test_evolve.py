@@ -199,18 +199,19 @@ def test_keep_inside_wraps_clamps_and_counts_and_leaves_inside_points_alone():
     assert k == 0 and np.allclose(out[:, 0], [0.5, 1.75])
 
 
-def test_the_steps_follow_the_flow_s_change():
-    # Rayleigh-Taylor grows by about 1 % per time unit while its Courant step is 17 units at 16 x 18: the first
-    # step takes a tenth of it, the next ones at most a 3 % change of vrms at the last step's rate and at most
-    # twice the last step
+def test_the_steps_can_follow_the_flow_s_change():
+    # Rayleigh-Taylor grows by about 1 % per time unit while its Courant step is 17 units at 16 x 18: with
+    # max_change the first step takes a tenth of it, the next ones at most a 3 % change of vrms at its rate
+    # over the last five steps, and at most twice the last step
     from picfem.evolve import EvolveSettings, evolve
 
-    free = evolve("rayleigh-taylor", n=16, settings=EvolveSettings(steps=1, max_change=None))["history"]
-    h = evolve("rayleigh-taylor", n=16, settings=EvolveSettings(steps=6))["history"]
+    free = evolve("rayleigh-taylor", n=16, settings=EvolveSettings(steps=1))["history"]
+    h = evolve("rayleigh-taylor", n=16, settings=EvolveSettings(steps=8, max_change=0.03))["history"]
     assert h[0]["dt"] == pytest.approx(0.1 * free[0]["dt"], rel=1e-12)
-    for prev, row in zip(h[:-1], h[1:]):
-        rate = abs(np.log(row["vrms"] / prev["vrms"])) / prev["dt"]
+    for i in range(1, len(h)):
+        back, row = h[max(0, i - 5)], h[i]
+        rate = abs(np.log(row["vrms"] / back["vrms"])) / (row["time"] - back["time"])
         courant = 0.5 * min(0.9142 / 16, 1.0 / 18) / row["vmax"]  # 16 x 18 cells
-        bound = 0.03 / rate if rate > 0 else np.inf  # no change from one step to the next: no rate
-        assert row["dt"] == pytest.approx(min(courant, bound, 2.0 * prev["dt"]), rel=1e-9)
+        bound = 0.03 / rate if rate > 0 else np.inf
+        assert row["dt"] == pytest.approx(min(courant, bound, 2.0 * h[i - 1]["dt"]), rel=1e-9)
     assert max(r["dt"] for r in h[1:]) < 0.5 * free[0]["dt"]  # the bound took over from Courant's

@@ -7,9 +7,9 @@ scheme), records the
 step in the history, moves the particles through the frozen velocity field
 (:func:`~picfem.evolve.advect.advect`) and keeps every cell's population in
 range (:mod:`~picfem.evolve.population`). The time step is ``courant`` times
-the smallest cell size over the largest velocity, or fixed, bounded by ``max_dt`` and by ``max_change``
-over the rate at which vrms changed in the last step (the particles move in the flow of the step's start:
-a step in which the flow grows much lags it), and never passes the end time.
+the smallest cell size over the largest velocity, or fixed, bounded by ``max_dt`` and, if given, by
+``max_change`` over vrms's rate of change over the last steps (the particles move in the flow of the step's
+start: a step in which the flow grows much lags it), and never passes the end time.
 
 A checkpoint (particles, time, step, history) is written atomically every
 ``checkpoint_every`` steps; the same call resumes from the last one, and
@@ -37,8 +37,9 @@ from .population import control_population, material_areas
 
 __all__ = ["EvolveSettings", "evolve", "density_qp", "CHECKPOINT", "HISTORY"]
 
-#: The first step's share of the Courant step where ``max_change`` bounds the steps (no change to judge by yet).
-FIRST_STEP = 0.1
+#: The first step's share of the Courant step where ``max_change`` bounds the steps (no change to judge by yet),
+#: and the steps over which vrms's rate of change is taken.
+FIRST_STEP, RATE_STEPS = 0.1, 5
 
 log = logging.getLogger(__name__)
 
@@ -61,7 +62,7 @@ class EvolveSettings:
     every: int = 10
     checkpoint_every: int = 10
     max_dt: float | None = None
-    max_change: float | None = 0.03
+    max_change: float | None = None
 
     def check(self, ppc: int) -> None:
         if self.t_end is None and self.steps is None:
@@ -168,7 +169,7 @@ def _identity(problem, disc, *, viscosity, recovery, ppc, layout, seed, settings
         "courant": settings.courant,
         "dt": settings.dt,
         "max_dt": settings.max_dt,
-        "max_change": settings.max_change,
+        **({"max_change": settings.max_change} if settings.max_change is not None else {}),
         "min_ppc": settings.min_ppc,
         "max_ppc": settings.max_ppc,
         "t0": settings.t0,
@@ -356,13 +357,14 @@ class _Evolution:
                 dt = min(dt, settings.max_dt)
             if settings.max_change is not None and vmax > 0:
                 # each step moves the particles in the flow of its start: where the flow grows, a step it grows
-                # much in lags it. The last step's rate of change of vrms bounds the next, which is at most
-                # twice the last (a flow whose particle densities did not change from one step to the next
-                # has the same vrms: no rate to go by); the first, with none, takes a tenth of the Courant step
+                # much in lags it. vrms's rate of change over the last RATE_STEPS steps (one step's is the
+                # particles' jitter as much as the flow's trend) bounds the next step, which is at most twice
+                # the last; the first, with nothing to go by, takes a tenth of the Courant step
                 if self.history:
-                    last = self.history[-1]
-                    rate = abs(math.log(vrms / last["vrms"])) / last["dt"] if vrms > 0 and last["vrms"] > 0 else 0.0
-                    dt = min(dt, 2.0 * last["dt"], settings.max_change / rate if rate > 0 else math.inf)
+                    back = self.history[-min(RATE_STEPS, len(self.history))]
+                    span = self.t - back["time"]
+                    rate = abs(math.log(vrms / back["vrms"])) / span if vrms > 0 and back["vrms"] > 0 else 0.0
+                    dt = min(dt, 2.0 * self.history[-1]["dt"], settings.max_change / rate if rate > 0 else math.inf)
                 else:
                     dt = FIRST_STEP * dt
         if settings.t_end is not None:
