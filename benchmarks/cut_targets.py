@@ -84,15 +84,17 @@ def studies():
     return rows
 
 
-def _errors(model, element, n, method, options, scheme_options=None):
+def _errors(model, element, n, method, options, scheme_options=None, ppc=32):
     from picfem.models import run_model
 
     kw = {k: v for k, v in options.items() if k != "param"}
     s = run_model(model, element=element, n=n, param=options.get("param"), viscosity=method, recovery="nodal",
-                  model_options=kw or None, scheme_options=scheme_options).summary
+                  ppc=ppc, model_options=kw or None, scheme_options=scheme_options).summary
     e = s["errors"]
+    ie = s.get("interface_error") or {}
     return {"band": e["band_1h"]["max_normalised"]["sxy"], "rms_vx": e["rms"]["vx"], "rms_sxy": e["rms"]["sxy"],
-            "standard": e["max_normalised"]["sxy"]}
+            "standard": e["max_normalised"]["sxy"], "max_cells": ie.get("max_cells"),
+            "rms_cells": ie.get("rms_cells")}
 
 
 def held_out():
@@ -119,19 +121,10 @@ RECONSTRUCTION_PPC = (8, 32, 128)
 def reconstruction():
     """The reconstructed interface's distance from the true one (cells), and the error a cell away, against
     N and particles per cell (Q1, one member each)."""
-    from picfem.models import run_model
-
     rows = []
     for model, options, label in RECONSTRUCTION:
-        kw = {k: v for k, v in options.items() if k != "param"}
         for ppc in RECONSTRUCTION_PPC:
-            res = []
-            for n in HELD_N["Q1"]:
-                s = run_model(model, element="Q1", n=n, param=options["param"], viscosity="Cut", recovery="nodal",
-                              ppc=ppc, model_options=kw or None).summary
-                ie = s["interface_error"]
-                res.append({"max_cells": ie["max_cells"], "rms_cells": ie["rms_cells"],
-                            "band": s["errors"]["band_1h"]["max_normalised"]["sxy"]})
+            res = [_errors(model, "Q1", n, "Cut", options, ppc=ppc) for n in HELD_N["Q1"]]
             rows.append({"label": label, "ppc": ppc, "n": list(HELD_N["Q1"]), "runs": res})
     return rows
 

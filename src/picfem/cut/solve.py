@@ -964,7 +964,8 @@ def solve_cut(problem, geometry: CutGeometry, scores, *, element: str | None = N
     in_whole[spaces.vel[whole_piece].ravel()] = True
     value = node_value[(2 * pair_node[:, None] + np.arange(2)[None]).ravel()]
     fixed = np.isfinite(value) & np.repeat(in_whole, 2)
-    shear_free = np.isin(pair_node, shear_free_nodes(mesh, bcs)) if shear_free else None
+    shear_free = (np.isin(pair_node, shear_free_nodes(mesh, bcs, constrained=(fixed_dofs, fixed_vals)))
+                  if shear_free else None)
     Ab, Bb, rhs_b = _weak_dirichlet(mesh, bcs, g, spaces, scores, eta_m, pen, area, vdofs)
     Am = Am + Ab
     Bm = Bm + Bb

@@ -127,6 +127,20 @@ register_model(ModelSpec("solcx", solcx, "gamma", 0.5,
 
 # ---------------------------------------------------------------- beyond the paper
 
+def exact_sides(mesh, velocity) -> tuple[dict, float]:
+    """Every side of ``mesh``'s box carrying ``velocity``, its normal components shifted by
+    :func:`boundary_flux_correction` (:class:`~picfem.stokes.bc.FluxCorrected`): ``define_model``'s
+    ``boundary``, and the shift."""
+    c = boundary_flux_correction(mesh, velocity)
+
+    def comp(k):
+        return lambda xy: velocity(xy)[:, k]
+
+    vx, vy = comp(0), comp(1)
+    return ({"left": {"vx": FluxCorrected(vx, c), "vy": vy}, "right": {"vx": FluxCorrected(vx, -c), "vy": vy},
+             "bottom": {"vx": vx, "vy": FluxCorrected(vy, c)}, "top": {"vx": vx, "vy": FluxCorrected(vy, -c)}}, c)
+
+
 def boundary_flux_correction(mesh, velocity) -> float:
     """The uniform outward normal velocity whose removal makes the boundary flux of the interpolant vanish.
 
@@ -192,11 +206,7 @@ def inclusion(element: str = "Q1", n: int = 33, delta: float | None = 0.5, inter
         raise ValueError(f"the disc (radius {radius!r} about {centre}) must lie inside the box [-1, 1]^2")
     exact = Inclusion(eta_matrix=ETA_WEAK, eta_inclusion=contrast, r_c=radius, strain_rate=1.0, centre=centre,
                       box=(-1.0, 1.0, -1.0, 1.0))
-    c = boundary_flux_correction(mesh, exact.velocity)
-    vx = lambda xy: exact.velocity(xy)[:, 0]  # noqa: E731
-    vy = lambda xy: exact.velocity(xy)[:, 1]  # noqa: E731
-    boundary = {"left": {"vx": FluxCorrected(vx, c), "vy": vy}, "right": {"vx": FluxCorrected(vx, -c), "vy": vy},
-                "bottom": {"vx": vx, "vy": FluxCorrected(vy, c)}, "top": {"vx": vx, "vy": FluxCorrected(vy, -c)}}
+    boundary, c = exact_sides(mesh, exact.velocity)
     cx, cy = centre
     return define_model(
         "inclusion", mesh=mesh, boundary=boundary,

@@ -14,8 +14,7 @@ import numpy as np
 from ..analytic import Laminate
 from ..fem.elements import element_by_name
 from ..mesh import box_mesh
-from ..stokes.bc import FluxCorrected
-from .analytic_models import boundary_flux_correction
+from .analytic_models import exact_sides
 from .base import ModelSpec, mesh_shape, register_model
 from .define import define_model, half_box
 
@@ -67,14 +66,7 @@ def laminate(element: str = "Q1", n=None, interface=None, alpha: float | None = 
     # the interpolant of the exact velocity on the sides carries a small flux where a kink meets a side:
     # a uniform normal correction of that size makes it vanish (as for the inclusions); Cut, which integrates
     # the data itself on its cut cells' sides, takes the exact velocity
-    c = boundary_flux_correction(mesh, exact.velocity)
-
-    def comp(k):
-        return lambda xy: exact.velocity(xy)[:, k]
-
-    vx, vy = comp(0), comp(1)
-    boundary = {"left": {"vx": FluxCorrected(vx, c), "vy": vy}, "right": {"vx": FluxCorrected(vx, -c), "vy": vy},
-                "bottom": {"vx": vx, "vy": FluxCorrected(vy, c)}, "top": {"vx": vx, "vy": FluxCorrected(vy, -c)}}
+    boundary, c = exact_sides(mesh, exact.velocity)
     regions = [(k, half_box(BOX, exact.n, off)) for k, off in enumerate(exact.offsets, start=1)]
     return define_model("laminate", mesh=mesh, element=element, boundary=boundary, materials=exact.region,
                         material_viscosity=exact.eta, exact=exact, regions=regions,

@@ -98,12 +98,13 @@ def constrained_dofs(mesh: Mesh, bcs) -> tuple[np.ndarray, np.ndarray]:
     return dofs, value[dofs]
 
 
-def shear_free_nodes(mesh: Mesh, bcs) -> np.ndarray:
+def shear_free_nodes(mesh: Mesh, bcs, *, constrained: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The velocity nodes (indices of ``mesh``'s velocity nodes) on a side of the box whose tangential velocity
     ``bcs`` leave free there: the side's tangential traction, ``sigma_xy`` on the box's axis-aligned sides, is
     zero (the weak form's natural condition). A corner node whose tangential velocity the other side
-    prescribes is not one; a periodic pair of sides has none."""
-    fixed, values = constrained_dofs(mesh, bcs)
+    prescribes is not one; a periodic pair of sides has none. ``constrained``: :func:`constrained_dofs` of
+    ``bcs``, where the caller has it."""
+    fixed, values = constrained_dofs(mesh, bcs) if constrained is None else constrained
     node_value = np.full(2 * mesh.n_dof_nodes, np.nan)
     node_value[fixed] = values
     out = []
