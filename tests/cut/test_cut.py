@@ -270,6 +270,17 @@ def test_a_straight_interface_is_smoothed_along_its_length():
     assert np.mean(band) < 0.0012
 
 
+def test_a_disc_a_few_cells_across_keeps_its_radius(monkeypatch):
+    # the strong inclusion at N = 33 (a radius of 3.3 cells, 2.1 smoothing widths): the curvature correction
+    # capped at one over three widths left the circle shrunk by 0.21 cells (RMS), at one over 1.5 by 0.07
+    def offset():
+        s = run_model("inclusion", n=33, param=0.42, viscosity="Cut").summary
+        return s["interface_error"]["rms_cells"]
+
+    now = offset()
+    monkeypatch.setattr(cut_scores, "CURVATURE_CAP_WIDTHS", 3.0)
+    assert now < 0.13 and offset() > 1.5 * now
+
 def test_an_interface_meeting_a_side_obliquely_keeps_its_crossing(monkeypatch):
     # two layers at 30 degrees: the step fitted where a side cuts the window off, against the least-squares
     # plane alone (and the interpolant's slope carried to the side), and against the repeated-bin padding and

@@ -328,13 +328,22 @@ def _won_share(mesh, fields, sub: int = 2) -> np.ndarray:
     return np.bincount(won, minlength=len(fields)) / len(won)
 
 
+#: The curvature the correction takes is at most one over this many smoothing widths. Measured on a disc of
+#: radius 0.33 about (0.11, -0.07) (no study's member), Q1, 32 particles per cell, the mean radial offset of
+#: the reconstructed circle (cells) at R = 2.8 / 3.5 / 4.1 / 5.1 / 10 cells: -0.158 / -0.098 / -0.062 /
+#: -0.024 / -0.010 with 3 widths (the cap held the correction back wherever R < 3 widths), -0.058 / -0.041 /
+#: -0.036 / -0.021 / -0.010 with 1.5, and with 1 as with 1.5.
+CURVATURE_CAP_WIDTHS = 1.5
+
+
 def _curvature_shift(f, dx, dy, sigma):
     """``s^2 kappa |grad f| / 2`` on the grid (see :func:`particle_scores`); the curvature from the field
     smoothed once more by the same width (a second derivative of the particles' noise would otherwise
-    put wiggles into a straight interface), and no larger than one over three smoothing widths."""
+    put wiggles into a straight interface), and no larger than one over :data:`CURVATURE_CAP_WIDTHS`
+    smoothing widths."""
     fy, fx = np.gradient(f, dy, dx)
     kappa = _curvature(f, dx, dy, sigma)
-    cap = 1.0 / (3.0 * sigma * max(dx, dy))
+    cap = 1.0 / (CURVATURE_CAP_WIDTHS * sigma * max(dx, dy))
     kappa = np.clip(kappa, -cap, cap)
     mag = np.hypot(fx, fy)
     s2 = (sigma**2 + 0.25) * dx * dy
