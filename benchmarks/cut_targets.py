@@ -60,7 +60,7 @@ def band_rate(runs, model, element, method):
     if len(ns) < 2:
         return None, {}
     means = [float(np.mean(by_n[n])) for n in ns]
-    rate = float(np.polyfit(np.log([_width(model) / n for n in ns]), np.log(means), 1)[0])
+    rate = _rate(model, ns, means)
     return rate, dict(zip(ns, means))
 
 
@@ -84,17 +84,37 @@ def studies():
     return rows
 
 
-def _errors(model, element, n, method, options, scheme_options=None, ppc=32):
+def _errors(model, element, n, method, options, scheme_options=None, ppc=32, interpolant=False):
+    """A run's figures; with ``interpolant`` (a Cut run) also those of the exact velocity interpolated on its
+    spaces and recovered the same way (:meth:`picfem.cut.solve.CutSolution.interpolant`)."""
+    from picfem.measures.errors import compute_errors
     from picfem.models import run_model
 
     kw = {k: v for k, v in options.items() if k != "param"}
-    s = run_model(model, element=element, n=n, param=options.get("param"), viscosity=method, recovery="nodal",
-                  ppc=ppc, model_options=kw or None, scheme_options=scheme_options).summary
+    r = run_model(model, element=element, n=n, param=options.get("param"), viscosity=method, recovery="nodal",
+                  ppc=ppc, model_options=kw or None, scheme_options=scheme_options)
+    s = r.summary
     e = s["errors"]
     ie = s.get("interface_error") or {}
-    return {"band": e["band_1h"]["max_normalised"]["sxy"], "rms_vx": e["rms"]["vx"], "rms_sxy": e["rms"]["sxy"],
-            "standard": e["max_normalised"]["sxy"], "max_cells": ie.get("max_cells"),
-            "rms_cells": ie.get("rms_cells")}
+    out = {"band": e["band_1h"]["max_normalised"]["sxy"], "rms_vx": e["rms"]["vx"], "rms_sxy": e["rms"]["sxy"],
+           "standard": e["max_normalised"]["sxy"], "max_cells": ie.get("max_cells"), "rms_cells": ie.get("rms_cells")}
+    if interpolant:
+        ip = r.solution.interpolant(r.problem.exact)
+        out["interpolant_band"] = compute_errors(ip, r.problem.exact, ip.recover_nodal())["band_1h"][
+            "max_normalised"]["sxy"]
+    return out
+
+
+#: Below this (the exact shapes of a field in the space) the figures are rounding, and have no rate.
+ROUNDING = 1e-6
+
+
+def _rate(model, ns, values):
+    """The slope of log(values) against log(cell size); ``None`` where the values are rounding."""
+    if max(values) < ROUNDING:
+        return None
+    w = _width(model)
+    return float(np.polyfit(np.log([w / n for n in ns]), np.log(values), 1)[0])
 
 
 def held_out():
@@ -103,11 +123,15 @@ def held_out():
         for element in ("Q1", "Q2"):
             ns = HELD_N[element]
             res = {m: [_errors(model, element, n, m, options) for n in ns] for m in ("Cut", "Element", "Gauss-Hm2")}
-            # the same runs on the model's own shapes: the discretisation's error, the reconstruction's taken out
-            res["Cut, exact shapes"] = [_errors(model, element, n, "Cut", options, {"exact_shapes": 1}) for n in ns]
-            w = _width(model)
-            rate = float(np.polyfit(np.log([w / n for n in ns]), np.log([r["band"] for r in res["Cut"]]), 1)[0])
-            rows.append({"label": label, "element": element, "n": list(ns), "rate": rate, "runs": res})
+            # the same runs on the model's own shapes: the discretisation's error, the reconstruction's taken out;
+            # and the exact velocity interpolated on those spaces, recovered the same way
+            res["Cut, exact shapes"] = [_errors(model, element, n, "Cut", options, {"exact_shapes": 1},
+                                                interpolant=True) for n in ns]
+            exact = res["Cut, exact shapes"]
+            rows.append({"label": label, "element": element, "n": list(ns), "runs": res,
+                         "rate": _rate(model, ns, [r["band"] for r in res["Cut"]]),
+                         "rate_exact_shapes": _rate(model, ns, [r["band"] for r in exact]),
+                         "rate_interpolant": _rate(model, ns, [r["interpolant_band"] for r in exact])})
     return rows
 
 
@@ -173,18 +197,22 @@ def main():
                   f"{f(b['rms_sxy']['value'])} | {f(r['fitted_sides'].get(BAND))} |")
     md += ["", "## Members and shapes the constants were not chosen on", "",
            "One member each, at three N; a cell away (max τxy) and the standard RMS τxy, beside Element and "
-           "Gauss-Hm2 (nodal averaging), and Cut on the model's exact shapes (`--scheme-option exact_shapes=1`: "
-           "what is left without the reconstruction's error).", "",
-           "| case | element | N | a cell away: Cut (rate) | Element | Gauss-Hm2 | Cut, exact shapes "
-           "| RMS τxy: Cut / Element / Gauss-Hm2 |",
-           "|---|---|---|---|---|---|---|---|"]
+           "Gauss-Hm2 (nodal averaging), Cut on the model's exact shapes (`--scheme-option exact_shapes=1`: "
+           "what is left without the reconstruction's error), and on those shapes the exact velocity itself, "
+           "interpolated on Cut's spaces (each velocity copy its own material's formula) and recovered the same "
+           "way (`CutSolution.interpolant`: what the spaces and the recovery make of the exact field).", "",
+           "| case | element | N | a cell away: Cut (rate) | Element | Gauss-Hm2 | Cut, exact shapes (rate) "
+           "| exact velocity interpolated (rate) | RMS τxy: Cut / Element / Gauss-Hm2 |",
+           "|---|---|---|---|---|---|---|---|---|"]
     for r in out["held_out"]:
         runs = r["runs"]
         md.append(f"| {r['label']} | {r['element']} | {', '.join(map(str, r['n']))} | "
                   f"{', '.join(f(x['band']) for x in runs['Cut'])} ({r['rate']:.2f}) | "
                   f"{', '.join(f(x['band']) for x in runs['Element'])} | "
                   f"{', '.join(f(x['band']) for x in runs['Gauss-Hm2'])} | "
-                  f"{', '.join(f(x['band']) for x in runs['Cut, exact shapes'])} | "
+                  f"{', '.join(f(x['band']) for x in runs['Cut, exact shapes'])} ({f(r['rate_exact_shapes'])}) | "
+                  f"{', '.join(f(x['interpolant_band']) for x in runs['Cut, exact shapes'])} "
+                  f"({f(r['rate_interpolant'])}) | "
                   f"{f(runs['Cut'][-1]['rms_sxy'])} / {f(runs['Element'][-1]['rms_sxy'])} / "
                   f"{f(runs['Gauss-Hm2'][-1]['rms_sxy'])} |")
     md += ["", "## The reconstruction against N and particles per cell", "",

@@ -90,6 +90,30 @@ def test_an_oblique_laminate_is_reproduced_on_its_exact_shapes(element, offsets,
     assert r.summary["interface_error"]["max_cells"] < 1e-9
 
 
+def test_the_exact_interpolant_holds_each_copy_in_its_own_material():
+    # a field of the space is its own interpolant (two layers at 30 degrees, Q2, on their exact shapes: a copy
+    # given the other material's formula would be off by the layers' jump in slope); on the strong inclusion's
+    # circle the interpolant's error a cell away falls with N (measured 0.16, 0.053 at N = 33, 75); a smooth
+    # viscosity has no formula per material
+    from picfem.measures.errors import compute_errors
+
+    r = run_model("laminate", element="Q2", n=16, viscosity="Cut", scheme_options={"exact_shapes": 1},
+                  model_options={"angle": 30.0, "offsets": (0.05,), "viscosities": (1.0, 1e3)})
+    sol = r.solution
+    ip = sol.interpolant(r.problem.exact)
+    assert ip.pair_velocity.shape == sol.pair_velocity.shape
+    assert np.abs(ip.pair_velocity - sol.pair_velocity).max() <= 1e-8 * np.abs(sol.pair_velocity).max()
+    assert compute_errors(ip, r.problem.exact, ip.recover_nodal())["band_1h"]["max_normalised"]["sxy"] < 1e-6
+    band = []
+    for n in (33, 75):
+        r = run_model("inclusion", n=n, param=0.58, viscosity="Cut", scheme_options={"exact_shapes": 1})
+        ip = r.solution.interpolant(r.problem.exact)
+        band.append(compute_errors(ip, r.problem.exact, ip.recover_nodal())["band_1h"]["max_normalised"]["sxy"])
+    assert band[1] < 0.5 * band[0] < 0.1
+    with pytest.raises(ValueError, match="no material regions"):
+        r.solution.interpolant(run_model("solkz", n=8, viscosity="Direct").problem.exact)
+
+
 def test_a_zone_half_a_cell_thick_is_reproduced_on_its_exact_shapes_with_the_finer_sub_grid():
     # the paper's zone, 0.43 cells thick at 134 x 33: with 4 sub-squares per axis its two interfaces share
     # sub-squares and the linear triangles lose its shape (0.012 a cell away, measured); with 8, the

@@ -431,6 +431,37 @@ class CutSolution:
             out[whole] = part
         return out
 
+    def interpolant(self, exact) -> "CutSolution":
+        """The same spaces holding ``exact``'s velocity: each velocity copy takes, at its node, the exact
+        velocity of its own piece's material (that material's formula carried past the interface where the
+        piece reaches over it); pressure and geometry as they are. Its errors, recovered as this solution's,
+        are those of the exact field itself on these spaces and this recovery (on the model's exact shapes,
+        ``exact_shapes``, what is left of a run's error once the solve's own is taken out). It is no best
+        approximation: a copy whose piece reaches past the interface takes the material's formula there, which
+        near a small disc's centre can be far from the extension a solve picks (the strong inclusion at N = 17,
+        a radius of 1.7 cells: the interpolant's largest velocity error 0.15 of the largest velocity, the
+        solution's 0.03).
+
+        Raises
+        ------
+        ValueError
+            For an exact solution without material regions (a smooth viscosity: no formula per material).
+        """
+        import dataclasses
+
+        if not getattr(exact, "has_regions", False):
+            raise ValueError(f"{type(exact).__name__} has no material regions: the interpolant takes each "
+                             "velocity copy from its own material's formula")
+        mesh, g = self.mesh, self.geometry
+        xy = np.zeros((mesh.n_dof_nodes, 2))
+        xy[mesh.node_dof] = mesh.nodes
+        copies = self.spaces.vel.ravel()
+        nodes = mesh.cell_dof_nodes[g.piece_cell].ravel()
+        material = np.repeat(g.piece_material, self.spaces.vel.shape[1])
+        velocity = self.pair_velocity.copy()
+        velocity[copies] = exact.velocity(xy[nodes], region=material)
+        return dataclasses.replace(self, pair_velocity=velocity)
+
     def cell_node_fields(self, stress=None) -> np.ndarray:
         """(n_cells * n_basis, 6) the fields at each cell's nodes, in that cell (two-valued on interfaces);
         the pressure ``nan`` (it lives in cells)."""
