@@ -345,9 +345,10 @@ def test_an_interface_meeting_a_side_obliquely_keeps_its_crossing(monkeypatch):
     assert step["interface_error"]["max_cells"] < 0.1 < 0.3 < lin["interface_error"]["max_cells"] < 0.5
     assert 0.8 < near["interface_error"]["max_cells"]  # measured 0.037, 0.43, 0.93
     band = lambda r: r["errors"]["band_1h"]["max_normalised"]["sxy"]  # noqa: E731
-    assert band(step) < 0.05 * band(lin)  # measured 0.43 against 43
+    assert band(step) < 0.4 * band(lin)  # measured 0.35 against 1.29 (each material's own side data: 0.43, 43 before)
     assert lin["errors"]["rms"]["sxy"] < 0.5 * near["errors"]["rms"]["sxy"]
-    assert step["errors"]["rms"]["sxy"] < 0.25 * lin["errors"]["rms"]["sxy"]
+    # (the RMS: with each material's own side data the plane's misplaced crossing no longer costs it there,
+    # 0.067 against the step's 0.11, measured; before them the step's was under a quarter of the plane's)
     with pytest.raises(ValueError, match="edge"):
         interp(box_mesh(4, 4), np.zeros((4, 4)), edge="reflect")
 
@@ -355,13 +356,24 @@ def test_an_interface_meeting_a_side_obliquely_keeps_its_crossing(monkeypatch):
 def test_a_thin_zone_crossing_a_side_takes_what_the_fitted_matrices_leave(monkeypatch):
     # the paper's zone (member 0.1, 266 x 66 cells): the fine bins along the sides take each matrix's step
     # fitted on the ordinary bins, and the zone, which no step fits, what the two leave; without them the
-    # fine bins' padding moves the zone where it crosses the sides
-    a = run_model("laminate", n=133, param=0.1, viscosity="Cut").summary
+    # fine bins' padding moves the zone's edges where they cross the sides (the largest of the four 0.051
+    # cells off against 0.116, measured). Each material's own side data keep the error a cell away small
+    # either way (0.40 and 0.40; before them 1.79 against 17.1)
+    def run():
+        r = run_model("laminate", n=133, param=0.1, viscosity="Cut")
+        h, (xmin, xmax, ymin, ymax) = r.problem.mesh.cell_size[1], r.problem.mesh.bounds
+        ys = np.linspace(ymin, ymax, 200001)
+        off = []
+        for x in (xmin, xmax):
+            pts = np.column_stack([np.full_like(ys, x), ys])
+            zone, true = ys[r.solution.material_at(pts) == 1], ys[r.problem.exact.region(pts) == 1]
+            off += [abs(zone.min() - true.min()) / h, abs(zone.max() - true.max()) / h]
+        return max(off), r.summary["errors"]["band_1h"]["max_normalised"]["sxy"]
+
+    (off_a, band_a) = run()
     monkeypatch.setattr(cut_scores, "near_sides", lambda shape, reach, periodic: np.zeros(shape, bool))
-    b = run_model("laminate", n=133, param=0.1, viscosity="Cut").summary
-    band = lambda r: r["errors"]["band_1h"]["max_normalised"]["sxy"]  # noqa: E731
-    assert band(a) < 0.25 * band(b)  # measured 1.79 against 17.1
-    assert a["errors"]["rms"]["sxy"] < 0.5 * b["errors"]["rms"]["sxy"]  # 0.071 against 0.33
+    (off_b, band_b) = run()
+    assert off_a < 0.6 * off_b and band_a < 1.0 and band_b < 1.0
 
 
 def test_the_step_fitted_at_a_side_puts_a_straight_interface_where_it_is():
@@ -468,3 +480,36 @@ def test_a_zone_inside_cells_with_one_material_on_both_sides_slips():
     err, scale = _max_errors(problem, sol, materials=[0, 1, 0])
     assert np.all(err[:2] <= 1e-7 * scale[:2]), err
     assert np.all(err[3:] <= 1e-5 * scale[3:].max()), err
+
+
+def test_each_material_takes_the_side_data_through_its_own_nodes(monkeypatch):
+    # a side whose data have a kink at s = 0.43 (slope 1 below, 5 above); the reconstruction put the crossing
+    # at 0.4: the points of material 1 between, below the true kink, still take material 1's line, and material
+    # 0 its own
+    s = np.linspace(0.0, 1.0, 11)
+    data = np.where(s < 0.43, s, 0.43 + 5.0 * (s - 0.43))
+    node_material = (s > 0.4).astype(int)
+    p = np.array([0.395, 0.38, 0.405, 0.425, 0.72])
+    at = lambda q: (np.asarray(q) > 0.4).astype(int)  # noqa: E731
+    values, ok = cut_solve.own_node_values(s, node_material, data, p, np.array([0, 0, 1, 1, 1]), 0.25, at)
+    assert ok.all()
+    assert np.allclose(values[:2], p[:2]) and np.allclose(values[2:], 0.43 + 5.0 * (p[2:] - 0.43))
+    # no run of two nodes of the material within reach: left to the pointwise data
+    _, ok = cut_solve.own_node_values(s, node_material, data, np.array([0.405]), np.array([1]), 0.12, at)
+    assert not ok.any()
+    # a zone (material 1, 0.53-0.57) between two nodes of the matrix (0): the matrix is never interpolated
+    # across it; a point of the matrix beside it takes the two nodes on its own side
+    zone = lambda q: (np.abs(np.asarray(q) - 0.55) < 0.02).astype(int)  # noqa: E731
+    jump = np.where(s < 0.55, s, s + 2.0)
+    values, ok = cut_solve.own_node_values(s, zone(s), jump, np.array([0.52, 0.58]), np.array([0, 0]), 0.25, zone)
+    assert ok.all() and np.allclose(values, [0.52, 2.58])
+    _, ok = cut_solve.own_node_values(s, zone(s), jump, np.array([0.55]), np.array([1]), 0.25, zone)
+    assert not ok.any()  # the zone has no nodes: its points keep the pointwise data
+    # two layers at 50 degrees (contrast 1e3), Q2, N = 67: where the reconstructed crossing is off the true one,
+    # the pointwise data held the stiff layer to the soft one's profile (a cell away 12 against 0.68, measured)
+    opts = {"angle": 50.0, "offsets": (-0.12,), "viscosities": (1.0, 1e3)}
+    band = lambda: run_model("laminate", element="Q2", n=67, param=0.6, viscosity="Cut",  # noqa: E731
+                             model_options=opts).summary["errors"]["band_1h"]["max_normalised"]["sxy"]
+    own = band()
+    monkeypatch.setattr(cut_solve, "own_node_values", lambda s, nm, nd, sp, *a: (sp * 0.0, sp < -np.inf))
+    assert own < 1.0 and band() > 5 * own

@@ -577,11 +577,96 @@ def _weak_dirichlet(mesh, bcs, g: CutGeometry, spaces: _Spaces, scores, eta_m, p
         Bl = np.einsum("nk,ni->nki", psi * n[:, comp:comp + 1], Nc) * ds[:, None, None]
         pd = spaces.pres[piece]
         B.add(pd, dofs, Bl)
-        gval = (np.broadcast_to(np.asarray(bc.value(x), dtype=float), (len(c),)) if callable(bc.value)
-                else np.full(len(c), float(bc.value)))
+        if callable(bc.value):  # each material's data through its own side nodes where an interface crosses
+            gval = _own_side_data(mesh, bc, scores, x, c, m)
+        else:
+            gval = np.full(len(c), float(bc.value))
         np.add.at(rhs, dofs.ravel(), ((-Tc + lam[:, None] * Nc) * (gval * ds)[:, None]).ravel())
         np.add.at(rhs, nv + pd.ravel(), (psi * (n[:, comp] * gval * ds)[:, None]).ravel())
     return A.matrix((nv, nv)), B.matrix((npr, nv)), rhs
+
+
+#: How far (cells along the side) the two side nodes that carry a material's data may lie from a point.
+OWN_DATA_REACH = 2.5
+
+
+def _own_side_data(mesh, bc, scores, x, c, m) -> np.ndarray:
+    """(n,) the side data at the points ``x`` (cells ``c``, materials ``m``) of the cut cells' sides.
+
+    Where a cell's side holds more than one material (an interface meets the side there), each material
+    takes the data linear through two side nodes that the reconstruction gives that material, beside the
+    point and within :data:`OWN_DATA_REACH` cells of it along the side (:func:`own_node_values`): the data of a side whose velocity has a kink
+    where the true interface crosses it then follow each material's own side of the kink, wherever the
+    reconstructed crossing lies. At the true crossing's place the pointwise data would hold the stiff
+    material to the soft one's steep profile over the reconstruction's misplacement (the paper's zone, Q2,
+    134 x 33 cells, member 0.1: the stiff matrix beside it 13 times the largest τxy off a cell away, at the
+    side). The nodes' data are what the schemes with nodes on the sides take. Elsewhere (one material on the
+    cell's side, too few nodes of the material in reach) the data at the point itself."""
+    axis, at, _ = _SIDES[bc.boundary]
+    gval = np.broadcast_to(np.asarray(bc.value(x), dtype=float), (len(c),)).copy()
+    if len(c) == 0:
+        return gval
+    held = np.zeros((mesh.n_cells, int(m.max()) + 1), dtype=bool)
+    held[c, m] = True
+    crossed = held.sum(axis=1)[c] > 1
+    if not crossed.any():
+        return gval
+    xmin, xmax, ymin, ymax = mesh.bounds
+    bound = ((xmin, xmax) if axis == 0 else (ymin, ymax))[at > 0]
+    xy = np.zeros((mesh.n_dof_nodes, 2))
+    xy[mesh.node_dof] = mesh.nodes
+    nodes = xy[np.abs(xy[:, axis] - bound) <= 1e-9 * max(xmax - xmin, ymax - ymin)]
+    def material_at(s):  # the reconstruction's material along the side
+        pts = np.zeros((len(s), 2))
+        pts[:, axis], pts[:, 1 - axis] = bound, s
+        return np.asarray(scores(pts)).argmax(axis=1)
+
+    values, ok = own_node_values(nodes[:, 1 - axis], material_at(nodes[:, 1 - axis]),
+                                 np.broadcast_to(np.asarray(bc.value(nodes), dtype=float), (len(nodes),)),
+                                 x[crossed, 1 - axis], m[crossed], OWN_DATA_REACH * mesh.cell_size[1 - axis],
+                                 material_at)
+    idx = np.nonzero(crossed)[0]
+    gval[idx[ok]] = values[ok]
+    return gval
+
+
+def own_node_values(s_nodes, node_material, node_data, s_points, point_material, reach, material_at):
+    """Each point's data linear (in the coordinate ``s`` along a side) through two nodes of its own material
+    joined to it along the side: the nodes either side of it, or the two nearest of those on one side, where
+    the side between them and the point is the material's throughout (``material_at(s)``, sampled: never across
+    another material, such as a zone between two nodes of one matrix), within ``reach`` of the point.
+    ``(values, ok)``; ``ok`` False where no such pair is in reach."""
+    order = np.argsort(s_nodes, kind="stable")
+    S, M, G = s_nodes[order], np.asarray(node_material)[order], np.asarray(node_data, dtype=float)[order]
+    n, q = len(S), len(s_points)
+    values, ok = np.zeros(q), np.zeros(q, dtype=bool)
+    if n < 2 or q == 0:
+        return values, ok
+    p, mat = np.asarray(s_points, dtype=float), np.asarray(point_material)
+    j = np.clip(np.searchsorted(S, p), 1, n - 1)  # S[j - 1] <= p < S[j], clipped at the ends
+    lo, hi = j - 1, j
+    t = np.linspace(0.0, 1.0, 9)
+
+    def joined(a, b):  # the nodes a, b are the material's, and so is the side from the point to both
+        a, b = np.clip(a, 0, n - 1), np.clip(b, 0, n - 1)
+        good = (M[a] == mat) & (M[b] == mat) & (a != b)
+        good &= np.maximum(np.abs(S[a] - p), np.abs(S[b] - p)) <= reach
+        for end in (a, b):
+            seg = p[:, None] + t[None] * (S[end] - p)[:, None]
+            good &= (np.asarray(material_at(seg.ravel())).reshape(seg.shape) == mat[:, None]).all(axis=1)
+        return good
+
+    for a, b in ((lo, hi), (lo - 1, lo), (hi, hi + 1)):  # either side first, then below, then above
+        inside = (a >= 0) & (b < n) & ~ok
+        if not inside.any():
+            continue
+        good = np.zeros(q, dtype=bool)
+        good[inside] = joined(a, b)[inside]
+        ac, bc = np.clip(a, 0, n - 1), np.clip(b, 0, n - 1)
+        w = (p - S[ac]) / np.where(good, S[bc] - S[ac], 1.0)
+        values = np.where(good, G[ac] + w * (G[bc] - G[ac]), values)
+        ok |= good
+    return values, ok
 
 
 def _ghost_penalties(mesh, disc, g: CutGeometry, spaces: _Spaces, vdofs, eta_m, gu, gp, h, A: _Triplets,
