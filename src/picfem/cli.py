@@ -247,11 +247,10 @@ def _summary_text(s: dict) -> str:
                      + ")")
         if c.get("shapes") == "exact":
             lines.append("  cut along the model's exact shapes (exact_shapes=1), not the particles' reconstruction")
-        for key, what in (("thin_materials", "thinner than the smoothing"),
-                          ("small_materials", "too small for the smoothing (it would shrink them)")):
-            if c.get(key):
-                lines.append(f"  material(s) {c[key]} {what}: reconstructed on {c['bins_per_cell']} x "
-                             f"{c['bins_per_cell']} bins per cell, smoothed over {c.get('fine_smoothing')} of one")
+        if c.get("thin_materials"):
+            lines.append(f"  material(s) {c['thin_materials']} thinner than the smoothing: reconstructed on "
+                         f"{c['bins_per_cell']} x {c['bins_per_cell']} bins per cell, smoothed over "
+                         f"{c.get('fine_smoothing')} of one")
     if s.get("interface_error"):
         ie = s["interface_error"]
         kind = ("exact" if s["cut"].get("shapes") == "exact" else "reconstructed") if s.get("cut") else "fitted"

@@ -128,7 +128,7 @@ def test_a_zone_half_a_cell_thick_is_reproduced_on_its_exact_shapes_with_the_fin
     # from the particles: the fine bins, and the finer sub-grid with them; an ordinary run keeps 4
     thin = run_model("laminate", n="134x33", param=0.1, viscosity="Cut").summary["cut"]
     assert thin["bins_per_cell"] == 4 and thin["sub_squares"] == 8
-    assert run_model("inclusion", n=75, viscosity="Cut").summary["cut"]["sub_squares"] == 4
+    assert run_model("inclusion", n=17, viscosity="Cut").summary["cut"]["sub_squares"] == 4
 
 
 def test_exact_shapes_need_shapes_and_a_still_model(tmp_path):
@@ -298,7 +298,6 @@ def test_a_disc_a_few_cells_across_keeps_its_radius(monkeypatch):
     # the strong inclusion at N = 33 (a radius of 3.3 cells, 2.1 smoothing widths), on the ordinary bins: the
     # curvature correction capped at one over three widths left the circle shrunk by 0.21 cells (RMS), at one
     # over 1.5 by 0.07
-    monkeypatch.setattr(cut_scores, "SHRUNK_SHARE", 0.0)
 
     def offset():
         s = run_model("inclusion", n=33, param=0.42, viscosity="Cut").summary
@@ -308,22 +307,6 @@ def test_a_disc_a_few_cells_across_keeps_its_radius(monkeypatch):
     now = offset()
     monkeypatch.setattr(cut_scores, "CURVATURE_CAP_WIDTHS", 3.0)
     assert now < 0.13 and offset() > 1.5 * now
-
-
-def test_a_disc_too_small_for_the_smoothing_takes_the_fine_bins(monkeypatch, capsys):
-    # the strong inclusion at N = 17: a radius of 1.7 cells, 1.3 smoothing widths, which the ordinary bins
-    # shrink by 0.45 cells (RMS) and the fine bins keep within 0.04 (measured)
-    from picfem.cli import main
-
-    s = run_model("inclusion", n=17, param=0.42, viscosity="Cut").summary
-    assert s["cut"]["bins_per_cell"] == 4 and s["cut"]["small_materials"] == [1] and not s["cut"]["thin_materials"]
-    assert s["interface_error"]["rms_cells"] < 0.1
-    assert main(["run", "inclusion", "--n", "17", "--delta", "0.42", "--viscosity", "Cut"]) == 0
-    assert "material(s) [1] too small for the smoothing" in capsys.readouterr().out
-    monkeypatch.setattr(cut_scores, "SHRUNK_SHARE", 0.0)
-    coarse = run_model("inclusion", n=17, param=0.42, viscosity="Cut").summary
-    assert coarse["cut"]["bins_per_cell"] == 1 and coarse["interface_error"]["rms_cells"] > 0.3
-    assert coarse["errors"]["rms"]["vx"] > 2 * s["errors"]["rms"]["vx"]  # measured 0.034 against 0.0071
 
 
 def test_an_interface_meeting_a_side_obliquely_keeps_its_crossing(monkeypatch):

@@ -79,7 +79,7 @@ def check_options(options: dict) -> dict:
 @dataclass(eq=False)
 class CutPlacement:
     """The pieces a cut run solves on: the geometry, the scores it was cut with, its timing, and what the
-    reconstruction did (``bins_per_cell``, ``thin_materials``, ``small_materials``: see :func:`picfem.cut.particle_scores`)."""
+    reconstruction did (``bins_per_cell``, ``thin_materials``: see :func:`picfem.cut.particle_scores`)."""
 
     geometry: CutGeometry
     scores: object

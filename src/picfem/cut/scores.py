@@ -119,9 +119,6 @@ FINE_SIGMAS = (1.0, 0.75, 0.5)
 FINE_KEPT_SHARE = 0.98
 #: A material whose reconstructed area is below this share of the particles' is thinner than the smoothing.
 KEPT_SHARE = 0.5
-#: A material whose reconstructed area (on 2 x 2 samples per bin) is below this share of its particles' is
-#: too small for the smoothing: a body a couple of widths across. It takes the fine bins too.
-SHRUNK_SHARE = 0.95
 
 
 class ReconstructionError(ValueError):
@@ -173,11 +170,9 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     share = np.bincount(material, weights=w, minlength=n_materials) / w.sum()
     fields = _share_fields(mesh, positions, material, n_materials, sig, weights, curvature, 1)
     lost = _lost(fields, share)
-    shrunk = [] if lost else [int(m) for m in np.nonzero((share > 0) & (_won_share(mesh, fields) <
-                                                                        SHRUNK_SHARE * share))[0]]
     bins = 1
     fine = None
-    if lost or shrunk:
+    if lost:
         bins, fine = FINE_BINS, FINE_SIGMAS[0]
         fields = _share_fields(mesh, positions, material, n_materials, fine, weights, False, bins)
         still = _lost(fields, share)  # what even the fine bins lose at their widest smoothing is refused
@@ -195,7 +190,6 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     if report is not None:
         report["bins_per_cell"] = bins
         report["thin_materials"] = lost
-        report["small_materials"] = shrunk
         report["fine_smoothing"] = fine
 
     def scores(points):
