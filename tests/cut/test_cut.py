@@ -309,6 +309,17 @@ def test_a_disc_a_few_cells_across_keeps_its_radius(monkeypatch):
     assert now < 0.13 and offset() > 1.5 * now
 
 
+def test_a_side_node_beside_a_reconstructed_crossing_does_not_carry_its_data(monkeypatch):
+    # the paper's zone, Q2, 134 x 33 cells, member 0.35: at the left side the reconstruction put the zone's
+    # lower edge 0.07 cells above the true one, and the side node between them (truly in the zone) gave the
+    # stiff matrix below the zone's steep profile: 19.7 times the largest τxy a cell away; 1.5 with the margin
+    band = lambda: run_model("laminate", element="Q2", n=67, param=0.35,  # noqa: E731
+                             viscosity="Cut").summary["errors"]["band_1h"]["max_normalised"]["sxy"]
+    kept = band()
+    monkeypatch.setattr(cut_solve, "OWN_DATA_MARGIN", 0.0)
+    assert kept < 3.0 and band() > 4 * kept
+
+
 def test_an_interface_meeting_a_side_obliquely_keeps_its_crossing(monkeypatch):
     # two layers at 30 degrees: the step fitted where a side cuts the window off, against the least-squares
     # plane alone (and the interpolant's slope carried to the side), and against the repeated-bin padding and
@@ -488,6 +499,15 @@ def test_each_material_takes_the_side_data_through_its_own_nodes(monkeypatch):
     assert ok.all() and np.allclose(values, [0.52, 2.58])
     _, ok = cut_solve.own_node_values(s, zone(s), jump, np.array([0.55]), np.array([1]), 0.25, zone)
     assert not ok.any()  # the zone has no nodes: its points keep the pointwise data
+    # a node beside the reconstructed crossing (0.41) may be on the true crossing's (0.38) other side: within
+    # the margin it does not count, and material 0 takes the two nodes below it
+    kinked = np.where(s < 0.38, s, 0.38 + 5.0 * (s - 0.38))
+    below = lambda q: (np.asarray(q) > 0.41).astype(int)  # noqa: E731
+    p0 = np.array([0.405, 0.35])
+    values, ok = cut_solve.own_node_values(s, below(s), kinked, p0, np.array([0, 0]), 0.25, below, 0.02)
+    assert ok.all() and np.allclose(values, p0)
+    values, _ = cut_solve.own_node_values(s, below(s), kinked, p0, np.array([0, 0]), 0.25, below)
+    assert np.all(np.abs(values - p0) > 0.03)  # through the node at 0.4, on the soft side's steep line
     # two layers at 50 degrees (contrast 1e3), Q2, N = 67: where the reconstructed crossing is off the true one,
     # the pointwise data held the stiff layer to the soft one's profile (a cell away 12 against 0.68, measured)
     opts = {"angle": 50.0, "offsets": (-0.12,), "viscosities": (1.0, 1e3)}

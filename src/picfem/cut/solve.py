@@ -588,6 +588,10 @@ def _weak_dirichlet(mesh, bcs, g: CutGeometry, spaces: _Spaces, scores, eta_m, p
 
 #: How far (cells along the side) the two side nodes that carry a material's data may lie from a point.
 OWN_DATA_REACH = 2.5
+#: How far (cells along the side) a reconstructed crossing must lie from a node for the node to count as its
+#: material's: the reconstruction's crossings lie up to about 0.2 cells from the true ones (the paper's zone,
+#: Q2, 134 x 33 cells), so a node nearer than that may be on the other side of the true crossing.
+OWN_DATA_MARGIN = 0.25
 
 
 def _own_side_data(mesh, bc, scores, x, c, m) -> np.ndarray:
@@ -624,48 +628,56 @@ def _own_side_data(mesh, bc, scores, x, c, m) -> np.ndarray:
     values, ok = own_node_values(nodes[:, 1 - axis], material_at(nodes[:, 1 - axis]),
                                  np.broadcast_to(np.asarray(bc.value(nodes), dtype=float), (len(nodes),)),
                                  x[crossed, 1 - axis], m[crossed], OWN_DATA_REACH * mesh.cell_size[1 - axis],
-                                 material_at)
+                                 material_at, OWN_DATA_MARGIN * mesh.cell_size[1 - axis])
     idx = np.nonzero(crossed)[0]
     gval[idx[ok]] = values[ok]
     return gval
 
 
-def own_node_values(s_nodes, node_material, node_data, s_points, point_material, reach, material_at):
+def own_node_values(s_nodes, node_material, node_data, s_points, point_material, reach, material_at, margin=0.0):
     """Each point's data linear (in the coordinate ``s`` along a side) through two nodes of its own material
     joined to it along the side: the nodes either side of it, or the two nearest of those on one side, where
     the side between them and the point is the material's throughout (``material_at(s)``, sampled: never across
-    another material, such as a zone between two nodes of one matrix), within ``reach`` of the point.
+    another material, such as a zone between two nodes of one matrix), within ``reach`` of the point. A node
+    counts as a material's only where the side is that material's within ``margin`` of it both ways: a node
+    beside a reconstructed crossing may lie on the other side of the true one.
     ``(values, ok)``; ``ok`` False where no such pair is in reach."""
     order = np.argsort(s_nodes, kind="stable")
     S, M, G = s_nodes[order], np.asarray(node_material)[order], np.asarray(node_data, dtype=float)[order]
-    n, q = len(S), len(s_points)
-    values, ok = np.zeros(q), np.zeros(q, dtype=bool)
-    if n < 2 or q == 0:
-        return values, ok
     p, mat = np.asarray(s_points, dtype=float), np.asarray(point_material)
-    j = np.clip(np.searchsorted(S, p), 1, n - 1)  # S[j - 1] <= p < S[j], clipped at the ends
-    lo, hi = j - 1, j
+    if len(S) < 2 or len(p) == 0:
+        return np.zeros(len(p)), np.zeros(len(p), dtype=bool)
+    trusted = np.ones(len(S), dtype=bool)
+    if margin > 0:
+        trusted = (np.asarray(material_at(S - margin)) == M) & (np.asarray(material_at(S + margin)) == M)
+    values, ok = np.zeros(len(p)), np.zeros(len(p), dtype=bool)
     t = np.linspace(0.0, 1.0, 9)
-
-    def joined(a, b):  # the nodes a, b are the material's, and so is the side from the point to both
-        a, b = np.clip(a, 0, n - 1), np.clip(b, 0, n - 1)
-        good = (M[a] == mat) & (M[b] == mat) & (a != b)
-        good &= np.maximum(np.abs(S[a] - p), np.abs(S[b] - p)) <= reach
-        for end in (a, b):
-            seg = p[:, None] + t[None] * (S[end] - p)[:, None]
-            good &= (np.asarray(material_at(seg.ravel())).reshape(seg.shape) == mat[:, None]).all(axis=1)
-        return good
-
-    for a, b in ((lo, hi), (lo - 1, lo), (hi, hi + 1)):  # either side first, then below, then above
-        inside = (a >= 0) & (b < n) & ~ok
-        if not inside.any():
+    for k in np.unique(mat):
+        at = np.nonzero(mat == k)[0]
+        T = np.nonzero((M == k) & trusted)[0]  # the material's nodes, in order along the side
+        n = len(T)
+        if n < 2:
             continue
-        good = np.zeros(q, dtype=bool)
-        good[inside] = joined(a, b)[inside]
-        ac, bc = np.clip(a, 0, n - 1), np.clip(b, 0, n - 1)
-        w = (p - S[ac]) / np.where(good, S[bc] - S[ac], 1.0)
-        values = np.where(good, G[ac] + w * (G[bc] - G[ac]), values)
-        ok |= good
+        pk = p[at]
+        j = np.searchsorted(S[T], pk)  # S[T[j - 1]] <= p < S[T[j]]
+        other = np.concatenate([[0], np.cumsum(M != k)])  # other materials' nodes among the first i
+        jp = np.searchsorted(S, pk)
+        done, vals = np.zeros(len(at), dtype=bool), np.zeros(len(at))
+        for da, db in ((-1, 0), (-2, -1), (0, 1)):  # either side first, then below, then above
+            ia, ib = j + da, j + db
+            inside = (ia >= 0) & (ib < n) & ~done
+            if not inside.any():
+                continue
+            a, b = T[np.clip(ia, 0, n - 1)], T[np.clip(ib, 0, n - 1)]
+            good = inside & (np.maximum(np.abs(S[a] - pk), np.abs(S[b] - pk)) <= reach)
+            for end in (a, b):  # no other material's node between, nor on the side sampled between
+                good &= np.where(end < jp, other[jp] - other[end + 1], other[end] - other[jp]) == 0
+                seg = pk[:, None] + t[None] * (S[end] - pk)[:, None]
+                good &= (np.asarray(material_at(seg.ravel())).reshape(seg.shape) == k).all(axis=1)
+            w = (pk - S[a]) / np.where(good, S[b] - S[a], 1.0)
+            vals = np.where(good, G[a] + w * (G[b] - G[a]), vals)
+            done |= good
+        values[at], ok[at] = vals, done
     return values, ok
 
 
