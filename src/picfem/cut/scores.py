@@ -153,7 +153,13 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     of bins thick (the paper's zone at 134 x 34 cells, member 0.37, kept 83 % of its area over one bin and
     98 % over half a bin, and its error a cell away fell from 318 to 16). A material that one bin's
     smoothing loses is refused all the same (kept by a narrower one, it is a string of particles, and the
-    run is worse than Element's). Along the sides, within the fine smoothing's reach, the fine bins take the
+    run is worse than Element's). The fine shares are then smoothed along their interfaces over
+    :data:`ALONG_BINS` bins (:func:`_along_interface`; the structure tensor's direction, weighted by its
+    coherence): one bin's smoothing leaves a zone's edges wandering by a tenth of a cell from bin to bin, and
+    with the zone's slip (thickness over viscosity) the stress in the matrix beside it (the paper's zone, Q2,
+    134 x 33 cells, on ten members of no study's: a cell away, median 3.3 -> 1.9, the worst 152 -> 3.4; RMS
+    τxy about halved; Q1 at 266 x 66, mean 0.38 -> 0.28). Along the sides, within the fine smoothing's
+    reach, the fine bins take the
     steps fitted on the ordinary bins (the paper's zone, member 0.1, at 266 x 66 cells: a cell away 17.1
     with the fine bins' padding, 1.8 with the steps). ``report`` (a dict) then gets ``"bins_per_cell": 4``,
     the materials that needed it and the ``"fine_smoothing"`` taken.
@@ -249,7 +255,50 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
                 w = np.clip(1.0 - np.abs(_curvature(fw, dx, dy, wide)) * WIDE_RADII * wide * max(dx, dy), 0.0, 1.0)
                 w = w * _agreement(f, fw, sigma, wide)
                 f = w * fw + (1.0 - w) * f
+        if bins > 1 and ALONG_BINS > 0:
+            f = _along_interface(f, fitted, dx / bins, dy / bins, ALONG_BINS, ALONG_RHO)
         out.append(grid_interpolant(mesh, f, edge="linear" if bins == 1 else "nearest"))
+    return out
+
+
+#: The fine reconstruction's smoothing along the interface (in its bins; 0: none), and the window (bins) of the
+#: structure tensor that gives the interface's direction.
+ALONG_BINS = 8.0
+ALONG_RHO = 4.0
+
+
+def _along_interface(f, keep, dxb, dyb, sigma_t, rho):
+    """(ny, nx) the fine share ``f`` smoothed along its interfaces: a Gaussian of ``sigma_t`` bins along the
+    direction the structure tensor (``grad f grad f^T`` smoothed over ``rho`` bins) gives, cubic splines
+    between the bins, weighted by the tensor's coherence (1 along a straight interface, 0 where no one
+    direction holds: a tip, a junction, a corner). Only where the share is not flat (within two bins of a bin
+    strictly between 0 and 1), and the bins in ``keep`` (the sides' fitted steps) unchanged. Across a zone a
+    couple of bins thick the profile is left as it is, and along it the particles' noise averages out."""
+    from scipy.ndimage import gaussian_filter, map_coordinates, maximum_filter, spline_filter
+
+    at = np.nonzero(maximum_filter((f > 1e-3) & (f < 1.0 - 1e-3), size=5) & ~keep)
+    if len(at[0]) == 0:
+        return f
+    gy, gx = np.gradient(f, dyb, dxb)
+    jxx, jxy, jyy = (gaussian_filter(g, rho, mode="nearest")[at] for g in (gx * gx, gx * gy, gy * gy))
+    normal = 0.5 * np.arctan2(2.0 * jxy, jxx - jyy)
+    tx, ty = -np.sin(normal), np.cos(normal)
+    trace = jxx + jyy
+    held = trace > 1e-300
+    coherence = np.where(held, np.sqrt((jxx - jyy) ** 2 + 4.0 * jxy**2) / np.where(held, trace, 1.0), 0.0)
+    h = min(dxb, dyb)
+    k = int(np.ceil(2.0 * sigma_t))
+    steps = np.arange(-k, k + 1, dtype=float)
+    w = np.exp(-0.5 * (steps / sigma_t) ** 2)
+    w /= w.sum()
+    coeffs = spline_filter(f, order=3, mode="nearest")
+    y0, x0 = at[0].astype(float), at[1].astype(float)
+    along = np.zeros(len(y0))
+    for sk, wk in zip(steps, w):
+        along += wk * map_coordinates(coeffs, [y0 + sk * h * ty / dyb, x0 + sk * h * tx / dxb], order=3,
+                                      mode="nearest", prefilter=False)
+    out = f.copy()
+    out[at] = coherence * along + (1.0 - coherence) * f[at]
     return out
 
 
