@@ -482,6 +482,21 @@ def test_the_fine_bins_are_smoothed_along_the_interface_not_across_it():
     assert after < 0.5 * before, (before, after)
     keep[:] = True  # the fitted steps are left alone
     assert np.array_equal(cut_scores._along_interface(noisy, keep, 1.0, 1.0, 8.0, 4.0), noisy)
+    # a ring two bins thick, 40 bins in radius: smoothed along the arc, its edges stay where they were (within
+    # 0.3 bins on five radii; on the tangent alone they moved 0.2-0.7 bins inwards)
+    from scipy.ndimage import map_coordinates
+
+    yy, xx = np.mgrid[0:200, 0:200].astype(float)
+    r = np.hypot(yy - 100.0, xx - 100.0)
+    ring = 0.5 * (erf((r - 39.0) / np.sqrt(2.0)) - erf((r - 41.0) / np.sqrt(2.0)))
+    along = cut_scores._along_interface(ring, np.zeros(ring.shape, dtype=bool), 1.0, 1.0, 8.0, 4.0)
+    t = np.linspace(36.0, 44.0, 8001)
+    for angle in (0.0, 0.7, 1.9, 3.0, 4.4):
+        edges = []
+        for g in (ring, along):
+            above = t[map_coordinates(g, [100.0 + t * np.sin(angle), 100.0 + t * np.cos(angle)], order=3) > 0.5]
+            edges.append(np.array([above.min(), above.max()]))
+        assert np.all(np.abs(edges[1] - edges[0]) < 0.3), (angle, edges)
 
 
 def test_a_zone_inside_cells_with_one_material_on_both_sides_slips():

@@ -154,11 +154,11 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     98 % over half a bin, and its error a cell away fell from 318 to 16). A material that one bin's
     smoothing loses is refused all the same (kept by a narrower one, it is a string of particles, and the
     run is worse than Element's). The fine shares are then smoothed along their interfaces over
-    :data:`ALONG_BINS` bins (:func:`_along_interface`; the structure tensor's direction, weighted by its
-    coherence): one bin's smoothing leaves a zone's edges wandering by a tenth of a cell from bin to bin, and
+    :data:`ALONG_BINS` bins (:func:`_along_interface`; on the arc of the structure tensor's direction and its
+    turning, weighted by its coherence): one bin's smoothing leaves a zone's edges wandering by a tenth of a cell from bin to bin, and
     with the zone's slip (thickness over viscosity) the stress in the matrix beside it (the paper's zone, Q2,
-    134 x 33 cells, on ten members of no study's: a cell away, median 3.3 -> 1.9, the worst 152 -> 3.4; RMS
-    τxy about halved; Q1 at 266 x 66, mean 0.38 -> 0.28). Along the sides, within the fine smoothing's
+    134 x 33 cells, on ten members of no study's: a cell away, median 3.3 -> 2.0, the worst 152 -> 3.5; RMS
+    τxy about halved; Q1 at 266 x 66, mean 0.38 -> 0.29). Along the sides, within the fine smoothing's
     reach, the fine bins take the
     steps fitted on the ordinary bins (the paper's zone, member 0.1, at 266 x 66 cells: a cell away 17.1
     with the fine bins' padding, 1.8 with the steps). ``report`` (a dict) then gets ``"bins_per_cell": 4``,
@@ -269,11 +269,14 @@ ALONG_RHO = 4.0
 
 def _along_interface(f, keep, dxb, dyb, sigma_t, rho):
     """(ny, nx) the fine share ``f`` smoothed along its interfaces: a Gaussian of ``sigma_t`` bins along the
-    direction the structure tensor (``grad f grad f^T`` smoothed over ``rho`` bins) gives, cubic splines
+    direction the structure tensor (``grad f grad f^T`` smoothed over ``rho`` bins) gives, bent by the
+    direction's turning along it (the samples on the arc of the interface's curvature), cubic splines
     between the bins, weighted by the tensor's coherence (1 along a straight interface, 0 where no one
     direction holds: a tip, a junction, a corner). Only where the share is not flat (within two bins of a bin
     strictly between 0 and 1), and the bins in ``keep`` (the sides' fitted steps) unchanged. Across a zone a
-    couple of bins thick the profile is left as it is, and along it the particles' noise averages out."""
+    couple of bins thick the profile is left as it is, and along it the particles' noise averages out. On
+    the tangent alone a ring two bins thick, 40 bins in radius, moved 0.2-0.7 bins inwards and thinned by a
+    fifth (at 20 bins it was all but lost); on the arc its edges stay within 0.25 bins."""
     from scipy.ndimage import gaussian_filter, map_coordinates, maximum_filter, spline_filter
 
     at = np.nonzero(maximum_filter((f > 1e-3) & (f < 1.0 - 1e-3), size=5) & ~keep)
@@ -283,6 +286,15 @@ def _along_interface(f, keep, dxb, dyb, sigma_t, rho):
     jxx, jxy, jyy = (gaussian_filter(g, rho, mode="nearest")[at] for g in (gx * gx, gx * gy, gy * gy))
     normal = 0.5 * np.arctan2(2.0 * jxy, jxx - jyy)
     tx, ty = -np.sin(normal), np.cos(normal)
+    nx_, ny_ = np.cos(normal), np.sin(normal)
+    # the direction's turning along the interface, d(normal)/ds, from the doubled angle (no jump at pi)
+    rk = 2.0 * rho  # the direction's turning from a tensor over twice the window: less noise on a straight zone
+    full = 0.5 * np.arctan2(2.0 * gaussian_filter(gx * gy, rk, mode="nearest"),
+                            gaussian_filter(gx * gx, rk, mode="nearest") - gaussian_filter(gy * gy, rk, mode="nearest"))
+    c2, s2 = np.cos(2.0 * full), np.sin(2.0 * full)
+    c2y, c2x = np.gradient(c2, dyb, dxb)
+    s2y, s2x = np.gradient(s2, dyb, dxb)
+    kappa = 0.5 * (c2[at] * (s2x[at] * tx + s2y[at] * ty) - s2[at] * (c2x[at] * tx + c2y[at] * ty))
     trace = jxx + jyy
     held = trace > 1e-300
     coherence = np.where(held, np.sqrt((jxx - jyy) ** 2 + 4.0 * jxy**2) / np.where(held, trace, 1.0), 0.0)
@@ -295,8 +307,10 @@ def _along_interface(f, keep, dxb, dyb, sigma_t, rho):
     y0, x0 = at[0].astype(float), at[1].astype(float)
     along = np.zeros(len(y0))
     for sk, wk in zip(steps, w):
-        along += wk * map_coordinates(coeffs, [y0 + sk * h * ty / dyb, x0 + sk * h * tx / dxb], order=3,
-                                      mode="nearest", prefilter=False)
+        d = sk * h
+        bend = -0.5 * kappa * d * d  # along the arc of the interface's curvature, not its tangent
+        along += wk * map_coordinates(coeffs, [y0 + (d * ty + bend * ny_) / dyb, x0 + (d * tx + bend * nx_) / dxb],
+                                      order=3, mode="nearest", prefilter=False)
     out = f.copy()
     out[at] = coherence * along + (1.0 - coherence) * f[at]
     return out
