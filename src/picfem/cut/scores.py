@@ -157,7 +157,7 @@ def particle_scores(mesh, positions, material, n_materials: int, *, sigma: float
     :data:`ALONG_BINS` bins (:func:`_along_interface`; on the arc of the structure tensor's direction and its
     turning, weighted by its coherence): one bin's smoothing leaves a zone's edges wandering by a tenth of a cell from bin to bin, and
     with the zone's slip (thickness over viscosity) the stress in the matrix beside it (the paper's zone, Q2,
-    134 x 33 cells, on ten members of no study's: a cell away, median 3.3 -> 2.0, the worst 152 -> 3.5; RMS
+    134 x 33 cells, on ten members of no study's: a cell away, median 3.3 -> 2.0, the worst 152 -> 3.3; RMS
     τxy about halved; Q1 at 266 x 66, mean 0.38 -> 0.29). Along the sides, within the fine smoothing's
     reach, the fine bins take the
     steps fitted on the ordinary bins (the paper's zone, member 0.1, at 266 x 66 cells: a cell away 17.1
@@ -265,12 +265,17 @@ def _share_fields(mesh, positions, material, n_materials, sigma, weights, curvat
 #: structure tensor that gives the interface's direction.
 ALONG_BINS = 8.0
 ALONG_RHO = 4.0
+#: The window (bins) of the structure tensor whose direction's turning bends the samples onto the arc: over 8
+#: bins its noise bent the samples off a straight zone (ten members of the paper's zone, Q2, 134 x 33: mean a
+#: cell away 2.07 against 1.98 over 32 bins, a ring's edges the same).
+ALONG_TURN_RHO = 32.0
 
 
 def _along_interface(f, keep, dxb, dyb, sigma_t, rho):
     """(ny, nx) the fine share ``f`` smoothed along its interfaces: a Gaussian of ``sigma_t`` bins along the
     direction the structure tensor (``grad f grad f^T`` smoothed over ``rho`` bins) gives, bent by the
-    direction's turning along it (the samples on the arc of the interface's curvature), cubic splines
+    direction's turning along it (from the tensor over :data:`ALONG_TURN_RHO` bins: the samples on the arc of
+    the interface's curvature), cubic splines
     between the bins, weighted by the tensor's coherence (1 along a straight interface, 0 where no one
     direction holds: a tip, a junction, a corner). Only where the share is not flat (within two bins of a bin
     strictly between 0 and 1), and the bins in ``keep`` (the sides' fitted steps) unchanged. Across a zone a
@@ -288,7 +293,7 @@ def _along_interface(f, keep, dxb, dyb, sigma_t, rho):
     tx, ty = -np.sin(normal), np.cos(normal)
     nx_, ny_ = np.cos(normal), np.sin(normal)
     # the direction's turning along the interface, d(normal)/ds, from the doubled angle (no jump at pi)
-    rk = 2.0 * rho  # the direction's turning from a tensor over twice the window: less noise on a straight zone
+    rk = ALONG_TURN_RHO  # the direction's turning from a wider tensor than the direction's: its noise bends the arc
     full = 0.5 * np.arctan2(2.0 * gaussian_filter(gx * gy, rk, mode="nearest"),
                             gaussian_filter(gx * gx, rk, mode="nearest") - gaussian_filter(gy * gy, rk, mode="nearest"))
     c2, s2 = np.cos(2.0 * full), np.sin(2.0 * full)
