@@ -499,6 +499,30 @@ def test_the_fine_bins_are_smoothed_along_the_interface_not_across_it():
         assert np.all(np.abs(edges[1] - edges[0]) < 0.3), (angle, edges)
 
 
+def test_a_thin_ring_from_a_geometry_file_keeps_its_place(tmp_path):
+    # a weak ring 0.64 cells thick and 19 cells in radius (a user's GeoJSON): the fine bins, smoothed along the
+    # ring's arc, keep its area and its edges (measured: area 0.991 of the ring's, edges at most 0.054 cells off
+    # on eight radii; 0.088 before the smoothing along the interface)
+    import json
+
+    t = np.linspace(0.0, 2.0 * np.pi, 257)[:-1]
+    outer = [[0.5 + 0.3 * np.cos(a), 0.5 + 0.3 * np.sin(a)] for a in t]
+    inner = [[0.5 + 0.29 * np.cos(a), 0.5 + 0.29 * np.sin(a)] for a in t[::-1]]
+    ring = {"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {"viscosity": 1e-3},
+            "geometry": {"type": "Polygon", "coordinates": [outer + outer[:1], inner + inner[:1]]}}]}
+    path = tmp_path / "ring.geojson"
+    path.write_text(json.dumps(ring))
+    r = run_model("geometry", n=(64, 64), viscosity="Cut", model_options={"geometry": str(path), "box": (0, 1, 0, 1)})
+    assert r.summary["cut"]["bins_per_cell"] == 4 and r.summary["cut"]["thin_materials"] == [1]
+    g, area = r.solution.geometry, r.solution.info["piece_area"]
+    assert area[g.piece_material == 1].sum() == pytest.approx(np.pi * (0.3**2 - 0.29**2), rel=0.03)
+    radius = np.linspace(0.25, 0.35, 4001)
+    for angle in np.linspace(0.0, 2.0 * np.pi, 9)[:-1]:
+        pts = np.column_stack([0.5 + radius * np.cos(angle), 0.5 + radius * np.sin(angle)])
+        inside = radius[r.solution.material_at(pts) == 1]
+        assert abs(inside.min() - 0.29) * 64 < 0.1 and abs(inside.max() - 0.3) * 64 < 0.1
+
+
 def test_a_zone_inside_cells_with_one_material_on_both_sides_slips():
     # a weak zone a third of a cell thick, the same matrix above and below it: each node about the zone has a
     # copy per side (the matrix's two parts in a cell are two pieces), so the laminate is reproduced
