@@ -288,15 +288,15 @@ def _along_interface(f, keep, dxb, dyb, sigma_t, rho):
     if len(at[0]) == 0:
         return f
     gy, gx = np.gradient(f, dyb, dxb)
-    jxx, jxy, jyy = (gaussian_filter(g, rho, mode="nearest")[at] for g in (gx * gx, gx * gy, gy * gy))
+    products = (gx * gx, gx * gy, gy * gy)
+    jxx, jxy, jyy = (gaussian_filter(g, rho, mode="nearest")[at] for g in products)
     normal = 0.5 * np.arctan2(2.0 * jxy, jxx - jyy)
-    tx, ty = -np.sin(normal), np.cos(normal)
-    nx_, ny_ = np.cos(normal), np.sin(normal)
-    # the direction's turning along the interface, d(normal)/ds, from the doubled angle (no jump at pi)
-    rk = ALONG_TURN_RHO  # the direction's turning from a wider tensor than the direction's: its noise bends the arc
-    full = 0.5 * np.arctan2(2.0 * gaussian_filter(gx * gy, rk, mode="nearest"),
-                            gaussian_filter(gx * gx, rk, mode="nearest") - gaussian_filter(gy * gy, rk, mode="nearest"))
-    c2, s2 = np.cos(2.0 * full), np.sin(2.0 * full)
+    tx, ty = -np.sin(normal), np.cos(normal)  # the tangent; the normal is (ty, -tx)
+    # the direction's turning along the interface, d(normal)/ds, from the doubled angle (no jump at pi), of the
+    # wider tensor: the narrower one's noise bends the arc
+    wxx, wxy, wyy = (gaussian_filter(g, ALONG_TURN_RHO, mode="nearest") for g in products)
+    turned = 0.5 * np.arctan2(2.0 * wxy, wxx - wyy)
+    c2, s2 = np.cos(2.0 * turned), np.sin(2.0 * turned)
     c2y, c2x = np.gradient(c2, dyb, dxb)
     s2y, s2x = np.gradient(s2, dyb, dxb)
     kappa = 0.5 * (c2[at] * (s2x[at] * tx + s2y[at] * ty) - s2[at] * (c2x[at] * tx + c2y[at] * ty))
@@ -314,7 +314,7 @@ def _along_interface(f, keep, dxb, dyb, sigma_t, rho):
     for sk, wk in zip(steps, w):
         d = sk * h
         bend = -0.5 * kappa * d * d  # along the arc of the interface's curvature, not its tangent
-        along += wk * map_coordinates(coeffs, [y0 + (d * ty + bend * ny_) / dyb, x0 + (d * tx + bend * nx_) / dxb],
+        along += wk * map_coordinates(coeffs, [y0 + (d * ty - bend * tx) / dyb, x0 + (d * tx + bend * ty) / dxb],
                                       order=3, mode="nearest", prefilter=False)
     out = f.copy()
     out[at] = coherence * along + (1.0 - coherence) * f[at]
