@@ -312,7 +312,7 @@ def test_a_disc_a_few_cells_across_keeps_its_radius(monkeypatch):
 def test_a_side_node_beside_a_reconstructed_crossing_does_not_carry_its_data(monkeypatch):
     # the paper's zone, Q2, 134 x 33 cells, member 0.35: at the left side the reconstruction put the zone's
     # lower edge 0.07 cells above the true one, and the side node between them (truly in the zone) gave the
-    # stiff matrix below the zone's steep profile: 19.5 times the largest τxy a cell away; 4.7 with the margin
+    # stiff matrix below the zone's steep profile: 19.5 times the largest τxy a cell away; 4.5 with the margin
     band = lambda: run_model("laminate", element="Q2", n=67, param=0.35,  # noqa: E731
                              viscosity="Cut").summary["errors"]["band_1h"]["max_normalised"]["sxy"]
     kept = band()
